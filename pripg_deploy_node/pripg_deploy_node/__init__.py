@@ -1,0 +1,1 @@
+"""pripg_deploy_node: see README.md."""

@@ -1,0 +1,1 @@
+"""pripg_learner_node: see README.md."""

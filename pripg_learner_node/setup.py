@@ -1,0 +1,30 @@
+"""ament_python package pripg_learner_node.
+
+Executables are the files in scripts/, installed to lib/pripg_learner_node/ (where `ros2 run` looks) by
+data_files, so that pip (which ignores setup.cfg's install_scripts) and colcon lay the package
+out the same way.
+"""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = "pripg_learner_node"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "tests"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+        ("lib/" + package_name, sorted(glob("scripts/*"))),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=False,
+    maintainer="PriPG-RL maintainers",
+    maintainer_email="maintainers@pripg-rl.org",
+    description="P2P-SAC learning agent of PriPG-RL and the baselines (SAC, Accelerated SAC, PPO): trains a reactive navigation policy from public observations and planner answers.",
+    license="BSD-3-Clause",
+    python_requires=">=3.11",
+)

@@ -1,0 +1,1 @@
+"""pripg_planner_node: see README.md."""

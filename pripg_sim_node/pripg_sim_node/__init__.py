@@ -1,0 +1,1 @@
+"""pripg_sim_node: see README.md."""

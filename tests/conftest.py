@@ -1,0 +1,39 @@
+"""pytest fixtures shared by every test.
+
+The ROS isolation settings are applied once, when pytest loads this file, before any test
+imports rclpy: the test process and every node process it starts share one reserved domain.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from ros_harness import ProcessManager, RosClient, isolate_ros_environment, reserve_domain_id
+
+REPO = Path(__file__).resolve().parents[1]
+DATA = Path(__file__).resolve().parent / "data"
+
+isolate_ros_environment(reserve_domain_id())
+
+
+@pytest.fixture
+def processes(tmp_path: Path) -> Iterator[ProcessManager]:
+    """Start node processes with processes.ros2_run(...) / .python(...); all stop at teardown."""
+    manager = ProcessManager(tmp_path)
+    try:
+        yield manager
+    finally:
+        manager.stop_all()
+
+
+@pytest.fixture
+def ros() -> Iterator[RosClient]:
+    """An rclpy node in the test process (own context), for publishing, listening and calls."""
+    client = RosClient()
+    try:
+        yield client
+    finally:
+        client.close()

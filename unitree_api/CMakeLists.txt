@@ -1,0 +1,19 @@
+cmake_minimum_required(VERSION 3.16)
+project(unitree_api)
+
+find_package(ament_cmake REQUIRED)
+find_package(rosidl_default_generators REQUIRED)
+
+rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/RequestIdentity.msg"
+  "msg/RequestLease.msg"
+  "msg/RequestPolicy.msg"
+  "msg/RequestHeader.msg"
+  "msg/Request.msg"
+  "msg/ResponseStatus.msg"
+  "msg/ResponseHeader.msg"
+  "msg/Response.msg"
+)
+
+ament_export_dependencies(rosidl_default_runtime)
+ament_package()
