@@ -24,7 +24,11 @@ log() { printf '[setup] %s\n' "$*"; }
 die() { printf '[setup] error: %s\n' "$*" >&2; exit 1; }
 
 # hash of the given files/dirs (content + names), for the stamps
-inputs_hash() { (cd "$ROOT" && find "$@" -type f ! -name '*.pyc' ! -path '*/__pycache__/*' -print0 | sort -z | xargs -0 sha256sum | sha256sum | cut -c1-16); }
+inputs_hash() {
+  local p existing=()
+  for p in "$@"; do [[ -e $ROOT/$p ]] && existing+=("$p"); done
+  (cd "$ROOT" && find "${existing[@]}" -type f ! -name '*.pyc' ! -path '*/__pycache__/*' -print0 | sort -z | xargs -0 -r sha256sum | sha256sum | cut -c1-16)
+}
 stamp_ok() { [[ -f $STAMPS/$1 && $(cat "$STAMPS/$1") == "$2" ]]; }
 stamp_set() { mkdir -p "$STAMPS"; echo "$2" >"$STAMPS/$1"; }
 

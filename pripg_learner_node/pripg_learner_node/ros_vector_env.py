@@ -1,0 +1,215 @@
+"""The sim nodes of the graph as one Gymnasium vector env, and the plan service as planner_fn.
+
+RosVectorEnv speaks only the public topics of one or more sim nodes (each in its own
+namespace): it publishes action batches and waits for the observation batches they answer.
+It never subscribes to a privileged topic, so the learner cannot see z_t or the arena; the
+planner's answers come from the plan service (RosPlanner), keyed by the sim step.
+
+Several sim nodes are concatenated in the order given: envs 0..B1-1 are the first sim's, and
+so on. A sim that does not answer within `timeout` seconds is an error (RuntimeError naming
+it); a plan service that does not answer in time gives h = 0 for that sim's envs.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+
+from pripg_sim_node import ros_io
+
+log = logging.getLogger(__name__)
+
+
+def _topic(namespace: str, name: str) -> str:
+    namespace = "/" + namespace.strip("/") if namespace.strip("/") else ""
+    return f"{namespace}/{name}"
+
+
+@dataclass
+class _Sim:
+    namespace: str
+    publisher: Any
+    client: Any
+    inbox: list = field(default_factory=list)
+    num_envs: int = 0
+    step: int = 0
+
+
+class RosVectorEnv(VectorEnv):
+    """Lock-step vector env over sim nodes (same-step autoreset, like make_vector_env)."""
+
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+
+    def __init__(self, node: Any, executor: Any, namespaces: list[str], timeout: float = 30.0,
+                 action_limit: float = 0.7) -> None:
+        from pripg_msgs.msg import ActionBatch, ObservationBatch
+        from pripg_msgs.srv import Plan
+
+        self.node, self.executor, self.timeout = node, executor, float(timeout)
+        self._action_cls = ActionBatch
+        self.sims: list[_Sim] = []
+        for ns in namespaces or [""]:
+            sim = _Sim(ns or "/", node.create_publisher(ActionBatch, _topic(ns, ros_io.ACTION), ros_io.BATCH_QOS),
+                       node.create_client(Plan, _topic(ns, ros_io.PLAN)))
+            node.create_subscription(ObservationBatch, _topic(ns, ros_io.OBSERVATION),
+                                     sim.inbox.append, ros_io.BATCH_QOS)
+            self.sims.append(sim)
+        self.single_observation_space = gym.spaces.Box(-np.inf, np.inf, (4,), np.float32)
+        self.single_action_space = gym.spaces.Box(-action_limit, action_limit, (2,), np.float32)
+        self.num_envs = 0
+        self.plan_timeouts = 0
+
+    # ---------------------------------------------------------------------------- spin
+    def _spin_until(self, done, what: str, timeout: float | None = None) -> bool:
+        deadline = time.monotonic() + (self.timeout if timeout is None else timeout)
+        while not done():
+            if time.monotonic() > deadline:
+                return False
+            self.executor.spin_once(timeout_sec=0.01)
+        return True
+
+    def _answer(self, sim: _Sim, step: int) -> Any | None:
+        while sim.inbox:
+            msg = sim.inbox.pop(0)
+            if msg.step == step:
+                return msg
+        return None
+
+    def wait_for_sims(self, timeout: float) -> list[str]:
+        """Namespaces whose sim node is not (yet) subscribed to our action topic."""
+        self._spin_until(lambda: all(s.publisher.get_subscription_count() > 0 for s in self.sims),
+                         "sim nodes", timeout)
+        return [s.namespace for s in self.sims if s.publisher.get_subscription_count() == 0]
+
+    # ----------------------------------------------------------------------------- API
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        got: dict[int, Any] = {}
+        for attempt in range(max(1, int(self.timeout / 0.5))):
+            for k, sim in enumerate(self.sims):
+                if k in got:
+                    continue
+                sim.inbox.clear()
+                msg = self._action_cls(step=0, num_envs=0, action_dim=2, reset=True,
+                                       seed=-1 if seed is None else int(seed) + 100_003 * k)
+                sim.publisher.publish(msg)
+            # a freshly matched subscription can miss the first answer: resend until it comes
+            self._spin_until(lambda: all(k in got or self._peek(s, 0, got, k) for k, s in enumerate(self.sims)),
+                             "reset", 0.5)
+            if len(got) == len(self.sims):
+                break
+        missing = [s.namespace for k, s in enumerate(self.sims) if k not in got]
+        if missing:
+            raise RuntimeError(f"sim node(s) {missing} did not answer a reset within {self.timeout:.0f} s")
+        for k, sim in enumerate(self.sims):
+            sim.num_envs, sim.step = int(got[k].num_envs), 0
+        self._set_num_envs(sum(s.num_envs for s in self.sims))
+        obs = np.concatenate([ros_io.read_f32(got[k].observation, (s.num_envs, 4)) for k, s in enumerate(self.sims)])
+        return obs.copy(), {}
+
+    def _peek(self, sim: _Sim, step: int, got: dict, k: int) -> bool:
+        msg = self._answer(sim, step)
+        if msg is not None:
+            got[k] = msg
+        return msg is not None
+
+    def _set_num_envs(self, b: int) -> None:
+        if b != self.num_envs:
+            self.num_envs = b
+            self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, b)
+            self.action_space = gym.vector.utils.batch_space(self.single_action_space, b)
+
+    def step(self, actions: np.ndarray):
+        actions = np.asarray(actions, np.float32)
+        if actions.shape != (self.num_envs, 2):
+            raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {actions.shape}")
+        start = 0
+        for sim in self.sims:
+            msg = self._action_cls(step=sim.step, num_envs=sim.num_envs, action_dim=2)
+            ros_io.stamp(self.node, msg.header)
+            msg.action = ros_io.f32(actions[start:start + sim.num_envs])
+            sim.publisher.publish(msg)
+            start += sim.num_envs
+        got: dict[int, Any] = {}
+        ok = self._spin_until(
+            lambda: all(k in got or self._peek(s, s.step + 1, got, k) for k, s in enumerate(self.sims)), "step")
+        if not ok:
+            missing = [s.namespace for k, s in enumerate(self.sims) if k not in got]
+            raise RuntimeError(f"sim node(s) {missing} stopped answering (no observation within {self.timeout:.0f} s)")
+        for sim in self.sims:
+            sim.step += 1
+        return self._merge([got[k] for k in range(len(self.sims))])
+
+    def _merge(self, msgs: list[Any]):
+        cat = lambda name, shape: np.concatenate(  # noqa: E731
+            [ros_io.read_f32(getattr(m, name), (m.num_envs, *shape)) for m in msgs])
+        obs = cat("observation", (4,)).copy()
+        final_obs = cat("final_observation", (4,)).copy()
+        reward = cat("reward", ())
+        terminated = np.concatenate([np.asarray(m.terminated, bool) for m in msgs])
+        truncated = np.concatenate([np.asarray(m.truncated, bool) for m in msgs])
+        outcome = np.concatenate([np.frombuffer(bytes(m.outcome), np.uint8) for m in msgs]).astype(np.int8)
+        ended = terminated | truncated
+        info: dict[str, Any] = {"final_obs": final_obs, "outcome": outcome, "ended": ended}
+        if ended.any():
+            nan = lambda a: np.where(ended, a, np.nan)  # noqa: E731
+            info["episode_return"] = nan(cat("episode_return", ()))
+            info["episode_length"] = np.where(ended, np.concatenate(
+                [np.asarray(m.episode_length, np.int64) for m in msgs]), 0)
+            info["path_length"] = nan(cat("path_length", ()))
+            info["spawn_distance"] = nan(cat("spawn_distance", ()))
+        return obs, reward.copy(), terminated, truncated, info
+
+    def close(self, **kwargs: Any) -> None:
+        pass
+
+
+class RosPlanner:
+    """planner_fn over the plan services of the sims' planners: (u_dagger, h) per env.
+
+    Asks every sim's planner for the current step at once; a planner that is gone, slow
+    (no answer within `timeout`) or answers invalid gives h = 0 for those envs, and training
+    goes on. The number of steps without any planner answer is counted for the log.
+    """
+
+    def __init__(self, env: RosVectorEnv, timeout: float = 0.5, budget_s: float = 0.0) -> None:
+        self.env, self.timeout, self.budget_s = env, float(timeout), float(budget_s)
+        self.unanswered_steps = 0
+        self._warned = 0.0
+
+    def __call__(self, env: RosVectorEnv) -> tuple[np.ndarray, np.ndarray]:
+        from pripg_msgs.srv import Plan
+
+        futures = []
+        for sim in env.sims:
+            if sim.client.service_is_ready():
+                futures.append(sim.client.call_async(Plan.Request(step=sim.step, num_envs=sim.num_envs,
+                                                                  budget_s=self.budget_s)))
+            else:
+                futures.append(None)
+        env._spin_until(lambda: all(f is None or f.done() for f in futures), "plans", self.timeout)
+        u, h = [], []
+        for sim, future in zip(env.sims, futures):
+            res = future.result() if future is not None and future.done() else None
+            if res is not None and res.num_envs == sim.num_envs and res.step == sim.step:
+                u.append(ros_io.read_f32(res.u_dagger, (sim.num_envs, 2)))
+                h.append(np.asarray(res.valid, bool))
+            else:
+                if future is not None and not future.done():
+                    future.cancel()
+                u.append(np.zeros((sim.num_envs, 2), np.float32))
+                h.append(np.zeros(sim.num_envs, bool))
+        h_all = np.concatenate(h)
+        if not h_all.any():
+            self.unanswered_steps += 1
+            now = time.monotonic()
+            if now - self._warned > 10.0:
+                self._warned = now
+                log.warning("planner unavailable or invalid at step %d: h = 0 for this step "
+                            "(%d such steps so far); training goes on", env.sims[0].step, self.unanswered_steps)
+        return np.concatenate(u).astype(np.float32), h_all

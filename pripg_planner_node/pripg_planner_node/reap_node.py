@@ -1,0 +1,225 @@
+"""`ros2 run pripg_planner_node reap`: the REAP planner agent as a ROS 2 plan service.
+
+Sees privileged topics only: the state batch z_t (and yaw) and the latched arena geometry.
+Each state batch is planned as soon as it arrives (so planning overlaps the learner's own
+work), and the plan service answers the batch of the requested step from that result. When
+the state of a requested step does not arrive within `state_timeout` seconds, or no arena is
+known yet, the answer is valid = false (h_t = 0) with a zero action for every env, so the
+learner goes on without the planner. The node holds no algorithm: REAP is reap.ReapPlanner.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections import OrderedDict
+from collections.abc import Sequence
+
+import numpy as np
+import rclpy
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.task import Future
+
+from pripg_sim_node import ros_io
+
+from .config import ReapConfig
+from .reap import PlanResult, ReapPlanner
+
+PARAMETERS = ["iterations", "t_cpu", "state_timeout", "u_max", "obstacle_margin", "stats_period"]
+KEEP_STEPS = 8  # planned steps kept for late requests
+
+
+class ReapNode(Node):
+    def __init__(self, flags: argparse.Namespace) -> None:
+        super().__init__("pripg_reap")
+        from pripg_msgs.msg import ArenaGeometry, PrivilegedStateBatch
+        from pripg_msgs.srv import Plan
+
+        ros_io.declare_flags_as_parameters(self, flags, PARAMETERS)
+        self.flags = flags
+        self.config = ReapConfig(
+            max_iterations=int(flags.iterations),
+            t_cpu=float(flags.t_cpu) if flags.t_cpu > 0 else None,
+            u_max=float(flags.u_max),
+            obstacle_margin=float(flags.obstacle_margin),
+        )
+        self.planners: list[ReapPlanner] = []  # one for a shared arena, else one per env
+        self.arena_version = -1
+        self.plans: OrderedDict[int, tuple[PlanResult, int]] = OrderedDict()
+        self.waiting: dict[int, list[Future]] = {}
+        self.stats = {"calls": 0, "invalid": 0, "late": 0, "time": 0.0, "iterations": 0.0}
+        # Reentrant: a plan request that awaits its state must not block the state callback
+        # (a mutually exclusive group would deadlock). Still one thread: no MultiThreadedExecutor.
+        self.group = ReentrantCallbackGroup()
+        self.create_subscription(ArenaGeometry, ros_io.PRIVILEGED_ARENA, self.on_arena, ros_io.LATCHED_QOS,
+                                 callback_group=self.group)
+        self.create_subscription(PrivilegedStateBatch, ros_io.PRIVILEGED_STATE, self.on_state, ros_io.BATCH_QOS,
+                                 callback_group=self.group)
+        self.create_service(Plan, ros_io.PLAN, self.on_plan, callback_group=self.group)
+        if flags.stats_period > 0:
+            self.create_timer(float(flags.stats_period), self.log_stats)
+        self.get_logger().info(
+            f"REAP: N={self.config.horizon}, beta={self.config.beta}, budget {self.config.max_iterations} "
+            f"iterations / t_cpu {self.config.t_cpu}; serving {self.resolve_service_name(ros_io.PLAN)}"
+        )
+
+    # ------------------------------------------------------------------- privileged input
+    def on_arena(self, msg) -> None:
+        try:
+            arenas = ros_io.arenas_from_msg(msg)
+        except ValueError as err:
+            self.get_logger().error(f"bad arena geometry ignored: {err}")
+            return
+        if len(arenas) == 1 or all(a == arenas[0] for a in arenas):
+            self.planners = [ReapPlanner(arenas[0], self.config)]
+        else:
+            self.planners = [ReapPlanner(a, self.config) for a in arenas]
+        self.arena_version = int(msg.version)
+        self.get_logger().info(f"arena version {msg.version}: {len(arenas[0].obstacles)} cylinders")
+
+    def on_state(self, msg) -> None:
+        if not self.planners:
+            self.get_logger().warning("state received before any arena geometry", throttle_duration_sec=5.0)
+            return
+        b = int(msg.num_envs)
+        try:
+            position = ros_io.read_f32(msg.position, (b, 2)).astype(np.float64)
+            yaw = ros_io.read_f32(msg.yaw, (b,)).astype(np.float64)
+            if not (np.isfinite(position).all() and np.isfinite(yaw).all()):
+                raise ValueError("position or yaw contains NaN or inf")
+            if len(self.planners) > 1 and len(self.planners) != b:
+                raise ValueError(f"{b} envs but {len(self.planners)} arenas")
+        except ValueError as err:
+            self.get_logger().error(f"bad privileged state ignored: {err}")
+            return
+        start = np.asarray(msg.episode_start, dtype=bool)
+        result = self._plan(position, yaw, start if start.shape == (b,) else np.ones(b, bool))
+        self.plans[int(msg.step)] = (result, b)
+        while len(self.plans) > KEEP_STEPS:
+            self.plans.popitem(last=False)
+        for future in self.waiting.pop(int(msg.step), []):
+            if not future.done():
+                future.set_result(True)
+
+    def _plan(self, position: np.ndarray, yaw: np.ndarray, episode_start: np.ndarray) -> PlanResult:
+        if len(self.planners) == 1:
+            planner = self.planners[0]
+            warm = planner.warm_start()
+            if warm is not None and warm[1].shape[0] == len(position):
+                planner.reset(episode_start)  # new episodes drop their warm start
+            else:
+                planner.reset()
+            return planner.plan(position, yaw)
+        parts = []
+        for i, planner in enumerate(self.planners):
+            if episode_start[i]:
+                planner.reset()
+            parts.append(planner.plan(position[i:i + 1], yaw[i:i + 1]))
+        return PlanResult(
+            u_world=np.concatenate([p.u_world for p in parts]),
+            u_body=np.concatenate([p.u_body for p in parts]),
+            valid=np.concatenate([p.valid for p in parts]),
+            iterations=np.concatenate([p.iterations for p in parts]),
+            compute_time_s=sum(p.compute_time_s for p in parts),
+            u_sequence=np.concatenate([p.u_sequence for p in parts]),
+        )
+
+    # ------------------------------------------------------------------------ service
+    async def on_plan(self, request, response):
+        step, b = int(request.step), int(request.num_envs)
+        if step not in self.plans:
+            future = Future(executor=self.executor)  # wakes the executor when set
+            self.waiting.setdefault(step, []).append(future)
+            timer = self.create_timer(float(self.flags.state_timeout),
+                                      lambda: future.done() or future.set_result(False),
+                                      callback_group=self.group)
+            await future
+            timer.cancel()
+            self.destroy_timer(timer)
+            self.waiting.pop(step, None)
+        response.step = step
+        response.num_envs = b
+        response.action_dim = 2
+        self.stats["calls"] += 1
+        entry = self.plans.get(step)
+        if entry is None or entry[1] != b:
+            why = (f"no privileged state for step {step} within {self.flags.state_timeout:.3f} s"
+                   if entry is None else f"{b} envs requested, the state has {entry[1]}")
+            if not self.planners:
+                why = "no arena geometry received yet"
+            self.stats["late"] += 1
+            self.get_logger().warning(f"plan for step {step}: h = 0 ({why})", throttle_duration_sec=5.0)
+            response.u_dagger = ros_io.f32(np.zeros(2 * b))
+            response.valid = [False] * b
+            response.iterations = ros_io.u32(np.zeros(b))
+            response.message = why
+            return response
+        result, _ = entry
+        response.u_dagger = ros_io.f32(np.clip(result.u_body, -self.config.u_max, self.config.u_max))
+        response.valid = [bool(v) for v in result.valid]
+        response.iterations = ros_io.u32(result.iterations)
+        response.compute_time_s = float(result.compute_time_s)
+        invalid = int((~result.valid).sum())
+        if invalid:
+            response.message = f"{invalid} env(s) unsafe or without a feasible start"
+        self.stats["invalid"] += invalid
+        self.stats["time"] += result.compute_time_s
+        self.stats["iterations"] += float(np.mean(result.iterations)) if len(result.iterations) else 0.0
+        return response
+
+    def log_stats(self) -> None:
+        s = self.stats
+        if s["calls"]:
+            answered = max(s["calls"] - s["late"], 1)
+            self.get_logger().info(
+                f"{s['calls']} plans: {1e3 * s['time'] / answered:.2f} ms and "
+                f"{s['iterations'] / answered:.1f} iterations per batch, {s['late']} late (h = 0), "
+                f"{s['invalid']} env-steps invalid"
+            )
+        self.stats = dict.fromkeys(s, 0)
+        self.stats["time"] = 0.0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    defaults = ReapConfig()
+    parser = argparse.ArgumentParser(
+        prog="ros2 run pripg_planner_node reap",
+        description="REAP planner agent (anytime-feasible MPC, paper Section III) serving "
+        f"{ros_io.PLAN} from {ros_io.PRIVILEGED_PREFIX}* topics. ROS parameters of the same "
+        "names override the flags.",
+    )
+    parser.add_argument("--iterations", type=int, default=defaults.max_iterations,
+                        help="primal-dual iterations per plan (budget)")
+    parser.add_argument("--t-cpu", dest="t_cpu", type=float, default=0.0,
+                        help="wall-clock budget per batch in seconds (0: iterations only)")
+    parser.add_argument("--state-timeout", dest="state_timeout", type=float, default=0.05,
+                        help="how long a request waits for its step's state before h = 0 (s)")
+    parser.add_argument("--u-max", dest="u_max", type=float, default=defaults.u_max,
+                        help="input box limit per world axis (m/s)")
+    parser.add_argument("--obstacle-margin", dest="obstacle_margin", type=float, default=defaults.obstacle_margin,
+                        help="inflation beyond obstacle radius + robot radius (m)")
+    parser.add_argument("--stats-period", dest="stats_period", type=float, default=10.0,
+                        help="seconds between compute-time log lines (0: off)")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    flags, ros_argv = ros_io.parse_node_args(build_parser(), argv)
+    rclpy.init(args=ros_argv)
+    node = None
+    try:
+        node = ReapNode(flags)
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as err:
+        print(f"reap: error: {err}", file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+

@@ -1,0 +1,175 @@
+"""`ros2 run pripg_sim_node sim`: the navigation vector env as a lock-step ROS 2 node.
+
+Each ActionBatch (step k) steps all B environments once; the node then publishes, in this
+order, the privileged state (step k+1, planner only) and the learner observation batch
+(step k+1). An ActionBatch with reset=true resets every environment and answers with step 0.
+The arena geometry is published latched on the privileged arena topic (again when per-episode
+obstacle randomization changes it). Bad action batches (wrong step, size, NaN/inf) are logged
+and do not step the environments. The node holds no algorithm: the env is pripg_sim_node's
+vector_env.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+import numpy as np
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+from . import ros_io
+from .task import TaskConfig
+from .vector_env import NavigationVectorEnv, make_vector_env
+
+
+PARAMETERS = ["backend", "num_envs", "seed", "randomize_obstacles", "obstacle_jitter", "t_max"]
+
+
+class SimNode(Node):
+    def __init__(self, flags: argparse.Namespace) -> None:
+        super().__init__("pripg_sim")
+        from pripg_msgs.msg import ActionBatch, ArenaGeometry, ObservationBatch, PrivilegedStateBatch
+
+        ros_io.declare_flags_as_parameters(self, flags, PARAMETERS)
+        if flags.num_envs < 1:
+            raise ValueError(f"--num-envs must be >= 1, got {flags.num_envs}")
+        config = TaskConfig(t_max=flags.t_max, randomize_obstacles=flags.randomize_obstacles,
+                            obstacle_jitter=flags.obstacle_jitter)
+        self.env: NavigationVectorEnv = make_vector_env(flags.backend, flags.num_envs, seed=flags.seed, config=config)
+        seed = flags.seed
+        self.step_count = 0
+        self.arena_version = 0
+        self._msgs = (ObservationBatch, PrivilegedStateBatch)
+        self.obs_pub = self.create_publisher(ObservationBatch, ros_io.OBSERVATION, ros_io.BATCH_QOS)
+        self.state_pub = self.create_publisher(PrivilegedStateBatch, ros_io.PRIVILEGED_STATE, ros_io.BATCH_QOS)
+        self.arena_pub = self.create_publisher(ArenaGeometry, ros_io.PRIVILEGED_ARENA, ros_io.LATCHED_QOS)
+        self.create_subscription(ActionBatch, ros_io.ACTION, self.on_action, ros_io.BATCH_QOS)
+        self._reset(seed)
+        self.get_logger().info(
+            f"{self.env.num_envs} envs on the {type(self.env.backend).__name__} backend; waiting for "
+            f"{self.resolve_topic_name(ros_io.ACTION)}"
+        )
+
+    # ---------------------------------------------------------------------------- steps
+    def _reset(self, seed: int | None) -> None:
+        obs, _ = self.env.reset(seed=seed)
+        self.step_count = 0
+        self._publish_arena()
+        b = self.env.num_envs
+        zeros = np.zeros(b)
+        self._publish(obs, obs, zeros, np.zeros(b, bool), np.zeros(b, bool),
+                      np.zeros(b, np.uint8), {}, np.ones(b, bool))
+
+    def on_action(self, msg) -> None:
+        if msg.reset:
+            self._reset(int(msg.seed) if msg.seed >= 0 else None)
+            return
+        b = self.env.num_envs
+        try:
+            if msg.num_envs != b or msg.action_dim != 2:
+                raise ValueError(f"batch is {msg.num_envs} x {msg.action_dim}, this sim has {b} x 2")
+            if msg.step != self.step_count:
+                raise ValueError(f"action for step {msg.step}, the sim is at step {self.step_count}")
+            actions = ros_io.read_f32(msg.action, (b, 2))
+            if not np.isfinite(actions).all():
+                raise ValueError("actions contain NaN or inf")
+        except ValueError as err:
+            self.get_logger().error(f"bad action batch ignored, no step: {err}")
+            return
+        obs, reward, terminated, truncated, info = self.env.step(actions)
+        self.step_count += 1
+        ended = info["ended"]
+        if ended.any() and self.env.config.randomize_obstacles:
+            self._publish_arena()
+        self._publish(obs, info["final_obs"], reward, terminated, truncated,
+                      info["outcome"], info if ended.any() else {}, ended)
+
+    def close(self) -> None:
+        self.env.close()
+        self.destroy_node()
+
+    # -------------------------------------------------------------------------- output
+    def _publish_arena(self) -> None:
+        arenas = self.env.arenas if self.env.config.randomize_obstacles else [self.env.arena]
+        msg = ros_io.arena_to_msg(arenas, self.arena_version)
+        ros_io.stamp(self, msg.header)
+        self.arena_pub.publish(msg)
+        self.arena_version += 1
+
+    def _publish(self, obs, final_obs, reward, terminated, truncated, outcome, ep, episode_start) -> None:
+        observation_cls, state_cls = self._msgs
+        b = self.env.num_envs
+        priv = self.env.privileged()
+        state = state_cls()
+        ros_io.stamp(self, state.header)
+        state.step = self.step_count
+        state.num_envs = b
+        state.position = ros_io.f32(priv.position)
+        state.yaw = ros_io.f32(priv.yaw)
+        state.episode_start = [bool(v) for v in episode_start]
+        state.state_dim = priv.full_state.shape[1]
+        state.full_state = ros_io.f32(priv.full_state)
+        self.state_pub.publish(state)  # before the observation: the planner needs it first
+
+        msg = observation_cls()
+        ros_io.stamp(self, msg.header)
+        msg.step = self.step_count
+        msg.num_envs = b
+        msg.obs_dim = obs.shape[1]
+        msg.observation = ros_io.f32(obs)
+        msg.final_observation = ros_io.f32(final_obs)
+        msg.reward = ros_io.f32(reward)
+        msg.terminated = [bool(v) for v in terminated]
+        msg.truncated = [bool(v) for v in truncated]
+        msg.outcome = np.asarray(outcome, np.uint8).tobytes()
+        if ep:
+            msg.episode_return = ros_io.f32(np.nan_to_num(ep["episode_return"]))
+            msg.episode_length = ros_io.u32(ep["episode_length"])
+            msg.path_length = ros_io.f32(np.nan_to_num(ep["path_length"]))
+            goal = np.asarray(self.env.arena.goal)
+            msg.spawn_distance = ros_io.f32(np.nan_to_num(np.linalg.norm(ep["spawn"] - goal, axis=-1)))
+        else:
+            zeros = np.zeros(b)
+            msg.episode_return = msg.path_length = msg.spawn_distance = ros_io.f32(zeros)
+            msg.episode_length = ros_io.u32(zeros)
+        self.obs_pub.publish(msg)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="ros2 run pripg_sim_node sim",
+        description="Lock-step navigation envs (paper Section VI): learner observations on "
+        f"{ros_io.OBSERVATION}, actions on {ros_io.ACTION}, planner state and arena on "
+        f"{ros_io.PRIVILEGED_PREFIX}*. ROS parameters of the same names override the flags.",
+    )
+    parser.add_argument("--backend", choices=["mujoco", "kinematic"], default="mujoco")
+    parser.add_argument("--num-envs", dest="num_envs", type=int, default=8)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--randomize-obstacles", dest="randomize_obstacles", action="store_true",
+                        help="move every cylinder by up to --obstacle-jitter per episode (a harder POMDP)")
+    parser.add_argument("--obstacle-jitter", dest="obstacle_jitter", type=float, default=0.15)
+    parser.add_argument("--t-max", dest="t_max", type=int, default=8000,
+                        help="T_max, episode time limit in steps (a truncation)")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    flags, ros_argv = ros_io.parse_node_args(build_parser(), argv)
+    rclpy.init(args=ros_argv)
+    node = None
+    try:
+        node = SimNode(flags)
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ValueError, FileNotFoundError, RuntimeError) as err:
+        print(f"sim: error: {err}", file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            node.close()
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,89 @@
+"""Graph tests of `ros2 run pripg_planner_node reap` against a running sim node: a learner-side
+client gets plans for a whole batch; missing states give h = 0 instead of blocking."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from pripg_sim_node import ros_io
+
+B = 6
+
+
+def _reset_and_wait(ros, sim):
+    from pripg_msgs.msg import ActionBatch, ObservationBatch
+
+    obs = ros.collect(ObservationBatch, ros_io.OBSERVATION, ros_io.BATCH_QOS)
+    pub = ros.node.create_publisher(ActionBatch, ros_io.ACTION, ros_io.BATCH_QOS)
+    ros.wait_for_subscriber(pub, timeout=30)
+    ros.spin_until(lambda: ros.node.count_publishers(ros_io.OBSERVATION) > 0, 20, "sim publisher")
+    for _ in range(40):
+        msg = ActionBatch(step=0, num_envs=B, action_dim=2, reset=True, seed=11)
+        msg.action = ros_io.f32(np.zeros(2 * B))
+        pub.publish(msg)
+        try:
+            ros.spin_until(lambda: bool(obs), 0.5, "reset answer")
+            return pub, obs
+        except TimeoutError:
+            continue
+    raise AssertionError(f"sim did not answer: {sim.output()}")
+
+
+def _plan(ros, step, num_envs=B):
+    from pripg_msgs.srv import Plan
+
+    return ros.call(Plan, ros_io.PLAN, Plan.Request(step=step, num_envs=num_envs), timeout=30)
+
+
+@pytest.fixture
+def graph(processes):
+    sim = processes.ros2_run("pripg_sim_node", "sim", "--backend", "kinematic", "--num-envs", str(B))
+    reap = processes.ros2_run("pripg_planner_node", "reap", "--state-timeout", "0.2")
+    return sim, reap
+
+
+def test_learner_client_gets_plans_for_the_batch(graph, ros):
+    sim, reap = graph
+    pub, obs = _reset_and_wait(ros, sim)
+    # the reset answer may reach the planner before its arena subscription: step once more
+    for attempt in range(20):
+        step = obs[-1].step
+        response = _plan(ros, step)
+        if all(response.valid):
+            break
+        from pripg_msgs.msg import ActionBatch
+
+        obs.clear()
+        msg = ActionBatch(step=step, num_envs=B, action_dim=2)
+        msg.action = ros_io.f32(np.zeros(2 * B))
+        pub.publish(msg)
+        ros.spin_until(lambda: bool(obs), 10, "next step")
+    assert response.num_envs == B and response.step == step
+    assert all(response.valid), (response.message, reap.output())
+    u = ros_io.read_f32(response.u_dagger, (B, 2))
+    assert np.isfinite(u).all() and (np.abs(u) <= 0.5 + 1e-6).all()
+    # robots spawn facing +y, below the goal: the planner pushes them forward (body v_x > 0)
+    assert (u[:, 0] > 0).mean() >= 0.5, u
+    assert list(response.iterations) and max(response.iterations) > 0
+
+
+def test_missing_state_gives_h_zero_quickly(graph, ros):
+    sim, reap = graph
+    _reset_and_wait(ros, sim)
+    t0 = time.monotonic()
+    response = _plan(ros, step=12345)
+    waited = time.monotonic() - t0
+    assert not any(response.valid) and len(response.valid) == B
+    assert np.all(ros_io.read_f32(response.u_dagger, (B, 2)) == 0)
+    assert "no privileged state" in response.message or "no arena" in response.message
+    assert waited < 5.0
+
+
+def test_planner_without_sim_answers_invalid(processes, ros):
+    processes.ros2_run("pripg_planner_node", "reap", "--state-timeout", "0.05")
+    response = _plan(ros, step=0, num_envs=3)
+    assert list(response.valid) == [False] * 3
+    assert "no arena" in response.message
