@@ -1,0 +1,103 @@
+"""Graph tests of `ros2 run pripg_learner_node train`: against separately started nodes in two
+namespaces (and never on a privileged topic), with the planner killed mid-run, bringing up
+its own nodes and stopping them, and Ctrl-C + resume."""
+
+from __future__ import annotations
+
+import json
+import signal
+import time
+
+import pytest
+import torch
+
+from pripg_sim_node import ros_io
+
+TRAIN = ["--backend", "kinematic", "--num-envs", "3", "--eval-every", "0", "--no-progress",
+         "--discovery-timeout", "5"]
+
+
+def _summary(proc) -> dict:
+    lines = [line for line in proc.output().splitlines() if line.startswith("{")]
+    assert lines, proc.output()[-3000:]
+    return json.loads(lines[-1])
+
+
+def _wait_exit(proc, timeout: float) -> int:
+    proc.popen.wait(timeout=timeout)
+    return proc.popen.returncode
+
+
+def test_trains_on_two_sim_namespaces_and_never_subscribes_privileged(processes, ros, tmp_path):
+    for ns in ("/a", "/b"):
+        processes.ros2_run("pripg_sim_node", "sim", "--backend", "kinematic", "--num-envs", "3",
+                           "--ros-args", "-r", f"__ns:={ns}")
+        processes.ros2_run("pripg_planner_node", "reap", "--ros-args", "-r", f"__ns:={ns}")
+    train = processes.ros2_run("pripg_learner_node", "train", *TRAIN, "--steps", "600",
+                               "--sim-namespaces", "/a", "/b", "--out", str(tmp_path / "run"))
+    subscriptions: set[str] = set()
+    deadline = time.monotonic() + 120
+    while train.alive() and time.monotonic() < deadline:
+        for name, ns in ros.node.get_node_names_and_namespaces():
+            if name == "pripg_learner":
+                for topic, _ in ros.node.get_subscriber_names_and_types_by_node(name, ns):
+                    subscriptions.add(topic)
+        ros.spin_for(0.2)
+    assert _wait_exit(train, 60) == 0, train.output()[-3000:]
+    assert {"/a/pripg/observation", "/b/pripg/observation"} <= subscriptions, subscriptions
+    assert not [t for t in subscriptions if "privileged" in t], subscriptions
+    assert "started: nothing, all running" in train.output()
+    summary = _summary(train)
+    assert summary["env_steps"] >= 600 and summary["planner_unanswered_steps"] == 0
+    policy = torch.load(tmp_path / "run/checkpoints/policy_last.pt", weights_only=True)
+    assert policy["obs_dim"] == 4 and policy["action_dim"] == 2
+
+
+def test_training_goes_on_when_the_planner_dies(processes, ros, tmp_path):
+    processes.ros2_run("pripg_sim_node", "sim", "--backend", "kinematic", "--num-envs", "3")
+    reap = processes.ros2_run("pripg_planner_node", "reap")
+    train = processes.ros2_run("pripg_learner_node", "train", *TRAIN, "--steps", "1500",
+                               "--plan-timeout", "0.05", "--out", str(tmp_path / "run"))
+    run = tmp_path / "run"
+    deadline = time.monotonic() + 60
+    while not (run / "train.csv").exists() and time.monotonic() < deadline:  # first log row: 1000 steps
+        assert train.alive(), train.output()[-3000:]
+        time.sleep(0.2)
+    reap.stop(signal.SIGKILL)
+    assert _wait_exit(train, 120) == 0, train.output()[-3000:]
+    summary = _summary(train)
+    assert summary["env_steps"] >= 1500
+    assert summary["planner_unanswered_steps"] > 0
+    assert "planner unavailable" in train.output()
+
+
+def test_brings_up_missing_nodes_and_stops_them(processes, ros, tmp_path):
+    train = processes.ros2_run("pripg_learner_node", "train", *TRAIN, "--steps", "300",
+                               "--discovery-timeout", "1", "--out", str(tmp_path / "run"))
+    assert _wait_exit(train, 120) == 0, train.output()[-3000:]
+    assert "started: sim:default, reap:default" in train.output()
+    assert (tmp_path / "run/nodes/sim-default.log").exists()
+    # the children are gone: nobody publishes observations any more
+    ros.spin_until(lambda: ros.node.count_publishers("/" + ros_io.OBSERVATION) == 0, 15, "sim to stop")
+    ros.spin_until(lambda: ros.node.count_subscribers("/" + ros_io.PRIVILEGED_STATE) == 0, 15, "planner to stop")
+
+
+def test_ctrl_c_saves_a_checkpoint_that_resumes(processes, tmp_path):
+    processes.ros2_run("pripg_sim_node", "sim", "--backend", "kinematic", "--num-envs", "3")
+    processes.ros2_run("pripg_planner_node", "reap")
+    run = tmp_path / "run"
+    train = processes.ros2_run("pripg_learner_node", "train", *TRAIN, "--steps", "100000", "--out", str(run))
+    deadline = time.monotonic() + 60
+    while not (run / "train.csv").exists() and time.monotonic() < deadline:
+        assert train.alive(), train.output()[-3000:]
+        time.sleep(0.2)
+    train.stop(signal.SIGINT, timeout=60)
+    assert train.popen.returncode == 0, train.output()[-3000:]
+    summary = _summary(train)
+    assert summary["interrupted"] and (run / "checkpoints/last.pt").exists()
+    steps = summary["env_steps"]
+    resumed = processes.ros2_run("pripg_learner_node", "train", "--resume", str(run), "--steps", str(steps + 300),
+                                 "--no-progress", "--discovery-timeout", "5")
+    assert _wait_exit(resumed, 120) == 0, resumed.output()[-3000:]
+    again = _summary(resumed)
+    assert not again["interrupted"] and again["env_steps"] >= steps + 300
