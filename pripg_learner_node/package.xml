@@ -13,8 +13,9 @@
   <exec_depend>pripg_sim_node</exec_depend>
   <exec_depend>pripg_planner_node</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-torch</exec_depend>
 
+  <!-- torch, mujoco, onnxruntime, osqp, gymnasium, rosbags: from PyPI (requirements.txt,
+       docker/requirements-docker.txt); they have no rosdep keys on Ubuntu 24.04. -->
   <test_depend>python3-pytest</test_depend>
 
   <export>

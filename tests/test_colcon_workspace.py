@@ -1,0 +1,54 @@
+"""The ros_ws colcon workspace lays the ament_python packages out like a real ROS 2 install:
+colcon builds them, and `ros2 run` finds every executable from the sourced install space.
+(The interface packages use the same CMakeLists that scripts/setup.sh builds into the venv.)"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+PY_PACKAGES = ["pripg_sim_node", "pripg_planner_node", "pripg_learner_node", "pripg_deploy_node"]
+COLCON = shutil.which("colcon", path=str(Path(sys.prefix) / "bin")) or shutil.which("colcon")
+
+
+def test_ros_ws_links_every_package():
+    for pkg in ["pripg_msgs", "unitree_api", *PY_PACKAGES]:
+        link = REPO / "ros_ws" / "src" / pkg
+        assert (link / "package.xml").is_file(), f"ros_ws/src/{pkg} does not reach the package"
+
+
+def test_executables_are_executable_in_git():
+    out = subprocess.run(["git", "ls-files", "-s", "--", *[f"{p}/scripts" for p in PY_PACKAGES]],
+                         cwd=REPO, capture_output=True, text=True)
+    if out.returncode != 0:
+        pytest.skip("not a git checkout")
+    modes = {line.split()[-1]: line.split()[0] for line in out.stdout.splitlines()}
+    assert modes and all(mode == "100755" for mode in modes.values()), modes
+
+
+@pytest.mark.skipif(COLCON is None, reason="colcon is not installed")
+def test_colcon_build_then_ros2_run(tmp_path):
+    env = {**os.environ, "PATH": f"{Path(sys.prefix) / 'bin'}:{os.environ['PATH']}"}
+    build = subprocess.run(
+        [COLCON, "--log-base", str(tmp_path / "log"), "build", "--packages-ignore", "pripg_msgs", "unitree_api",
+         "--build-base", str(tmp_path / "build"), "--install-base", str(tmp_path / "install")],
+        cwd=REPO / "ros_ws", env=env, capture_output=True, text=True, timeout=300)
+    assert build.returncode == 0, build.stdout[-3000:] + build.stderr[-3000:]
+    install = tmp_path / "install"
+    for pkg in PY_PACKAGES:
+        assert (install / pkg / "share/ament_index/resource_index/packages" / pkg).is_file()
+        assert (install / pkg / "share" / pkg / "package.xml").is_file()
+    script = (f"source {install}/setup.bash && cd {tmp_path} && "
+              "for e in $(ros2 pkg executables | grep -E '^pripg_(sim|planner|learner|deploy)_node ' | tr ' ' ':'); do "
+              "ros2 run ${e%%:*} ${e##*:} --help >/dev/null || { echo FAILED $e; exit 1; }; echo OK $e; done")
+    run = subprocess.run(["bash", "-c", script], env=env, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stdout + run.stderr
+    ran = {line.split()[1] for line in run.stdout.splitlines() if line.startswith("OK")}
+    expected = {f"{p.parent.parent.name}:{p.name}" for p in REPO.glob("pripg_*/scripts/*")}
+    assert ran == expected
