@@ -40,7 +40,10 @@ class Arena:
         goal_radius: success when the robot centre is closer than this (paper: 0.3 m).
         robot_radius: radius of the disc that stands for the Go2's footprint in the kinematic
             collision test (distance to a cylinder centre <= obstacle_radius + robot_radius, or
-            to a wall <= robot_radius). The MuJoCo backend uses real contacts instead.
+            to a wall <= robot_radius). The MuJoCo backend uses real contacts instead; there the
+            Go2 (facing +y) first touches a cylinder at 0.567 m from its centre head-on, 0.537 m
+            diagonally and 0.35-0.40 m from the side. 0.32 makes the kinematic crash distance
+            0.23 + 0.32 = 0.55 m, the authors' rule (r + 0.3 + 0.02).
         spawn_y_max: spawns are drawn with y <= spawn_y_max ("lower half"; the authors' code
             uses y <= 0).
         spawn_clearance: extra distance a spawn keeps beyond the collision distance.
@@ -55,7 +58,7 @@ class Arena:
     obstacle_radius: float = 0.23
     goal: tuple[float, float] = (0.0, 2.8)
     goal_radius: float = 0.3
-    robot_radius: float = 0.25
+    robot_radius: float = 0.32
     spawn_y_max: float = 0.0
     spawn_clearance: float = 0.15
     spawn_yaw: float = float(np.pi / 2)
@@ -93,7 +96,8 @@ class Arena:
     def obstacle_distances(self, xy: np.ndarray) -> np.ndarray:
         """Distance of each position to each cylinder surface, shape (..., K)."""
         xy = np.asarray(xy, dtype=np.float64)
-        d = np.linalg.norm(xy[..., None, :] - self.obstacle_centers(), axis=-1)
+        c = self.obstacle_centers()
+        d = np.hypot(xy[..., 0, None] - c[:, 0], xy[..., 1, None] - c[:, 1])  # 2.5x norm's speed
         return d - self.obstacle_radii()
 
     def wall_distances(self, xy: np.ndarray) -> np.ndarray:

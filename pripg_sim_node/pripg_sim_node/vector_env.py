@@ -1,0 +1,186 @@
+"""Gymnasium vector env of the navigation task (Section VI-A/B), kinematic or MuJoCo backend.
+
+Observation s_t = [x, y, x_goal, y_goal] (eq. sObs), float32; action u_t = body-frame (v_x, v_y)
+in [-0.7, 0.7]^2 m/s (the agent's action bounds of Section VI-C). Obstacles and heading are not
+in s_t: they are privileged (privileged(), eq. zObs), for the planner agent only.
+
+Same-step autoreset (gymnasium AutoresetMode.SAME_STEP, INTERFACES.md): when an env ends, the
+obs returned by step() is the first observation of its next episode and info["final_obs"] holds
+s_{t+1} of every env. Seeding: reset(seed=k) reseeds the single generator that draws spawns,
+obstacle randomization and backend noise, so the same seed and actions give identical
+trajectories.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+
+from .arena import Arena
+from .privileged import PrivilegedState
+from .task import RUNNING, TIMEOUT, TaskConfig
+
+logger = logging.getLogger(__name__)
+
+ACTION_LIMIT = 0.7
+
+
+class NavigationVectorEnv(VectorEnv):
+    """B navigation episodes stepped in lock-step on one backend."""
+
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+
+    def __init__(self, backend: Any, config: TaskConfig, seed: int | None = None) -> None:
+        self.backend = backend
+        self.config = config
+        self.render_mode = None
+        self.closed = False
+        self.num_envs = int(backend.num_envs)
+        self.single_observation_space = gym.spaces.Box(-np.inf, np.inf, (4,), np.float32)
+        self.single_action_space = gym.spaces.Box(-ACTION_LIMIT, ACTION_LIMIT, (2,), np.float32)
+        self.observation_space = gym.vector.utils.batch_space(
+            self.single_observation_space, self.num_envs
+        )
+        self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
+        self.arena: Arena = config.arena
+        self.arenas: list[Arena] = [config.arena] * self.num_envs
+        self._goal = np.asarray(config.arena.goal, dtype=np.float32)
+        self._rng = np.random.default_rng(seed)
+        b = self.num_envs
+        self._return = np.zeros(b)
+        self._length = np.zeros(b, dtype=np.int64)
+        self._path = np.zeros(b)
+        self._spawn = np.zeros((b, 2))
+        self._pos = np.zeros((b, 2))
+        self._needs_reset = True
+
+    # ------------------------------------------------------------------------- helpers
+    def _obs(self, pos: np.ndarray) -> np.ndarray:
+        obs = np.empty((len(pos), 4), dtype=np.float32)
+        obs[:, :2] = pos
+        obs[:, 2:] = self._goal
+        return obs
+
+    def _reset_envs(self, index: np.ndarray) -> None:
+        cfg = self.config
+        arenas = None
+        spawns = np.empty((len(index), 2))
+        if cfg.randomize_obstacles:
+            arenas = [cfg.arena.randomized(self._rng, cfg.obstacle_jitter) for _ in index]
+            for k, (i, a) in enumerate(zip(index.tolist(), arenas)):
+                self.arenas[i] = a
+                spawns[k] = a.sample_spawns(self._rng, 1)[0]
+        else:
+            spawns[:] = cfg.arena.sample_spawns(self._rng, len(index))
+        yaws = np.full(len(index), cfg.arena.spawn_yaw)
+        self.backend.reset_envs(index, spawns, yaws, self._rng, arenas)
+        self._return[index] = 0.0
+        self._length[index] = 0
+        self._path[index] = 0.0
+        self._spawn[index] = spawns
+
+    # --------------------------------------------------------------------------- API
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        self._reset_envs(np.arange(self.num_envs))
+        self._pos = self.backend.position()
+        self._needs_reset = False
+        return self._obs(self._pos), {"spawn": self._spawn.copy()}
+
+    def step(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        if self._needs_reset:
+            raise RuntimeError("call reset() before step()")
+        u = np.asarray(actions, dtype=np.float64)
+        if u.shape != (self.num_envs, 2):
+            raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {u.shape}")
+        if not math.isfinite(float(u.sum())):  # NaN or inf anywhere makes the sum non-finite
+            raise ValueError("actions contain NaN or inf")
+        u = np.minimum(np.maximum(u, -ACTION_LIMIT), ACTION_LIMIT)
+        cfg = self.config
+
+        self.backend.step(u)
+        pos = self.backend.position()
+        delta = pos - self._pos
+        self._path += np.hypot(delta[:, 0], delta[:, 1])
+        self._length += 1
+        success = cfg.arena.at_goal(pos)  # the goal is never randomized
+        outcome = cfg.outcome(success, self.backend.collided(), self.backend.fallen(), self._length)
+        reward = cfg.step_reward(u)
+        ended = outcome != RUNNING
+        truncated = outcome == TIMEOUT
+        terminated = ended & ~truncated
+        if terminated.any():
+            reward += cfg.terminal_reward(outcome)
+        self._return += reward
+
+        final_obs = self._obs(pos)
+        b = self.num_envs
+        ep_return = np.full(b, np.nan)
+        ep_length = np.zeros(b, dtype=np.int64)
+        ep_path = np.full(b, np.nan)
+        ep_spawn = np.full((b, 2), np.nan)
+        if ended.any():
+            ep_return[ended] = self._return[ended]
+            ep_length[ended] = self._length[ended]
+            ep_path[ended] = self._path[ended]
+            ep_spawn[ended] = self._spawn[ended]
+            self._reset_envs(np.flatnonzero(ended))
+            pos = self.backend.position()
+            obs = self._obs(pos)
+        else:
+            obs = final_obs.copy()
+        # Every key is present on every step; episode_* and spawn are NaN/0 where not ended.
+        info: dict[str, Any] = {"final_obs": final_obs, "outcome": outcome,
+                                "episode_return": ep_return, "episode_length": ep_length,
+                                "path_length": ep_path, "spawn": ep_spawn}
+        info["ended"] = ended
+        self._pos = pos
+        return obs, reward.astype(np.float32), terminated, truncated, info
+
+    def privileged(self) -> PrivilegedState:
+        """z_t (position), yaw and the backend's full state of the CURRENT (post-reset) state."""
+        return PrivilegedState(self.backend.position(), self.backend.yaw(),
+                               self.backend.full_state())
+
+    def close(self, **kwargs: Any) -> None:
+        if not self.closed:
+            self.backend.close()
+            self.closed = True
+
+
+def make_vector_env(
+    backend: str = "kinematic",
+    num_envs: int = 1,
+    seed: int | None = None,
+    config: TaskConfig | None = None,
+    **backend_kwargs: Any,
+) -> NavigationVectorEnv:
+    """The navigation vector env on the "kinematic" or "mujoco" backend (INTERFACES.md).
+
+    backend_kwargs go to the backend (kinematic: fit=KinematicFit; mujoco: see
+    go2_mujoco.Go2MujocoBackend).
+    """
+    config = config or TaskConfig()
+    if int(num_envs) < 1:
+        raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+    if backend == "kinematic":
+        from .kinematic import KinematicBackend
+
+        impl = KinematicBackend(int(num_envs), config, **backend_kwargs)
+    elif backend == "mujoco":
+        from .go2_mujoco import Go2MujocoBackend
+
+        impl = Go2MujocoBackend(int(num_envs), config, **backend_kwargs)
+    else:
+        raise ValueError(f"backend must be 'kinematic' or 'mujoco', got {backend!r}")
+    return NavigationVectorEnv(impl, config, seed=seed)
