@@ -1,0 +1,288 @@
+"""`ros2 run pripg_deploy_node go2`: the trained policy drives a Unitree Go2 (Section VI-F).
+
+OptiTrack PoseStamped (sensor-data QoS) -> s_t (eq. sObs) -> deterministic policy action ->
+command shaping -> sport Move on /api/sport/request (or Twist on cmd_vel) every 20 ms, with the
+stops of safety.py. The logic lives in the ROS-free modules policy, pose_input, safety, command.
+Latency: with the default timer trigger a pose waits up to one cycle for its command; with
+`--trigger pose` and a mocap rate that is a multiple of 50 Hz the cycle follows the pose at once;
+`--realtime-priority N` (SCHED_FIFO) removes most scheduling jitter on a busy computer
+(benchmarks/bench_deploy.py measures all of these).
+
+Exit codes: 0 goal reached or stopped by SIGINT/SIGTERM, 1 an error in the control loop, 2 bad
+policy file or arguments (one line on stderr, nothing sent), 3 geofence breached. On every
+exit the last message sent is a StopMove (zero Twist), published reliably; the node then waits
+(<= stop_ack_timeout) for the sport Response to it or the subscribers' DDS acknowledgement.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import signal
+import sys
+import time
+
+import rclpy
+import rclpy.executors
+from geometry_msgs.msg import PoseStamped, Twist
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import remove_ros_args
+from std_msgs.msg import Float64MultiArray, String
+
+from .command import SPORT_REQUEST_TOPIC, CommandConfig, CommandShaper, fill_sport_request, fill_twist
+from .policy import PolicyLoadError, load_deploy_policy
+from .pose_input import PoseConfig, observation, planar_pose, stamp_seconds
+from .safety import Decision, SafetyConfig, SafetyMonitor
+
+EXIT_CODES = {Decision.GOAL: 0, Decision.GEOFENCE: 3}
+PARAMS = {  # ROS parameter name -> (argparse flag default, help)
+    "policy": ("", "policy file (pripg-policy-v1)"),
+    "goal": ([0.0, 2.8], "goal X Y (m)"),
+    "pose_topic": ("/vrpn_mocap/go2/pose", "PoseStamped topic"),
+    "rate": (50.0, "control rate (Hz)"),
+    "output": ("sport", "sport (unitree_api Request) | twist (geometry_msgs/Twist)"),
+    "command_topic": ("", "default /api/sport/request (sport) or cmd_vel (twist)"),
+    "dry_run": (False, "compute and report commands, send nothing"),
+    "trigger": ("timer", "timer: a cycle every 1/rate s on the latest pose; pose: a cycle on the "
+                         "arrival of a pose once 1/rate - half a pose interval has passed (50 or "
+                         "100 Hz mocap: 50 Hz, 120 Hz: 60 Hz), the timer still catches stale poses"),
+    "up_axis": ("z", "mocap up axis: z | y (Motive default)"),
+    "pose_timeout": (0.1, "stop when the last good pose is older (s)"),
+    "max_jump": (0.25, "reject a pose farther than this (+ 1 m/s * min(dt, 0.5 s)) from the last (m)"),
+    "geofence": ([-2.2, 2.0, -2.0, 3.5], "X_MIN X_MAX Y_MIN Y_MAX (m)"),
+    "goal_radius": (0.3, "goal reached within (m)"),
+    "max_vx": (0.7, "robot limit (m/s)"), "max_vy": (0.7, "robot limit (m/s)"),
+    "max_wz": (0.6, "robot limit (rad/s)"),
+    "smoothing_tau": (0.2, "command smoothing time constant (s), 0 = off"),
+    "yaw_hold_gain": (1.5, "yaw hold gain, 0 = off"),
+    "yaw_ref": (math.pi / 2, "heading held and trained at (rad)"),
+    "status_period": (1.0, "status topic / log line period (s)"),
+    "stop_ack_timeout": (3.5, "wait this long for the final StopMove to be acknowledged (s)"),
+    "executor": ("single", "single (SingleThreadedExecutor) | events (rclpy EventsExecutor)"),
+    "realtime_priority": (0, "SCHED_FIFO priority of the node's threads (command line only; "
+                             "needs CAP_SYS_NICE), 0 = normal scheduling"),
+    "trace": (False, "publish [id >> 32, id & 0xffffffff, pose stamp, pose arrival, tick, publish] (wall s)"),
+}
+
+
+CHOICES = {"output": ["sport", "twist"], "trigger": ["timer", "pose"], "up_axis": ["z", "y"],
+           "executor": ["single", "events"]}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="go2", description=__doc__.splitlines()[0])
+    for name, (default, help_) in PARAMS.items():
+        flag = "--" + name.replace("_", "-")
+        if isinstance(default, bool):
+            p.add_argument(flag, action="store_true", help=help_)
+        elif isinstance(default, list):
+            p.add_argument(flag, type=float, nargs=len(default), default=default, help=help_)
+        else:
+            p.add_argument(flag, type=type(default), default=default, help=help_,
+                           choices=CHOICES.get(name))
+    return p
+
+
+class Go2DeployNode(Node):
+    def __init__(self, args: argparse.Namespace) -> None:
+        super().__init__("pripg_go2_deploy")
+        cfg = {k: self.declare_parameter(k, getattr(args, k)).value for k in PARAMS}
+        self.cfg = cfg
+        if not cfg["policy"]:
+            raise ValueError("no policy file given (--policy PATH or -p policy:=PATH)")
+        self.policy = load_deploy_policy(cfg["policy"])  # PolicyLoadError before any publisher
+        if cfg["output"] not in ("sport", "twist") or not cfg["rate"] > 0 or \
+                cfg["executor"] not in ("single", "events") or cfg["trigger"] not in ("timer", "pose"):
+            raise ValueError("need output sport|twist, rate > 0, executor single|events, trigger timer|pose")
+        goal = tuple(float(v) for v in cfg["goal"])
+        self.goal = goal
+        self.pose_cfg = PoseConfig(up_axis=cfg["up_axis"])
+        self.safety = SafetyMonitor(SafetyConfig(
+            pose_timeout=cfg["pose_timeout"], max_jump=cfg["max_jump"], geofence=tuple(cfg["geofence"]),
+            goal=goal, goal_radius=cfg["goal_radius"]))
+        self.shaper = CommandShaper(CommandConfig(cfg["max_vx"], cfg["max_vy"], cfg["max_wz"],
+                                                  cfg["smoothing_tau"], cfg["yaw_hold_gain"],
+                                                  cfg["yaw_ref"]))
+        self.period = 1.0 / cfg["rate"]
+        sport = cfg["output"] == "sport"
+        topic = cfg["command_topic"] or (SPORT_REQUEST_TOPIC if sport else "cmd_vel")
+        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self.pub = None
+        self.last_response_id: int | None = None
+        if not cfg["dry_run"]:
+            if sport:
+                from unitree_api.msg import Request
+                self._msg, self._fill = Request, fill_sport_request
+            else:
+                self._msg, self._fill = Twist, lambda m, c: fill_twist(m, c)
+            self.pub = self.create_publisher(self._msg, topic, reliable)
+            self._out = self._msg()
+            if sport:
+                from unitree_api.msg import Response
+                self.create_subscription(Response, "/api/sport/response",
+                                         self.on_response, reliable)
+        self.status_pub = self.create_publisher(String, "/pripg/deploy/status", reliable)
+        self.trace_pub = self.create_publisher(Float64MultiArray, "/pripg/deploy/trace", reliable) \
+            if cfg["trace"] else None
+        self.create_subscription(PoseStamped, cfg["pose_topic"], self.on_pose, qos_profile_sensor_data)
+        self.create_timer(self.period, self.on_timer)
+        self.create_timer(cfg["status_period"], self.on_status)
+        self.exit_code: int | None = None
+        self.decision = Decision.WAIT
+        self.last_cmd = "none"
+        self.last_tick = -math.inf
+        self.last_stop = -math.inf
+        self.ticks = self.sent = 0
+        self.status_ticks, self.status_t = 0, time.monotonic()
+        self.pose_dt = self.period
+        self.last_arrival = None
+        self.pose_wall = self.tick_wall = 0.0
+        self.get_logger().info(f"policy {cfg['policy']} ({self.policy.meta.get('algo')}, "
+                               f"{self.policy.meta.get('env_steps')} steps), goal {goal}, "
+                               f"pose {cfg['pose_topic']}, output {topic if self.pub else 'dry-run'}")
+
+    # ------------------------------------------------------------------ callbacks
+    def on_pose(self, msg: PoseStamped) -> None:
+        now = time.monotonic()
+        p, q = msg.pose.position, msg.pose.orientation
+        pose = planar_pose((p.x, p.y, p.z), (q.x, q.y, q.z, q.w), self.pose_cfg)
+        reason = self.safety.offer(pose, now, stamp_seconds(msg.header.stamp.sec, msg.header.stamp.nanosec))
+        if reason is not None:
+            self.get_logger().warning(f"pose rejected ({reason}): {pose}", throttle_duration_sec=1.0)
+            return
+        if self.last_arrival is not None:
+            self.pose_dt += 0.1 * (min(now - self.last_arrival, 0.1) - self.pose_dt)
+        self.last_arrival, self.pose_wall = now, time.time()
+        if self.cfg["trigger"] == "pose" and now - self.last_tick >= self.period - 0.5 * self.pose_dt:
+            self.tick(now)
+
+    def on_response(self, msg) -> None:
+        self.last_response_id = msg.header.identity.id
+
+    def on_timer(self) -> None:
+        now = time.monotonic()
+        if self.cfg["trigger"] != "pose" or now - self.last_tick > 1.5 * self.period:
+            self.tick(now)
+
+    def tick(self, now: float) -> None:
+        if self.exit_code is not None:
+            return
+        self.last_tick, self.tick_wall = now, time.time()
+        self.ticks += 1
+        d = self.safety.decide(now)
+        if d is not self.decision:
+            self.get_logger().info(f"state {self.decision.value} -> {d.value} (pose age "
+                                   f"{1e3 * self.safety.age(now):.0f} ms, pose {self.safety.pose})")
+        self.decision = d
+        if d is Decision.RUN:
+            pose = self.safety.pose
+            u = self.policy(observation(pose, self.goal))
+            cmd = self.shaper(u, pose.yaw, now)
+            self.send(cmd)
+            self.last_cmd = [round(v, 4) for v in cmd.as_tuple()]
+        elif d.stops:
+            self.shaper.reset()
+            if self.last_cmd != "stop" or now - self.last_stop > 0.5:  # re-assert at 2 Hz
+                self.send(None)
+                self.last_stop, self.last_cmd = now, "stop"
+            if d.terminal:
+                self.exit_code = EXIT_CODES[d]
+                self.get_logger().info(f"{d.value}: stopped at {self.safety.pose}, exit {self.exit_code}")
+
+    def send(self, cmd):
+        if self.pub is None:
+            return None
+        msg = self._fill(self._out, cmd)  # one reused message: publish() serializes at once
+        self.pub.publish(msg)
+        self.sent += 1
+        if self.trace_pub is not None:
+            rid = msg.header.identity.id if hasattr(msg, "header") else self.sent
+            self.trace_pub.publish(Float64MultiArray(data=[float(rid >> 32), float(rid & 0xFFFFFFFF),
+                                                           self.safety.stamp, self.pose_wall,
+                                                           self.tick_wall, time.time()]))
+        return msg
+
+    def on_status(self) -> None:
+        now = time.monotonic()
+        rate = (self.ticks - self.status_ticks) / max(now - self.status_t, 1e-9)
+        self.status_ticks, self.status_t = self.ticks, now
+        age = self.safety.age(now)
+        status = {"state": self.decision.value, "loop_rate_hz": round(rate, 2),
+                  "pose_age_ms": round(1e3 * age, 1) if math.isfinite(age) else None,
+                  "last_command": self.last_cmd, "commands_sent": self.sent,
+                  "pose": None if self.safety.pose is None else
+                  [round(v, 4) for v in (self.safety.pose.x, self.safety.pose.y, self.safety.pose.yaw)],
+                  "poses_accepted": self.safety.accepted, "poses_rejected": dict(self.safety.rejected)}
+        self.status_pub.publish(String(data=json.dumps(status)))
+        self.get_logger().info("status " + json.dumps(status))
+
+    def final_stop(self, executor) -> None:
+        """StopMove as the last message, delivered: wait (<= stop_ack_timeout) for the robot's
+        Response to it or, failing that, for every subscriber's DDS acknowledgement (Fast DDS
+        acknowledges on its heartbeat, every ~3 s by default)."""
+        if self.pub is None:
+            return
+        msg = self.send(None)
+        self.last_cmd = "stop"
+        rid = getattr(getattr(msg, "header", None), "identity", None)
+        deadline = time.monotonic() + self.cfg["stop_ack_timeout"]
+        while time.monotonic() < deadline:
+            if (rid is not None and rid.id == self.last_response_id) or \
+                    self.pub.wait_for_all_acked(Duration(nanoseconds=1_000_000)):
+                return
+            executor.spin_once(timeout_sec=0.01)
+        self.get_logger().warning("final StopMove not acknowledged within "
+                                  f"{self.cfg['stop_ack_timeout']} s")
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv if argv is None else argv)
+    args = build_parser().parse_args(remove_ros_args(argv)[1:])
+    if args.realtime_priority > 0:  # before rclpy.init: the DDS threads inherit it
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.realtime_priority))
+        except (OSError, AttributeError) as exc:
+            print(f"go2: warning: SCHED_FIFO {args.realtime_priority} not set: {exc}", file=sys.stderr)
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    try:
+        try:
+            node = Go2DeployNode(args)
+        except (PolicyLoadError, ValueError) as exc:
+            print(f"go2: error: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}",
+                  file=sys.stderr)
+            return 2
+        stop = []
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda s, _f: stop.append(signal.Signals(s).name))
+        if node.cfg["executor"] == "events":  # spin_once with a finite timeout only (FACTS.md)
+            from rclpy.experimental import EventsExecutor
+            executor = EventsExecutor()
+        else:
+            executor = rclpy.executors.SingleThreadedExecutor()
+        executor.add_node(node)
+        try:
+            while node.exit_code is None and not stop:
+                executor.spin_once(timeout_sec=0.05)
+        except Exception as exc:  # never leave the robot moving: stop, then report
+            node.get_logger().error(f"control loop failed: {exc!r}; stopping")
+            node.exit_code = 1
+        if stop:
+            node.get_logger().info(f"{stop[0]}: stopping")
+            node.exit_code = 0
+        node.final_stop(executor)
+        return node.exit_code
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,217 @@
+"""`ros2 run pripg_sim_node go2_standin`: one simulated Go2 in real time behind the Go2's ROS 2
+sport interface and an OptiTrack-like pose stream, for deployment tests without the robot.
+
+In:  unitree_api/msg/Request on /api/sport/request (reliable): Move (api_id 1008, parameter JSON
+     {"x": vx, "y": vy, "z": wz}, body frame), StopMove (1003); other api ids are answered
+     with an error code and stop the robot. A Move older than move_timeout (0.5 s) means stop.
+Out: geometry_msgs/PoseStamped on /vrpn_mocap/go2/pose like vrpn_mocap (120 Hz, sensor-data QoS,
+     frame "world", Z-up or Motive's Y-up, optional Gaussian noise and dropouts);
+     unitree_api/msg/Response on /api/sport/response (code 0 = done);
+     std_msgs/String JSON on /go2_standin/requests: every request as received (api_id, id,
+     parameter, receive time), so tests see a StopMove "on the wire";
+     std_msgs/String JSON on /go2_standin/state at 10 Hz: true pose, command, contacts.
+
+Backends: "mujoco" (go2_mujoco.Go2Sim: the MuJoCo Go2 under the frozen walking policy, in the
+paper's arena) or "kinematic" (KinematicGo2 below: a first-order velocity lag, cheap, for tests).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import signal
+import sys
+import time
+
+import numpy as np
+
+from .kinematic import KINEMATIC_FIT
+
+API_ID_STOP_MOVE = 1003
+API_ID_MOVE = 1008
+
+
+class KinematicGo2:
+    """One robot: v += (1 - exp(-dt/tau)) (u - v) for u = (vx, vy, wz), then the pose moves with
+    the body velocity rotated by the heading (tau from KINEMATIC_FIT, fitted to Go2Sim)."""
+
+    def __init__(self, x: float, y: float, yaw: float, tau: float = KINEMATIC_FIT.tau) -> None:
+        self.p = np.array([x, y], dtype=np.float64)
+        self.psi = float(yaw)
+        self.v = np.zeros(3)
+        self.tau = float(tau)
+
+    def tick(self, command: np.ndarray, dt: float = 0.02) -> None:
+        self.v += (1.0 - math.exp(-dt / self.tau)) * (np.asarray(command, dtype=np.float64) - self.v)
+        c, s = math.cos(self.psi), math.sin(self.psi)
+        self.p += dt * np.array([c * self.v[0] - s * self.v[1], s * self.v[0] + c * self.v[1]])
+        self.psi = (self.psi + dt * self.v[2] + math.pi) % (2 * math.pi) - math.pi
+
+    def pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """Trunk position (3,) and quaternion (w, x, y, z), like Go2Sim.pose()."""
+        return (np.array([self.p[0], self.p[1], 0.3]),
+                np.array([math.cos(self.psi / 2), 0.0, 0.0, math.sin(self.psi / 2)]))
+
+    def collided(self) -> bool:
+        return False
+
+    def fallen(self) -> bool:
+        return False
+
+
+class SportState:
+    """The sport-mode command state machine (ROS-free): last Move, StopMove, Move timeout."""
+
+    def __init__(self, move_timeout: float = 0.5) -> None:
+        self.move_timeout = float(move_timeout)
+        self.velocity = np.zeros(3)
+        self.t_move = -math.inf
+
+    def request(self, api_id: int, parameter: str, now: float) -> int:
+        """Apply one request; returns the response code (0 ok, 1 bad parameter, 2 unsupported)."""
+        if api_id == API_ID_MOVE:
+            try:
+                p = json.loads(parameter)
+                v = np.array([float(p["x"]), float(p["y"]), float(p["z"])])
+            except (ValueError, TypeError, KeyError):
+                return 1
+            if not np.all(np.isfinite(v)):
+                return 1
+            self.velocity, self.t_move = v, now
+            return 0
+        self.velocity, self.t_move = np.zeros(3), -math.inf  # StopMove, or anything unknown
+        return 0 if api_id == API_ID_STOP_MOVE else 2
+
+    def command(self, now: float) -> np.ndarray:
+        return self.velocity if now - self.t_move <= self.move_timeout else np.zeros(3)
+
+
+def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of (w, x, y, z) quaternions."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return np.array([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw])
+
+
+_Q_C = np.array([math.cos(math.pi / 4), math.sin(math.pi / 4), 0.0, 0.0])  # R_x(+90 deg)
+
+
+def to_y_up(pos: np.ndarray, quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Z-up arena pose -> Motive's Y-up frame (the inverse of pose_input's C = R_x(+90 deg))."""
+    q_c_inv = _Q_C * np.array([1, -1, -1, -1])
+    return np.array([pos[0], pos[2], -pos[1]]), quat_mul(quat_mul(q_c_inv, quat), _Q_C)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="go2_standin", description=__doc__.splitlines()[0])
+    p.add_argument("--backend", choices=["mujoco", "kinematic"], default="mujoco")
+    p.add_argument("--x", type=float, default=0.0)
+    p.add_argument("--y", type=float, default=-1.2)
+    p.add_argument("--yaw", type=float, default=math.pi / 2)
+    p.add_argument("--pose-topic", default="/vrpn_mocap/go2/pose")
+    p.add_argument("--pose-rate", type=float, default=120.0)
+    p.add_argument("--frame-id", default="world")
+    p.add_argument("--up-axis", choices=["z", "y"], default="z")
+    p.add_argument("--noise", type=float, default=0.0, help="position noise std (m)")
+    p.add_argument("--dropout", type=float, default=0.0, help="probability a pose is not sent")
+    p.add_argument("--move-timeout", type=float, default=0.5)
+    p.add_argument("--seed", type=int, default=0)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    import rclpy
+    import rclpy.executors
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+    from rclpy.signals import SignalHandlerOptions
+    from rclpy.utilities import remove_ros_args
+    from std_msgs.msg import String
+    from unitree_api.msg import Request, Response
+
+    argv = list(sys.argv if argv is None else argv)
+    a = build_parser().parse_args(remove_ros_args(argv)[1:])
+    if a.backend == "mujoco":
+        from .go2_mujoco import Go2Sim
+        robot = Go2Sim()
+        robot.reset(a.x, a.y, a.yaw)
+    else:
+        robot = KinematicGo2(a.x, a.y, a.yaw)
+    rng = np.random.default_rng(a.seed)
+    sport = SportState(a.move_timeout)
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    stop: list[int] = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda s, _f: stop.append(s))
+    node = rclpy.create_node("go2_standin")
+    reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+    pose_pub = node.create_publisher(PoseStamped, a.pose_topic, qos_profile_sensor_data)
+    resp_pub = node.create_publisher(Response, "/api/sport/response", reliable)
+    log_pub = node.create_publisher(String, "/go2_standin/requests", reliable)
+    state_pub = node.create_publisher(String, "/go2_standin/state", reliable)
+
+    def on_request(msg: Request) -> None:
+        now = time.monotonic()
+        code = sport.request(msg.header.identity.api_id, msg.parameter, now)
+        log_pub.publish(String(data=json.dumps({"api_id": msg.header.identity.api_id,
+                                                "id": msg.header.identity.id,
+                                                "parameter": msg.parameter, "t": time.time(),
+                                                "code": code})))
+        resp = Response()
+        resp.header.identity.id = msg.header.identity.id
+        resp.header.identity.api_id = msg.header.identity.api_id
+        resp.header.status.code = code
+        resp_pub.publish(resp)
+
+    def on_physics() -> None:
+        if a.backend == "mujoco":
+            robot.tick(sport.command(time.monotonic()))
+        else:
+            robot.tick(sport.command(time.monotonic()), 0.02)
+
+    def on_pose() -> None:
+        if a.dropout > 0 and rng.random() < a.dropout:
+            return
+        pos, quat = robot.pose()
+        if a.noise > 0:
+            pos = pos + rng.normal(0.0, a.noise, 3)
+        if a.up_axis == "y":
+            pos, quat = to_y_up(pos, quat)
+        msg = PoseStamped()
+        msg.header.stamp = node.get_clock().now().to_msg()
+        msg.header.frame_id = a.frame_id
+        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in pos)
+        o = msg.pose.orientation
+        o.w, o.x, o.y, o.z = (float(v) for v in quat)
+        pose_pub.publish(msg)
+
+    def on_state() -> None:
+        pos, quat = robot.pose()
+        yaw = math.atan2(2 * (quat[0] * quat[3] + quat[1] * quat[2]), 1 - 2 * (quat[2] ** 2 + quat[3] ** 2))
+        state_pub.publish(String(data=json.dumps({
+            "x": float(pos[0]), "y": float(pos[1]), "yaw": yaw,
+            "command": sport.command(time.monotonic()).tolist(),
+            "collided": bool(robot.collided()), "fallen": bool(robot.fallen())})))
+
+    node.create_subscription(Request, "/api/sport/request", on_request, reliable)
+    node.create_timer(0.02, on_physics)
+    node.create_timer(1.0 / a.pose_rate, on_pose)
+    node.create_timer(0.1, on_state)
+    node.get_logger().info(f"Go2 stand-in ({a.backend}) at ({a.x:.2f}, {a.y:.2f}, {a.yaw:.2f}), "
+                           f"pose on {a.pose_topic} at {a.pose_rate:g} Hz ({a.up_axis}-up)")
+    executor = rclpy.executors.SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        while not stop:
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
