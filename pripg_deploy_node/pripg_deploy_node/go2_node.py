@@ -85,7 +85,36 @@ def build_parser() -> argparse.ArgumentParser:
         else:
             p.add_argument(flag, type=type(default), default=default, help=help_,
                            choices=CHOICES.get(name))
+    p.add_argument("--record", nargs="?", const="", default=None, metavar="DIR",
+                   help="record poses, commands and status to a rosbag2 MCAP bag by a recorder "
+                   "process (default DIR: bags/go2-<time>); it is stopped after the final StopMove")
     return p
+
+
+def start_recording(node: "Go2DeployNode", executor, directory: str):
+    """Start the recorder (own process group: a Ctrl-C reaches this node first, so the final
+    StopMove is recorded before the bag closes) and wait until it listens to the commands."""
+    import subprocess
+
+    from pripg_sim_node.bag_io import record_command
+
+    bag = directory or time.strftime("bags/go2-%Y%m%d-%H%M%S")
+    if os.path.exists(bag):
+        raise ValueError(f"--record {bag}: already exists (a bag is never overwritten)")
+    topics = [node.resolve_topic_name(node.cfg["pose_topic"]), "/pripg/deploy/status"]
+    if node.pub is not None:
+        topics.append(node.pub.topic_name)
+    proc = subprocess.Popen(record_command(bag, topics, stop_with_parent=True), stdin=subprocess.DEVNULL,
+                            start_new_session=True)
+    deadline = time.monotonic() + 30.0
+    watch = topics[-1]
+    while not any(i.node_name == "pripg_recorder" for i in node.get_subscriptions_info_by_topic(watch)):
+        if proc.poll() is not None or time.monotonic() > deadline:
+            proc.kill()
+            raise ValueError(f"--record {bag}: the recorder did not start")
+        executor.spin_once(timeout_sec=0.05)
+    node.get_logger().info(f"recording {', '.join(topics)} to {bag}")
+    return proc
 
 
 class Go2DeployNode(Node):
@@ -249,7 +278,7 @@ def main(argv: list[str] | None = None) -> int:
         except (OSError, AttributeError) as exc:
             print(f"go2: warning: SCHED_FIFO {args.realtime_priority} not set: {exc}", file=sys.stderr)
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
+    node = recorder = None
     try:
         try:
             node = Go2DeployNode(args)
@@ -266,6 +295,12 @@ def main(argv: list[str] | None = None) -> int:
         else:
             executor = rclpy.executors.SingleThreadedExecutor()
         executor.add_node(node)
+        if args.record is not None:
+            try:
+                recorder = start_recording(node, executor, args.record)
+            except ValueError as exc:
+                print(f"go2: error: {exc}", file=sys.stderr)
+                return 2
         try:
             while node.exit_code is None and not stop:
                 executor.spin_once(timeout_sec=0.05)
@@ -276,6 +311,10 @@ def main(argv: list[str] | None = None) -> int:
             node.get_logger().info(f"{stop[0]}: stopping")
             node.exit_code = 0
         node.final_stop(executor)
+        if recorder is not None:
+            from pripg_sim_node.bag_io import stop_recorder
+
+            stop_recorder(recorder)
         return node.exit_code
     finally:
         if node is not None:

@@ -42,7 +42,10 @@ class GraphLauncher:
 
     def start(self, name: str, package: str, executable: str, args: list[str], namespace: str) -> None:
         ros_args = ["--ros-args", "-r", f"__ns:=/{namespace.strip('/')}"] if namespace.strip("/") else []
-        argv = [ros2_executable(), "run", package, executable, *args, *ros_args]
+        self.start_argv(name, [ros2_executable(), "run", package, executable, *args, *ros_args])
+
+    def start_argv(self, name: str, argv: list[str]) -> None:
+        """Start any command as a child node process (own process group, dies with us)."""
         self.log_dir.mkdir(parents=True, exist_ok=True)
         logfile = open(self.log_dir / f"{name}.log", "w")
         log.info("starting %s: %s (log: %s)", name, " ".join(argv), logfile.name)
@@ -70,6 +73,16 @@ class GraphLauncher:
                 os.killpg(proc.pid, signal.SIGKILL)
                 proc.wait(timeout=5)
         self.children.clear()
+
+
+def wait_for_recorder(node: Any, executor: Any, topic: str, timeout: float, launcher: GraphLauncher) -> None:
+    """Spin until a recorder (node pripg_recorder) subscribes to `topic`."""
+    deadline = time.monotonic() + timeout
+    while not any(info.node_name == "pripg_recorder" for info in node.get_subscriptions_info_by_topic(topic)):
+        launcher.check_alive()
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"the recorder did not subscribe to {topic} within {timeout:.0f} s")
+        executor.spin_once(timeout_sec=0.05)
 
 
 def ensure_graph(launcher: GraphLauncher, env: Any, namespaces: list[str], sim_args: list[str],

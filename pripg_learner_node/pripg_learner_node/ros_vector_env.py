@@ -26,7 +26,7 @@ from pripg_sim_node import ros_io
 log = logging.getLogger(__name__)
 
 
-def _topic(namespace: str, name: str) -> str:
+def namespaced_topic(namespace: str, name: str) -> str:
     namespace = "/" + namespace.strip("/") if namespace.strip("/") else ""
     return f"{namespace}/{name}"
 
@@ -55,9 +55,9 @@ class RosVectorEnv(VectorEnv):
         self._action_cls = ActionBatch
         self.sims: list[_Sim] = []
         for ns in namespaces or [""]:
-            sim = _Sim(ns or "/", node.create_publisher(ActionBatch, _topic(ns, ros_io.ACTION), ros_io.BATCH_QOS),
-                       node.create_client(Plan, _topic(ns, ros_io.PLAN)))
-            node.create_subscription(ObservationBatch, _topic(ns, ros_io.OBSERVATION),
+            sim = _Sim(ns or "/", node.create_publisher(ActionBatch, namespaced_topic(ns, ros_io.ACTION), ros_io.BATCH_QOS),
+                       node.create_client(Plan, namespaced_topic(ns, ros_io.PLAN)))
+            node.create_subscription(ObservationBatch, namespaced_topic(ns, ros_io.OBSERVATION),
                                      sim.inbox.append, ros_io.BATCH_QOS)
             self.sims.append(sim)
         self.single_observation_space = gym.spaces.Box(-np.inf, np.inf, (4,), np.float32)

@@ -65,6 +65,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plan-timeout", type=float, default=0.5,
                    help="seconds to wait for the planner; later answers count as h = 0")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--record", nargs="?", const="", default=None, metavar="DIR",
+                   help="record the training graph's topics (public and privileged, by a separate "
+                   "recorder process) to a rosbag2 MCAP bag (default DIR: <run>/bag)")
     return p
 
 
@@ -109,6 +112,27 @@ def _in_process(config: RunConfig, flags: argparse.Namespace):
                   planner_reset=None if planner is None else planner.reset)
 
 
+def _start_recording(node, executor, launcher, flags: argparse.Namespace, config: RunConfig) -> None:
+    """A recorder child process for every graph topic of every sim namespace, plus metrics."""
+    from pripg_sim_node import ros_io
+    from pripg_sim_node.bag_io import record_command
+
+    from .graph_launcher import wait_for_recorder
+    from .ros_vector_env import namespaced_topic
+
+    names = [ros_io.OBSERVATION, ros_io.ACTION, ros_io.PRIVILEGED_STATE, ros_io.PRIVILEGED_ARENA]
+    topics = [namespaced_topic(ns, name) for ns in flags.sim_namespaces for name in names] + ["/" + ros_io.METRICS]
+    bag = Path(flags.record or Path(config.run_dir) / "bag")
+    if bag.exists():
+        raise ValueError(f"--record {bag}: already exists (a bag is never overwritten)")
+    argv = record_command(bag, topics, stop_with_parent=True,
+                          custom_data={"pripg.run_dir": str(config.run_dir), "pripg.algo": config.algo})
+    launcher.start_argv("recorder", argv)
+    for topic in topics[:-1]:  # every topic that has a publisher now (metrics may have none)
+        wait_for_recorder(node, executor, topic, 30.0, launcher)
+    node.get_logger().info(f"recording {len(topics)} topics to {bag}")
+
+
 def _train_graph(config: RunConfig, flags: argparse.Namespace, ros_argv: list[str]) -> dict:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -130,6 +154,8 @@ def _train_graph(config: RunConfig, flags: argparse.Namespace, ros_argv: list[st
         started = ensure_graph(launcher, env, flags.sim_namespaces, sim_args, [], flags.discovery_timeout,
                                start_timeout=120.0, need_planner=not flags.no_planner)
         node.get_logger().info(f"graph ready (started: {', '.join(started) or 'nothing, all running'})")
+        if flags.record is not None:
+            _start_recording(node, executor, launcher, flags, config)
         eval_env = make_vector_env(flags.backend, min(config.num_envs, config.eval_episodes), seed=config.seed + 1)
         planner_fn = None if flags.no_planner else RosPlanner(env, timeout=flags.plan_timeout)
         env.reset(seed=config.seed)  # learns the batch size of every sim
