@@ -91,9 +91,10 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def start_recording(node: "Go2DeployNode", executor, directory: str):
+def start_recording(node: "Go2DeployNode", directory: str):
     """Start the recorder (own process group: a Ctrl-C reaches this node first, so the final
-    StopMove is recorded before the bag closes) and wait until it listens to the commands."""
+    StopMove is recorded before the bag closes) and wait, before the control loop runs, until
+    our command publisher has matched it (so the first command is in the bag)."""
     import subprocess
 
     from pripg_sim_node.bag_io import record_command
@@ -104,15 +105,20 @@ def start_recording(node: "Go2DeployNode", executor, directory: str):
     topics = [node.resolve_topic_name(node.cfg["pose_topic"]), "/pripg/deploy/status"]
     if node.pub is not None:
         topics.append(node.pub.topic_name)
+    watched = node.pub if node.pub is not None else node.status_pub
     proc = subprocess.Popen(record_command(bag, topics, stop_with_parent=True), stdin=subprocess.DEVNULL,
                             start_new_session=True)
+
+    def matched() -> bool:  # the recorder subscribes, and our publisher has matched every subscriber
+        subs = node.get_subscriptions_info_by_topic(watched.topic_name)
+        return any(i.node_name == "pripg_recorder" for i in subs) and watched.get_subscription_count() >= len(subs)
+
     deadline = time.monotonic() + 30.0
-    watch = topics[-1]
-    while not any(i.node_name == "pripg_recorder" for i in node.get_subscriptions_info_by_topic(watch)):
+    while not matched():  # no spinning meanwhile: no command goes out before the bag listens
         if proc.poll() is not None or time.monotonic() > deadline:
             proc.kill()
             raise ValueError(f"--record {bag}: the recorder did not start")
-        executor.spin_once(timeout_sec=0.05)
+        time.sleep(0.05)
     node.get_logger().info(f"recording {', '.join(topics)} to {bag}")
     return proc
 
@@ -294,13 +300,13 @@ def main(argv: list[str] | None = None) -> int:
             executor = EventsExecutor()
         else:
             executor = rclpy.executors.SingleThreadedExecutor()
-        executor.add_node(node)
         if args.record is not None:
             try:
-                recorder = start_recording(node, executor, args.record)
+                recorder = start_recording(node, args.record)
             except ValueError as exc:
                 print(f"go2: error: {exc}", file=sys.stderr)
                 return 2
+        executor.add_node(node)
         try:
             while node.exit_code is None and not stop:
                 executor.spin_once(timeout_sec=0.05)

@@ -112,7 +112,7 @@ def _in_process(config: RunConfig, flags: argparse.Namespace):
                   planner_reset=None if planner is None else planner.reset)
 
 
-def _start_recording(node, executor, launcher, flags: argparse.Namespace, config: RunConfig) -> None:
+def _start_recording(node, executor, launcher, env, flags: argparse.Namespace, config: RunConfig) -> None:
     """A recorder child process for every graph topic of every sim namespace, plus metrics."""
     from pripg_sim_node import ros_io
     from pripg_sim_node.bag_io import record_command
@@ -130,6 +130,11 @@ def _start_recording(node, executor, launcher, flags: argparse.Namespace, config
     launcher.start_argv("recorder", argv)
     for topic in topics[:-1]:  # every topic that has a publisher now (metrics may have none)
         wait_for_recorder(node, executor, topic, 30.0, launcher)
+    deadline = time.monotonic() + 30.0  # and our own action publishers have matched it
+    while any(sim.publisher.get_subscription_count() < 2 for sim in env.sims):
+        if time.monotonic() > deadline:
+            raise RuntimeError("the recorder did not match the action publisher within 30 s")
+        executor.spin_once(timeout_sec=0.05)
     node.get_logger().info(f"recording {len(topics)} topics to {bag}")
 
 
@@ -155,7 +160,7 @@ def _train_graph(config: RunConfig, flags: argparse.Namespace, ros_argv: list[st
                                start_timeout=120.0, need_planner=not flags.no_planner)
         node.get_logger().info(f"graph ready (started: {', '.join(started) or 'nothing, all running'})")
         if flags.record is not None:
-            _start_recording(node, executor, launcher, flags, config)
+            _start_recording(node, executor, launcher, env, flags, config)
         eval_env = make_vector_env(flags.backend, min(config.num_envs, config.eval_episodes), seed=config.seed + 1)
         planner_fn = None if flags.no_planner else RosPlanner(env, timeout=flags.plan_timeout)
         env.reset(seed=config.seed)  # learns the batch size of every sim
