@@ -1,0 +1,174 @@
+"""Benchmark: gradient updates/s of our SAC update vs Stable-Baselines3 SAC, and vs the
+matmul-bound limit, side by side in one run. Prints JSON.
+
+Same problem for both: obs dim 4, action dim 2 in [-0.7, 0.7] (the navigation task), 2x256
+ReLU actor and twin critics, batch 256, Adam 3e-4, auto temperature, one critic + actor +
+temperature + Polyak step per update, sampling from a replay buffer of random transitions.
+Measurements alternate between the two implementations (--rounds rounds of --updates
+updates each) and report medians, so machine noise hits both alike.
+
+Matmul-bound limit: the update's matmul FLOPs (counted layer by layer below) divided by the
+sgemm rate measured in this run on the update's own matmul shapes; ratio = ours / limit.
+
+    python benchmarks/bench_sac_update.py [--threads 1] [--updates 200] [--rounds 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "pripg_learner_node"))
+
+from pripg_learner_node.config import RunConfig  # noqa: E402
+from pripg_learner_node.replay import TransitionBatch  # noqa: E402
+from pripg_learner_node.sac import SACAgent  # noqa: E402
+
+OBS, ACT, HID, BATCH, FILL = 4, 2, 256, 256, 20_000
+
+
+def random_batch(rng, n):
+    return TransitionBatch(
+        obs=rng.normal(size=(n, OBS)).astype(np.float32),
+        action=rng.uniform(-0.7, 0.7, (n, ACT)).astype(np.float32),
+        reward=rng.normal(size=n).astype(np.float32),
+        next_obs=rng.normal(size=(n, OBS)).astype(np.float32),
+        terminated=rng.random(n) < 0.01, truncated=np.zeros(n, bool),
+        planner_action=np.zeros((n, ACT), np.float32), planner_valid=np.zeros(n, bool))
+
+
+def make_ours(device):
+    cfg = RunConfig(algo="sac", device=device)
+    cfg.sac.learning_starts = 0
+    cfg.sac.buffer_capacity = FILL
+    agent = SACAgent(OBS, ACT, [-0.7] * ACT, [0.7] * ACT, cfg, device, seed=0)
+    agent.observe(random_batch(np.random.default_rng(0), FILL))
+    return lambda n: [agent.update() for _ in range(n)]
+
+
+def make_sb3(device):
+    import gymnasium as gym
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.logger import configure
+
+    class Dummy(gym.Env):
+        observation_space = gym.spaces.Box(-np.inf, np.inf, (OBS,), np.float32)
+        action_space = gym.spaces.Box(-0.7, 0.7, (ACT,), np.float32)
+
+        def reset(self, seed=None, options=None):
+            return np.zeros(OBS, np.float32), {}
+
+        def step(self, a):
+            return np.zeros(OBS, np.float32), 0.0, False, False, {}
+
+    model = SAC("MlpPolicy", Dummy(), learning_rate=3e-4, buffer_size=FILL, batch_size=BATCH,
+                tau=0.005, gamma=0.99, policy_kwargs={"net_arch": [HID, HID]},
+                learning_starts=0, device=device, seed=0)
+    model.set_logger(configure(None, []))
+    b = random_batch(np.random.default_rng(0), FILL)
+    for i in range(FILL):
+        model.replay_buffer.add(b.obs[i:i + 1], b.next_obs[i:i + 1], b.action[i:i + 1],
+                                b.reward[i:i + 1], b.terminated[i:i + 1], [{}])
+    return lambda n: model.train(gradient_steps=n, batch_size=BATCH)
+
+
+def update_flops(batch=BATCH):
+    """Matmul FLOPs of one SAC update (2 * m * k * n per matmul).
+
+    actor layers (4->256->256->2 mean, ->2 log_std) forward A; one critic (6->256->256->1)
+    forward C. target: A + 2C (no grad); critic step: 2C forward + 2C weight grads + 2C input
+    grads of the hidden layers (none for the first layer: the batch needs no gradient); actor
+    step: A + 2C forward, 2C input grads through the frozen critics (down to the action),
+    actor weight grads A + input grads of its hidden layers."""
+    actor = [(OBS, HID), (HID, HID), (HID, 2 * ACT)]
+    critic = [(OBS + ACT, HID), (HID, HID), (HID, 1)]
+    f = lambda layers: sum(2 * batch * i * o for i, o in layers)  # noqa: E731
+    A, C = f(actor), f(critic)
+    A_in, C_in = f(actor[1:]), f(critic[1:])  # input grads skip the first layer
+    target = A + 2 * C
+    critic_step = 2 * C + 2 * C + 2 * C_in
+    actor_step = A + 2 * C + 2 * C + A + A_in
+    return target + critic_step + actor_step
+
+
+def sgemm_rate(threads):
+    """FLOP/s of torch.mm on the update's matmul shapes, weighted by their FLOPs."""
+    shapes = [(BATCH, HID, HID), (BATCH, 6, HID), (BATCH, HID, 4), (HID, BATCH, HID)]
+    total_flops, total_time = 0.0, 0.0
+    for m, k, n in shapes:
+        a, b = torch.randn(m, k), torch.randn(k, n)
+        for _ in range(20):
+            a @ b
+        reps = 400
+        t = time.perf_counter()
+        for _ in range(reps):
+            a @ b
+        total_time += time.perf_counter() - t
+        total_flops += 2.0 * m * k * n * reps
+    return total_flops / total_time
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--updates", type=int, default=200)
+    p.add_argument("--rounds", type=int, default=5)
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--no-sb3", action="store_true")
+    args = p.parse_args()
+    torch.set_num_threads(args.threads)
+    runners = {"ours": make_ours(args.device)}
+    if not args.no_sb3:
+        runners["sb3"] = make_sb3(args.device)
+    for run in runners.values():
+        run(20)  # warm-up
+    rates = {k: [] for k in runners}
+    gemm = []
+    for _ in range(args.rounds):
+        gemm.append(sgemm_rate(args.threads))
+        for name, run in runners.items():
+            t = time.perf_counter()
+            run(args.updates)
+            rates[name].append(args.updates / (time.perf_counter() - t))
+    med = {k: statistics.median(v) for k, v in rates.items()}
+    flops = update_flops()
+    gemm_rate = statistics.median(gemm)
+    limit = gemm_rate / flops
+    out = {
+        "benchmark": "sac_update", "device": args.device, "threads": args.threads,
+        "batch": BATCH, "hidden": [HID, HID], "updates_per_round": args.updates,
+        "rounds": args.rounds,
+        "ours_updates_per_s": round(med["ours"], 1),
+        "ours_all_rounds": [round(x, 1) for x in rates["ours"]],
+        "update_gflop": round(flops / 1e9, 3),
+        "sgemm_gflops": round(gemm_rate / 1e9, 1),
+        "matmul_bound_updates_per_s": round(limit, 1),
+        "ours_over_matmul_bound": round(med["ours"] / limit, 3),
+        "goal_ours_over_matmul_bound": 0.7,
+    }
+    # Per-round ratios pair measurements taken seconds apart (robust to a machine whose load
+    # changes between rounds); the best round approximates the uncontended speed.
+    out["ours_over_matmul_bound_per_round_median"] = round(statistics.median(
+        o / (g / flops) for o, g in zip(rates["ours"], gemm)), 3)
+    out["ours_best_round_over_matmul_bound"] = round(max(rates["ours"]) / (max(gemm) / flops), 3)
+    if "sb3" in med:
+        out.update({"sb3_updates_per_s": round(med["sb3"], 1),
+                    "sb3_all_rounds": [round(x, 1) for x in rates["sb3"]],
+                    "ours_over_sb3": round(med["ours"] / med["sb3"], 2),
+                    "ours_over_sb3_per_round_median": round(statistics.median(
+                        o / b for o, b in zip(rates["ours"], rates["sb3"])), 2),
+                    "ours_over_sb3_best_rounds": round(max(rates["ours"]) / max(rates["sb3"]), 2),
+                    "goal_ours_over_sb3": 1.5})
+    print(json.dumps(out, indent=2))
+
+
+if __name__ == "__main__":
+    main()

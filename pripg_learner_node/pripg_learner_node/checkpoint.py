@@ -1,0 +1,170 @@
+"""Checkpoints: the deployable policy file and the full resume checkpoint.
+
+Both are torch files of plain types and tensors only, written atomically (temporary file in the
+same folder + os.replace) and read with torch.load(weights_only=True): a checkpoint is
+untrusted input. Every problem on loading (missing file, corrupt bytes, wrong format, shapes
+that do not match) is a CheckpointError with a one-line message.
+
+Policy file (INTERFACES.md), format "pripg-policy-v1":
+    {"format", "actor": state_dict, "obs_dim", "action_dim", "action_low", "action_high",
+     "hidden_sizes", "activation", "algo", "env_steps", "config"}
+Resume checkpoint, format "pripg-resume-v1":
+    {"format", "algo", "agent": agent.state_dict() (networks, optimizers, alpha, buffers,
+     schedule, agent RNG), "rng": {"torch", "torch_cuda", "numpy", "python"}, "runner": {...},
+     "config": plain dict}
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from .networks import SquashedGaussianActor
+
+POLICY_FORMAT = "pripg-policy-v1"
+RESUME_FORMAT = "pripg-resume-v1"
+
+
+class CheckpointError(Exception):
+    """A checkpoint file is missing, corrupt or inconsistent (one-line message)."""
+
+
+def atomic_torch_save(obj: Any, path: str | os.PathLike) -> None:
+    """torch.save to a temporary file beside `path`, fsync, then os.replace."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            torch.save(obj, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def safe_torch_load(path: str | os.PathLike, map_location: str | torch.device = "cpu") -> Any:
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint not found: {path}")
+    try:
+        return torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as exc:  # corrupt, truncated, or holding non-plain objects
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise CheckpointError(f"cannot read checkpoint {path}: {msg[:200]}") from None
+
+
+# ---------------------------------------------------------------------- policy file
+def save_policy(path: str | os.PathLike, actor: SquashedGaussianActor, meta: dict) -> None:
+    """Write the deployable policy file. meta: "algo", "env_steps", "config", optionally
+    "hidden_sizes", "activation" (taken from the actor's config otherwise)."""
+    low = (actor.action_bias - actor.action_scale).tolist()
+    high = (actor.action_bias + actor.action_scale).tolist()
+    cfg = meta.get("config", {}) or {}
+    net = cfg.get("network", {}) if isinstance(cfg, dict) else {}
+    payload = {
+        "format": POLICY_FORMAT,
+        "actor": {k: v.detach().cpu().clone() for k, v in actor.state_dict().items()},
+        "obs_dim": int(actor.obs_dim),
+        "action_dim": int(actor.action_dim),
+        "action_low": [float(x) for x in low],
+        "action_high": [float(x) for x in high],
+        "hidden_sizes": [int(h) for h in meta.get("hidden_sizes", net.get("hidden_sizes",
+                                                                          [256, 256]))],
+        "activation": str(meta.get("activation", net.get("activation", "relu"))),
+        "log_std_bounds": [float(actor.log_std_min), float(actor.log_std_max)],
+        "algo": str(meta.get("algo", "p2p_sac")),
+        "env_steps": int(meta.get("env_steps", 0)),
+        "config": cfg,
+    }
+    for key in ("eval",):
+        if key in meta:
+            payload[key] = meta[key]
+    atomic_torch_save(payload, path)
+
+
+def load_policy(path: str | os.PathLike,
+                device: str | torch.device = "cpu") -> tuple[SquashedGaussianActor, dict]:
+    """(actor in eval mode, meta dict without the weights). CheckpointError on any problem."""
+    data = safe_torch_load(path, device)
+    if not isinstance(data, dict) or data.get("format") != POLICY_FORMAT:
+        raise CheckpointError(f"{path}: not a {POLICY_FORMAT} policy file")
+    try:
+        bounds = data.get("log_std_bounds", [-5.0, 2.0])
+        actor = SquashedGaussianActor(int(data["obs_dim"]), int(data["action_dim"]),
+                                      data["action_low"], data["action_high"],
+                                      tuple(int(h) for h in data["hidden_sizes"]),
+                                      str(data["activation"]), float(bounds[0]), float(bounds[1]))
+        actor.load_state_dict(data["actor"])
+    except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise CheckpointError(f"{path}: inconsistent policy file: {msg[:200]}") from None
+    actor.to(device).eval()
+    meta = {k: v for k, v in data.items() if k != "actor"}
+    return actor, meta
+
+
+# ---------------------------------------------------------------------- RNG states
+def rng_states() -> dict:
+    """torch (+ CUDA), numpy legacy global and python `random` states, plain types only."""
+    py = random.getstate()
+    np_state = np.random.get_state()
+    return {
+        "torch": torch.get_rng_state(),
+        "torch_cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else [],
+        "numpy": {"name": str(np_state[0]), "keys": torch.from_numpy(np_state[1].astype(np.int64)),
+                  "pos": int(np_state[2]), "has_gauss": int(np_state[3]),
+                  "cached_gaussian": float(np_state[4])},
+        "python": {"version": int(py[0]), "state": [int(x) for x in py[1]],
+                   "gauss": None if py[2] is None else float(py[2])},
+    }
+
+
+def set_rng_states(state: dict) -> None:
+    torch.set_rng_state(state["torch"].cpu())
+    if state.get("torch_cuda") and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(state["torch_cuda"])
+    n = state["numpy"]
+    np.random.set_state((n["name"], n["keys"].numpy().astype(np.uint32), n["pos"],
+                         n["has_gauss"], n["cached_gaussian"]))
+    p = state["python"]
+    random.setstate((p["version"], tuple(p["state"]), p["gauss"]))
+
+
+# ---------------------------------------------------------------------- resume checkpoint
+def save_checkpoint(path: str | os.PathLike, agent, runner_state: dict, config: dict) -> None:
+    """Full resume checkpoint of an agent (sac.SACAgent & co.) plus the runner's own state."""
+    atomic_torch_save({"format": RESUME_FORMAT, "algo": agent.algo,
+                       "agent": agent.state_dict(), "rng": rng_states(),
+                       "runner": runner_state, "config": config}, path)
+
+
+def load_checkpoint(path: str | os.PathLike, device: str | torch.device = "cpu") -> dict:
+    """Read and check a resume checkpoint; the caller restores agent / RNG / runner from it."""
+    data = safe_torch_load(path, device)
+    if not isinstance(data, dict) or data.get("format") != RESUME_FORMAT:
+        raise CheckpointError(f"{path}: not a {RESUME_FORMAT} checkpoint")
+    for key in ("algo", "agent", "rng", "runner", "config"):
+        if key not in data:
+            raise CheckpointError(f"{path}: resume checkpoint lacks {key!r}")
+    return data
+
+
+def restore_agent(agent, data: dict, path: str | os.PathLike = "checkpoint") -> None:
+    """agent.load_state_dict with errors turned into CheckpointError."""
+    if data["algo"] != agent.algo:
+        raise CheckpointError(f"{path}: checkpoint is for {data['algo']!r}, not {agent.algo!r}")
+    try:
+        agent.load_state_dict(data["agent"])
+    except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise CheckpointError(f"{path}: inconsistent checkpoint: {msg[:200]}") from None

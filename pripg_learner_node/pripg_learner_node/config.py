@@ -1,0 +1,250 @@
+"""Configuration dataclasses of the learner: the paper's values as defaults (Section VI-C).
+
+Every run writes the resolved configuration (``RunConfig.to_dict()``) next to its outputs
+(``config.json`` in the run folder), and ``RunConfig.from_dict`` reads it back.
+
+Values the paper states (Section VI-C, "Compared Algorithms and Hyperparameters"):
+    2 x 256 ReLU networks, Adam lr 3e-4 (all methods);
+    P2P-SAC: beta_0 = beta_f = 10, T_p = 1e5, T_d = 0, tau_g = 1, C_P = 1e6, C = 2e6;
+    Accelerated SAC: T_p = 1e5, T_d = 5e4, beta_0 = 10 (decaying to 0), single buffer;
+    PPO: clip ratio 0.2.
+Values the paper leaves open and that we chose (the usual SAC values of Haarnoja et al. 2018,
+which are also Stable-Baselines3's and CleanRL's defaults):
+    batch B = 256, discount gamma = 0.99, Polyak rho_poly = 0.995 (tau = 0.005),
+    target entropy H_bar = -dim(U), initial temperature alpha = 1, planner-logit margin
+    epsilon = 1e-4 (the authors' code clamps the normalized action to +-0.9999, i.e. L = 1 - eps).
+
+Time convention: the schedule time t of Definition (Schedule) counts environment steps summed
+over all parallel environments (one vector step of B envs advances t by B). The schedule is
+evaluated once per vector step, at the t of the first transition of that step.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+ALGORITHMS = ("sac", "p2p_sac", "accel_sac", "ppo")
+
+
+@dataclass
+class NetworkConfig:
+    """Actor and critic networks (paper: "two hidden layers of 256 units (ReLU)")."""
+
+    hidden_sizes: tuple[int, ...] = (256, 256)
+    activation: str = "relu"  # "relu" | "tanh" | "elu"
+    log_std_min: float = -5.0  # clamp of the actor's log standard deviation (CleanRL values)
+    log_std_max: float = 2.0
+
+
+@dataclass
+class SACConfig:
+    """Soft Actor-Critic (Section II-E).
+
+    Attributes:
+        lr: Adam learning rate of actor, critics and temperature (paper: 3e-4).
+        batch_size: mini-batch size B (chosen: 256).
+        gamma: discount (chosen: 0.99).
+        polyak: rho_poly of phi_targ <- rho phi_targ + (1 - rho) phi (chosen: 0.995).
+        init_alpha: initial entropy temperature alpha (chosen: 1.0).
+        target_entropy: H_bar; None means -dim(U) (the usual choice).
+        autotune_alpha: learn alpha by minimizing L_alpha (Section V-E).
+        buffer_capacity: C, total replay capacity (paper: 2e6).
+        learning_starts: env steps (total over envs) before the first gradient update; until
+            then the learner's own actions are uniform random (the planner's are used as usual).
+        gradient_steps: gradient updates per vector step once learning has started (the
+            Stable-Baselines3 convention train_freq = 1 step, gradient_steps = 1).
+    """
+
+    lr: float = 3e-4
+    batch_size: int = 256
+    gamma: float = 0.99
+    polyak: float = 0.995
+    init_alpha: float = 1.0
+    target_entropy: float | None = None
+    autotune_alpha: bool = True
+    buffer_capacity: int = 2_000_000
+    learning_starts: int = 5_000
+    gradient_steps: int = 1
+
+
+@dataclass
+class ScheduleConfig:
+    """Three-phase maturity schedule, Definition (Schedule). Paper (P2P-SAC): T_p = 1e5, T_d = 0,
+    beta_0 = beta_f = 10."""
+
+    plateau_steps: int = 100_000  # T_p
+    anneal_steps: int = 0  # T_d (0 collapses the annealing phase)
+    beta_0: float = 10.0
+    beta_f: float = 10.0
+
+
+@dataclass
+class P2PSACConfig:
+    """P2P-SAC specific parameters (Section V).
+
+    Attributes:
+        planner_capacity: C_P, capacity of the write-once planner buffer D_P (paper: 1e6); the
+            FIFO online buffer D_O gets C - C_P (C = SACConfig.buffer_capacity).
+        gate_temperature: tau_g of eq. (SigmoidGate) (paper: 1.0).
+        logit_margin: epsilon of eq. (PlannerLogit), L = 1 - epsilon (authors: 0.9999 clamp).
+        schedule: the three-phase maturity schedule.
+    """
+
+    planner_capacity: int = 1_000_000
+    gate_temperature: float = 1.0
+    logit_margin: float = 1e-4
+    schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
+
+
+@dataclass
+class AccelSACConfig:
+    """Accelerated SAC (Beikmohammadi et al. 2024) as configured in Section VI-C: output-space
+    pseudo-label loss, plateau-then-decay T_p = 1e5, T_d = 5e4, beta_0 = 10 decaying to 0, one
+    FIFO buffer of capacity C, behaviour substitution during the plateau."""
+
+    schedule: ScheduleConfig = field(
+        default_factory=lambda: ScheduleConfig(plateau_steps=100_000, anneal_steps=50_000,
+                                               beta_0=10.0, beta_f=0.0))
+    substitute_during_plateau: bool = True
+
+
+@dataclass
+class PPOConfig:
+    """PPO (Schulman et al. 2017); paper: clip 0.2. Others are the usual Stable-Baselines3
+    defaults. rollout_steps is per environment (a rollout holds rollout_steps * B transitions)."""
+
+    lr: float = 3e-4
+    rollout_steps: int = 256
+    epochs: int = 10
+    minibatch_size: int = 256
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_ratio: float = 0.2
+    value_coef: float = 0.5
+    entropy_coef: float = 0.0
+    max_grad_norm: float = 0.5
+
+
+@dataclass
+class RunConfig:
+    """One training run.
+
+    Attributes:
+        algo: "sac" | "p2p_sac" | "accel_sac" | "ppo".
+        total_steps: env steps (total over envs) to train for.
+        seed: seeds python, numpy, torch and the envs.
+        device: "auto" (CUDA when present), "cpu" or "cuda".
+        num_envs: parallel environments B of the vector env.
+        eval_every: env steps between deterministic evaluations (0 disables).
+        eval_episodes: episodes per evaluation.
+        checkpoint_every: env steps between "last" checkpoints (0: only at the end).
+        log_every: env steps between training-metric rows.
+        run_dir: the run folder (config, metrics CSV, TensorBoard, checkpoints).
+        control_dt: seconds per env step for the runtime metric (paper: 0.02 s).
+        torch_threads: torch.set_num_threads (0 leaves torch's default).
+        progress: show a tqdm progress bar.
+        tensorboard: also write TensorBoard events.
+    """
+
+    algo: str = "p2p_sac"
+    total_steps: int = 1_000_000
+    seed: int = 0
+    device: str = "auto"
+    num_envs: int = 1
+    eval_every: int = 50_000
+    eval_episodes: int = 10
+    checkpoint_every: int = 50_000
+    log_every: int = 1_000
+    run_dir: str = "runs/p2p_sac"
+    control_dt: float = 0.02
+    torch_threads: int = 0
+    progress: bool = True
+    tensorboard: bool = True
+    network: NetworkConfig = field(default_factory=NetworkConfig)
+    sac: SACConfig = field(default_factory=SACConfig)
+    p2p: P2PSACConfig = field(default_factory=P2PSACConfig)
+    accel: AccelSACConfig = field(default_factory=AccelSACConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain (JSON/YAML/weights_only-safe) nested dict."""
+        return _plain(dataclasses.asdict(self))
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "RunConfig":
+        """Inverse of to_dict; unknown keys raise ValueError."""
+        return _from_dict(cls, data)
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def _from_dict(cls: type, data: dict[str, Any]) -> Any:
+    if not isinstance(data, dict):
+        raise ValueError(f"{cls.__name__}: expected a mapping, got {type(data).__name__}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = set(data) - set(fields)
+    if unknown:
+        raise ValueError(f"{cls.__name__}: unknown keys {sorted(unknown)}")
+    kwargs: dict[str, Any] = {}
+    defaults = cls()
+    for name, value in data.items():
+        default = getattr(defaults, name)
+        if dataclasses.is_dataclass(default):
+            kwargs[name] = _from_dict(type(default), value)
+        elif isinstance(default, tuple):
+            kwargs[name] = tuple(value)
+        else:
+            kwargs[name] = value
+    return cls(**kwargs)
+
+
+def validate(cfg: RunConfig) -> None:
+    """Raise ValueError (one line) for an inconsistent configuration."""
+    if cfg.algo not in ALGORITHMS:
+        raise ValueError(f"algo must be one of {ALGORITHMS}, got {cfg.algo!r}")
+    if cfg.device not in ("auto", "cpu", "cuda") and not str(cfg.device).startswith("cuda:"):
+        raise ValueError(f"device must be auto, cpu or cuda, got {cfg.device!r}")
+    for name in ("total_steps", "eval_every", "checkpoint_every", "log_every"):
+        if int(getattr(cfg, name)) < 0:
+            raise ValueError(f"{name} must be >= 0, got {getattr(cfg, name)}")
+    if cfg.num_envs < 1:
+        raise ValueError(f"num_envs must be >= 1, got {cfg.num_envs}")
+    s = cfg.sac
+    if s.batch_size < 1 or s.buffer_capacity < 1:
+        raise ValueError("sac.batch_size and sac.buffer_capacity must be >= 1")
+    if not 0.0 <= s.polyak <= 1.0 or not 0.0 <= s.gamma <= 1.0:
+        raise ValueError("sac.polyak and sac.gamma must be in [0, 1]")
+    if s.lr <= 0 or s.init_alpha <= 0:
+        raise ValueError("sac.lr and sac.init_alpha must be > 0")
+    p = cfg.p2p
+    if cfg.algo == "p2p_sac" and not 0 < p.planner_capacity < s.buffer_capacity:
+        raise ValueError(f"need 0 < C_P < C, got C_P={p.planner_capacity}, C={s.buffer_capacity}")
+    if p.gate_temperature <= 0:
+        raise ValueError(f"gate_temperature tau_g must be > 0, got {p.gate_temperature}")
+    if not 0.0 < p.logit_margin < 1.0:
+        raise ValueError(f"logit_margin epsilon must be in (0, 1), got {p.logit_margin}")
+    for sched in (p.schedule, cfg.accel.schedule):
+        validate_schedule(sched)
+    if cfg.algo == "p2p_sac" and p.schedule.beta_f <= 0:
+        raise ValueError("P2P-SAC needs beta_f > 0 (Definition Schedule)")
+    if cfg.ppo.rollout_steps < 1 or cfg.ppo.minibatch_size < 1 or cfg.ppo.epochs < 1:
+        raise ValueError("ppo.rollout_steps, minibatch_size and epochs must be >= 1")
+
+
+def validate_schedule(sched: ScheduleConfig) -> None:
+    if sched.plateau_steps < 0 or sched.anneal_steps < 0:
+        raise ValueError("schedule: T_p and T_d must be >= 0")
+    if sched.beta_0 < 0 or sched.beta_f < 0:
+        raise ValueError("schedule: beta_0 and beta_f must be >= 0")
+

@@ -1,0 +1,174 @@
+"""P2P-SAC: Planner-to-Policy Soft Actor-Critic (Section V, Algorithm P2P-SAC).
+
+Four mechanisms on top of SAC (sac.py):
+  (i)   dual replay buffer D = (D_P, D_O), Definition (DualBuffer), eq. (MixedSampling): replay.py
+  (ii)  three-phase maturity schedule (beta_t, M_t), Definition (Schedule): schedule.py
+  (iii) logit-space imitation anchor, eqs. (PlannerLogit), (ImitationLoss): below
+  (iv)  advantage-based sigmoid gate, eqs. (SoftValue), (PlannerAdvantage), (SigmoidGate),
+        (CompositeGate): below
+combined in the composite actor loss eq. (TotalActorLoss) L_pi = L_SAC + L_anchor with
+
+    L_anchor = E_B[ beta_t * G_phi(s, u_dagger; M_t) * h * ell(s, u_dagger) ].
+
+Note: the paper's eq. (AnchorLoss) prints E[beta_t G h] without the imitation loss ell; that is a
+typo (without ell the term does not depend on theta at all). The proof of Theorem
+(P2P_objective) and Algorithm line 12 use beta_t G h ell, which is what is implemented.
+Transitions with h = 0 (no valid planner answer) carry no anchor.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from .config import RunConfig
+from .replay import DualReplayBuffer, TransitionBatch
+from .sac import SACAgent
+from .schedule import MaturitySchedule
+
+
+# ---------------------------------------------------------------------- the paper's equations
+def planner_logit(u_dagger: torch.Tensor, u_low: torch.Tensor, u_high: torch.Tensor,
+                  margin: float = 1e-4) -> torch.Tensor:
+    """eq. (PlannerLogit): xi = atanh(clip(2 (u - u_low) / (u_high - u_low) - 1, -L, L)),
+    L = 1 - margin. Finite for every u_dagger, also on and beyond the bounds."""
+    if not 0.0 < margin < 1.0:
+        raise ValueError(f"logit margin must be in (0, 1), got {margin}")
+    limit = 1.0 - margin
+    normalized = 2.0 * (u_dagger - u_low) / (u_high - u_low) - 1.0
+    return torch.atanh(normalized.clamp(-limit, limit))
+
+
+def imitation_loss(mu: torch.Tensor, xi: torch.Tensor) -> torch.Tensor:
+    """eq. (ImitationLoss): ell(s, u_dagger) = (1/p) ||mu_theta(s) - xi_dagger||^2, per sample."""
+    return (mu - xi).pow(2).mean(-1)
+
+
+def soft_value(q_pi: torch.Tensor, log_pi: torch.Tensor, alpha: torch.Tensor) -> torch.Tensor:
+    """eq. (SoftValue): V(s) = min_j Q_j(s, u~) - alpha log pi(u~|s), u~ ~ pi(.|s)."""
+    return q_pi - alpha * log_pi
+
+
+def planner_advantage(q_dagger: torch.Tensor, value: torch.Tensor) -> torch.Tensor:
+    """eq. (PlannerAdvantage): A_dagger(s, u_dagger) = min_j Q_j(s, u_dagger) - V(s)."""
+    return q_dagger - value
+
+
+def sigmoid_gate(advantage: torch.Tensor, temperature: float = 1.0) -> torch.Tensor:
+    """eq. (SigmoidGate): m = sigma(A_dagger / tau_g)."""
+    if temperature <= 0:
+        raise ValueError(f"gate temperature tau_g must be > 0, got {temperature}")
+    return torch.sigmoid(advantage / temperature)
+
+
+def composite_gate(m: torch.Tensor, maturity: int) -> torch.Tensor:
+    """eq. (CompositeGate): G = (1 - M_t) + M_t m."""
+    return (1 - maturity) + maturity * m
+
+
+def advantage_gate(q_dagger: torch.Tensor, q_pi: torch.Tensor, log_pi: torch.Tensor,
+                   alpha: torch.Tensor, maturity: int, temperature: float = 1.0) -> torch.Tensor:
+    """G_phi(s, u_dagger; M_t) under stop-gradient (Algorithm line 13). While immature (M_t = 0)
+    this is exactly 1 and the critics are not needed."""
+    if maturity == 0:
+        return torch.ones_like(q_pi).detach()
+    with torch.no_grad():
+        value = soft_value(q_pi.detach(), log_pi.detach(), alpha.detach())
+        m = sigmoid_gate(planner_advantage(q_dagger.detach(), value), temperature)
+        return composite_gate(m, maturity)
+
+
+def anchor_loss(mu: torch.Tensor, xi: torch.Tensor, gate: torch.Tensor,
+                planner_valid: torch.Tensor, beta: float) -> torch.Tensor:
+    """L_anchor = E_B[beta_t G h ell] (eq. AnchorLoss with ell, see module docstring)."""
+    return (beta * gate.detach() * planner_valid * imitation_loss(mu, xi)).mean()
+
+
+def total_actor_loss(sac_loss: torch.Tensor, anchor: torch.Tensor) -> torch.Tensor:
+    """eq. (TotalActorLoss): L_pi = L_SAC + L_anchor."""
+    return sac_loss + anchor
+
+
+def behavior_substitution(policy_action: np.ndarray, planner_action: np.ndarray | None,
+                          planner_valid: np.ndarray | None, maturity: int) -> np.ndarray:
+    """eq. (BehaviorSubstitution): u = u_dagger if M_t = 0 and h = 1, else u~ (batched)."""
+    if planner_action is None or planner_valid is None or maturity:
+        return policy_action
+    planner_action = np.asarray(planner_action, np.float32)
+    if planner_action.shape != policy_action.shape:
+        raise ValueError(f"planner action shape {planner_action.shape} != {policy_action.shape}")
+    h = np.asarray(planner_valid, bool).reshape(-1, 1)
+    return np.where(h, planner_action, policy_action)
+
+
+# ---------------------------------------------------------------------- the agent
+class P2PSACAgent(SACAgent):
+    """Algorithm P2P-SAC. planner_action/planner_valid come from outside (planner_fn or the
+    planner node); the schedule time t is agent.env_steps."""
+
+    algo = "p2p_sac"
+
+    def __init__(self, obs_dim: int, action_dim: int, action_low, action_high,
+                 config: RunConfig | None = None, device: str | torch.device = "cpu",
+                 seed: int = 0) -> None:
+        config = config or RunConfig(algo=self.algo)
+        self.p2p = config.p2p
+        self.schedule = MaturitySchedule(self.p2p.schedule)
+        super().__init__(obs_dim, action_dim, action_low, action_high, config, device, seed)
+        self._u_low = torch.as_tensor(self.action_low, device=self.device)
+        self._u_high = torch.as_tensor(self.action_high, device=self.device)
+
+    @property
+    def maturity(self) -> int:
+        return self.schedule.maturity()
+
+    @property
+    def beta(self) -> float:
+        return self.schedule.beta()
+
+    def make_buffer(self) -> DualReplayBuffer:
+        return DualReplayBuffer(self.cfg.buffer_capacity, self.p2p.planner_capacity,
+                                self.obs_dim, self.action_dim)
+
+    def substitute(self, policy_action, planner_action, planner_valid):
+        return behavior_substitution(policy_action, planner_action, planner_valid, self.maturity)
+
+    def store(self, batch: TransitionBatch) -> None:
+        # Routing by M_t of this vector step (Definition Schedule): 0 -> D_P, 1 -> D_O.
+        self.buffer.add(batch, mature=bool(self.maturity))
+
+    def observe(self, batch: TransitionBatch) -> None:
+        super().observe(batch)
+        self.schedule.advance(len(batch))
+
+    def actor_extra_loss(self, batch, mu, action, log_pi, q_pi, alpha):
+        maturity, beta = self.maturity, self.beta
+        u_dagger, h = batch["planner_action"], batch["planner_valid"]
+        xi = planner_logit(u_dagger, self._u_low, self._u_high, self.p2p.logit_margin)
+        if maturity:
+            with torch.no_grad():
+                q_dagger = self.critic(batch["obs"], u_dagger).min(0).values
+        else:
+            q_dagger = q_pi  # unused: G == 1 while immature
+        gate = advantage_gate(q_dagger, q_pi, log_pi, alpha, maturity, self.p2p.gate_temperature)
+        anchor = anchor_loss(mu, xi, gate, h, beta)
+        h_sum = h.sum().clamp_min(1.0)
+        metrics = {"loss/anchor": anchor.detach(),
+                   "gate/mean": (gate * h).sum() / h_sum,  # mean G over h = 1 samples
+                   "planner/valid_fraction": h.mean(),
+                   "imitation/logit_mse": (imitation_loss(mu.detach(), xi) * h).sum() / h_sum}
+        return anchor, metrics
+
+    def train_metrics(self) -> dict[str, float]:
+        return {"schedule/beta": self.beta, "schedule/maturity": float(self.maturity),
+                "buffer/planner_size": float(len(self.buffer.planner_buffer)),
+                "buffer/online_size": float(len(self.buffer.online_buffer))}
+
+    def state_dict(self) -> dict:
+        state = super().state_dict()
+        state["schedule"] = self.schedule.state_dict()
+        return state
+
+    def load_state_dict(self, state: dict) -> None:
+        super().load_state_dict(state)
+        self.schedule.load_state_dict(state["schedule"])

@@ -1,0 +1,375 @@
+"""In-process training loop: vector env + optional planner_fn + an agent (rsl_rl-style runner).
+
+The Runner owns the run folder, logging, evaluation and checkpoints; the algorithm lives in the
+agent (sac.py, p2p_sac.py, accel_sac.py, ppo.py) behind act / observe / update, so the ROS
+learner node can drive the same agent with observations from topics. One loop iteration is one
+vector step of B envs, batched end to end (no per-env Python loop in the hot path):
+
+    u_dagger, h = planner_fn(env)                     # or zeros / False without a planner
+    u = agent.act(s, u_dagger, h)                      # eq. (BehaviorSubstitution) inside
+    s', r, terminated, truncated, info = env.step(u)
+    agent.observe((s, u, r, s'_final, terminated, truncated, u_dagger, h)); agent.update()
+
+Env contract: a gymnasium VectorEnv with Box spaces and same-step autoreset (info["final_obs"]
+holds s_{t+1} of envs that ended), like pripg_sim_node.vector_env.make_vector_env; for
+Gymnasium's own envs use `make_gym_vector_env`. planner_fn(env) reads what its planner needs
+from the env (in-process: env.privileged(); in the ROS graph: the sim step, for the plan
+service), so privileged state never passes through the learner's own code.
+Exact resume also restores the env if it offers `get_state() -> dict` / `set_state(dict)`
+(plain types and arrays); otherwise the env is reset on resume (learner state still exact).
+
+Run folder: config.json, train.csv, eval.csv, tensorboard/, checkpoints/last.pt (full resume
+state), checkpoints/policy_last.pt and policy_best.pt (deployable policy files).
+Ctrl-C (SIGINT) finishes the current vector step, writes the checkpoints and returns.
+"""
+
+from __future__ import annotations
+
+import collections
+import json
+import logging
+import math
+import random
+import signal
+import threading
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import torch
+
+from .accel_sac import AccelSACAgent
+from .checkpoint import (CheckpointError, load_checkpoint, restore_agent, save_checkpoint,
+                         save_policy, set_rng_states)
+from .config import RunConfig, validate
+from .evaluation import better, evaluate
+from .metrics import MetricsWriter
+from .p2p_sac import P2PSACAgent
+from .ppo import PPOAgent
+from .replay import TransitionBatch
+from .sac import SACAgent, resolve_device
+
+log = logging.getLogger(__name__)
+
+PlannerFn = Callable[[Any], tuple[np.ndarray, np.ndarray]]
+AGENTS = {"sac": SACAgent, "p2p_sac": P2PSACAgent, "accel_sac": AccelSACAgent, "ppo": PPOAgent}
+OUTCOME_SUCCESS, OUTCOME_COLLISION, OUTCOME_FALL = 1, 2, 3
+
+
+def seed_everything(seed: int) -> None:
+    """python, numpy (legacy global) and torch (CPU and CUDA) RNGs."""
+    random.seed(seed)
+    np.random.seed(seed % 2**32)
+    torch.manual_seed(seed)
+
+
+def make_agent(config: RunConfig, obs_dim: int, action_dim: int, action_low, action_high,
+               num_envs: int = 1):
+    """The agent of config.algo on config.device, seeded with config.seed."""
+    cls = AGENTS[config.algo]
+    device = resolve_device(config.device)
+    kwargs = {"num_envs": num_envs} if cls is PPOAgent else {}
+    return cls(obs_dim, action_dim, action_low, action_high, config, device, config.seed,
+               **kwargs)
+
+
+def make_gym_vector_env(env_id: str, num_envs: int = 1, **kwargs):
+    """A Gymnasium vector env with same-step autoreset, the contract the Runner expects."""
+    import gymnasium as gym
+    return gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="sync",
+                        vector_kwargs={"autoreset_mode": gym.vector.AutoresetMode.SAME_STEP},
+                        **kwargs)
+
+
+def reap_planner_fn(planner) -> PlannerFn:
+    """Adapt pripg_planner_node.reap.ReapPlanner to planner_fn: (u_body float32, valid)."""
+    def planner_fn(env):
+        privileged = env.privileged()
+        result = planner.plan(privileged.position, privileged.yaw)
+        return np.asarray(result.u_body, np.float32), np.asarray(result.valid, bool)
+    return planner_fn
+
+
+def final_next_obs(next_obs: np.ndarray, info: dict, ended: np.ndarray) -> np.ndarray:
+    """s_{t+1} of every env: info["final_obs"] where an env ended (same-step autoreset)."""
+    if not ended.any() or "final_obs" not in info:
+        return next_obs
+    final = info["final_obs"]
+    if isinstance(final, np.ndarray) and final.dtype != object:
+        return np.where(ended[:, None], final, next_obs).astype(np.float32)
+    out = np.array(next_obs, dtype=np.float32, copy=True)
+    for i in np.flatnonzero(ended):  # gymnasium's object array: only at episode ends
+        if final[i] is not None:
+            out[i] = final[i]
+    return out
+
+
+class Runner:
+    """Trains `config.algo` on `env` (and evaluates on `eval_env`, default: no evaluation).
+
+    planner_fn(env) -> (u_dagger (B, p) float32 in the action frame, h (B,) bool);
+    planner_reset(mask) is called with the envs that ended (to drop planner warm starts).
+    """
+
+    def __init__(self, config: RunConfig, env, planner_fn: PlannerFn | None = None,
+                 eval_env=None, planner_reset: Callable[[np.ndarray], None] | None = None) -> None:
+        validate(config)  # fields may have been changed after construction
+        self.config = config
+        self.env, self.eval_env = env, eval_env
+        self.planner_fn, self.planner_reset = planner_fn, planner_reset
+        space = env.single_action_space
+        obs_space = env.single_observation_space
+        if getattr(space, "shape", None) is None or len(space.shape) != 1 or \
+                not np.all(np.isfinite(space.low)) or not np.all(np.isfinite(space.high)):
+            raise ValueError("env.single_action_space must be a bounded 1-D Box")
+        if getattr(obs_space, "shape", None) is None or len(obs_space.shape) != 1:
+            raise ValueError("env.single_observation_space must be a 1-D Box")
+        mode = getattr(env, "metadata", {}).get("autoreset_mode")
+        if mode is not None and str(getattr(mode, "value", mode)) != "SameStep":
+            raise ValueError(f"env must use same-step autoreset, got {mode}")
+        self.num_envs = int(env.num_envs)
+        if config.num_envs != self.num_envs:
+            log.info("config.num_envs=%d but env has %d envs: using the env's", config.num_envs,
+                     self.num_envs)
+            config.num_envs = self.num_envs
+        self.obs_dim, self.action_dim = int(obs_space.shape[0]), int(space.shape[0])
+        self.run_dir = Path(config.run_dir)
+        self.ckpt_dir = self.run_dir / "checkpoints"
+        if config.torch_threads > 0:
+            torch.set_num_threads(config.torch_threads)
+        seed_everything(config.seed)
+        self.agent = make_agent(config, self.obs_dim, self.action_dim, space.low, space.high,
+                                self.num_envs)
+        self.obs: np.ndarray | None = None
+        self.ep_return = np.zeros(self.num_envs)
+        self.ep_length = np.zeros(self.num_envs, np.int64)
+        self.recent = collections.deque(maxlen=100)  # (return, length, outcome) of episodes
+        self.best_eval: dict | None = None
+        self.episodes = 0
+        self.wall_time = 0.0
+        self._stop = False
+        self._last_log = (0, time.perf_counter(), 0)  # (env_steps, time, updates)
+        self._last_update_metrics: dict[str, float] = {}
+
+    # ------------------------------------------------------------------ public
+    @property
+    def env_steps(self) -> int:
+        return int(self.agent.env_steps)
+
+    def train(self, resume: bool | str | Path = False) -> dict:
+        """Train up to config.total_steps env steps. resume=True continues from
+        run_dir/checkpoints/last.pt when it exists; a path resumes from that file."""
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        if resume:
+            path = self.ckpt_dir / "last.pt" if resume is True else Path(resume)
+            if path.exists() or resume is not True:
+                self.load(path)
+        if self.obs is None:
+            self.obs, _ = self.env.reset(seed=self.config.seed)
+        with open(self.run_dir / "config.json", "w") as f:
+            json.dump(self.config.to_dict(), f, indent=2)
+        writer = MetricsWriter(self.run_dir, tensorboard=self.config.tensorboard)
+        old_handler = self._install_sigint()
+        bar = _progress(self.config.progress, self.config.total_steps, self.env_steps)
+        interrupted = False
+        start = time.perf_counter()
+        self._last_log = (self.env_steps, start, self.agent.num_updates)
+        try:
+            while self.env_steps < self.config.total_steps and not self._stop:
+                prev = self.env_steps
+                self.step()
+                bar.update(self.env_steps - prev)
+                self._periodic(prev, writer, bar)
+            interrupted = self._stop
+        except KeyboardInterrupt:  # no signal handler (not the main thread): best effort
+            interrupted = True
+        finally:
+            self.wall_time += time.perf_counter() - start
+            bar.close()
+            self._restore_sigint(old_handler)
+        if interrupted:
+            log.warning("interrupted at %d env steps: saving checkpoints", self.env_steps)
+        else:
+            if self.eval_env is not None and self.config.eval_every > 0:
+                self._evaluate(writer)
+        self.save()
+        writer.close()
+        return {"env_steps": self.env_steps, "interrupted": interrupted,
+                "episodes": self.episodes, "wall_time_s": self.wall_time,
+                "best_eval": self.best_eval, "recent": self._recent_stats()}
+
+    def step(self) -> dict[str, float]:
+        """One vector step: planner query, act, env step, observe, update."""
+        obs = self.obs
+        if self.planner_fn is not None:
+            u_dagger, h = self.planner_fn(self.env)
+            u_dagger = np.asarray(u_dagger, np.float32)
+            h = np.asarray(h, bool)
+            if u_dagger.shape != (self.num_envs, self.action_dim) or h.shape != (self.num_envs,):
+                raise ValueError(f"planner_fn must return ({self.num_envs}, {self.action_dim}) "
+                                 f"actions and ({self.num_envs},) flags, got {u_dagger.shape}, "
+                                 f"{h.shape}")
+            if not np.all(np.isfinite(u_dagger[h])):
+                raise ValueError("planner_fn returned a non-finite action with h = 1")
+            u_dagger = np.where(h[:, None], u_dagger, 0.0).astype(np.float32)
+        else:
+            u_dagger = np.zeros((self.num_envs, self.action_dim), np.float32)
+            h = np.zeros(self.num_envs, bool)
+        action = self.agent.act(obs, u_dagger, h)
+        next_obs, reward, terminated, truncated, info = self.env.step(action)
+        terminated, truncated = np.asarray(terminated, bool), np.asarray(truncated, bool)
+        ended = terminated | truncated
+        reward = np.asarray(reward, np.float32)
+        self.agent.observe(TransitionBatch(
+            obs=np.asarray(obs, np.float32), action=np.asarray(action, np.float32),
+            reward=reward, next_obs=final_next_obs(np.asarray(next_obs, np.float32), info, ended),
+            terminated=terminated, truncated=truncated, planner_action=u_dagger,
+            planner_valid=h))
+        metrics = self.agent.update()
+        if metrics:
+            self._last_update_metrics = metrics
+        self.ep_return += reward
+        self.ep_length += 1
+        if ended.any():
+            self._record_episodes(ended, info)
+            if self.planner_reset is not None:
+                self.planner_reset(ended)
+        self.obs = np.asarray(next_obs, np.float32)
+        return metrics
+
+    # ------------------------------------------------------------------ checkpoints
+    def save(self) -> None:
+        """checkpoints/last.pt (resume) and policy_last.pt (deployable), atomically."""
+        cfg = self.config.to_dict()
+        save_checkpoint(self.ckpt_dir / "last.pt", self.agent, self._runner_state(), cfg)
+        save_policy(self.ckpt_dir / "policy_last.pt", self.agent.actor,
+                    {"algo": self.config.algo, "env_steps": self.env_steps, "config": cfg})
+
+    def load(self, path: str | Path) -> None:
+        """Restore agent, RNGs, runner counters and (when supported) the env from `path`."""
+        data = load_checkpoint(path, self.agent.device)
+        restore_agent(self.agent, data, path)
+        set_rng_states(data["rng"])
+        r = data["runner"]
+        try:
+            self.ep_return = r["ep_return"].numpy().astype(np.float64)
+            self.ep_length = r["ep_length"].numpy().astype(np.int64)
+            self.recent = collections.deque((tuple(x) for x in r["recent"]), maxlen=100)
+            self.best_eval = r["best_eval"]
+            self.episodes = int(r["episodes"])
+            self.wall_time = float(r["wall_time"])
+            self._last_update_metrics = dict(r.get("last_update_metrics", {}))
+        except (KeyError, AttributeError, TypeError) as exc:
+            raise CheckpointError(f"{path}: bad runner state: {exc}") from None
+        if r.get("env_state") is not None and hasattr(self.env, "set_state"):
+            self.env.set_state(r["env_state"])
+            self.obs = r["obs"].numpy().astype(np.float32)
+        else:
+            log.warning("env has no get_state/set_state: resetting it on resume")
+            self.obs, _ = self.env.reset(seed=self.config.seed + self.env_steps)
+            self.ep_return[:] = 0.0
+            self.ep_length[:] = 0
+        log.info("resumed from %s at %d env steps", path, self.env_steps)
+
+    def _runner_state(self) -> dict:
+        env_state = self.env.get_state() if hasattr(self.env, "get_state") else None
+        return {"obs": torch.from_numpy(np.asarray(self.obs, np.float32).copy()),
+                "ep_return": torch.from_numpy(self.ep_return.copy()),
+                "ep_length": torch.from_numpy(self.ep_length.copy()),
+                "recent": [list(x) for x in self.recent], "best_eval": self.best_eval,
+                "episodes": self.episodes, "wall_time": self.wall_time,
+                "env_state": env_state, "last_update_metrics": self._last_update_metrics}
+
+    # ------------------------------------------------------------------ logging / evaluation
+    def _record_episodes(self, ended: np.ndarray, info: dict) -> None:
+        outcome = np.asarray(info["outcome"]) if "outcome" in info else None
+        for i in np.flatnonzero(ended):  # only at episode ends
+            self.recent.append((float(self.ep_return[i]), int(self.ep_length[i]),
+                                -1 if outcome is None else int(outcome[i])))
+        self.episodes += int(ended.sum())
+        self.ep_return[ended] = 0.0
+        self.ep_length[ended] = 0
+
+    def _recent_stats(self) -> dict[str, float]:
+        if not self.recent:
+            return {}
+        arr = np.asarray(self.recent, dtype=np.float64)
+        stats = {"episode/return": float(arr[:, 0].mean()),
+                 "episode/length": float(arr[:, 1].mean())}
+        if np.all(arr[:, 2] >= 0):
+            stats["episode/success_rate"] = 100.0 * float(np.mean(arr[:, 2] == OUTCOME_SUCCESS))
+            stats["episode/crash_rate"] = 100.0 * float(np.mean(
+                (arr[:, 2] == OUTCOME_COLLISION) | (arr[:, 2] == OUTCOME_FALL)))
+        return stats
+
+    def _periodic(self, prev: int, writer: MetricsWriter, bar) -> None:
+        c, now = self.config, self.env_steps
+        crossed = lambda every: every > 0 and now // every > prev // every  # noqa: E731
+        if crossed(c.log_every) or now >= c.total_steps:
+            t_now = time.perf_counter()
+            steps0, t0, updates0 = self._last_log
+            dt = max(t_now - t0, 1e-9)
+            row = dict(self._recent_stats())
+            row.update(self._last_update_metrics)
+            row.update(self.agent.train_metrics())
+            row.update({"rate/env_steps_per_s": (now - steps0) / dt,
+                        "rate/updates_per_s": (self.agent.num_updates - updates0) / dt,
+                        "episodes": float(self.episodes)})
+            writer.write("train", now, row)
+            self._last_log = (now, t_now, self.agent.num_updates)
+            if "episode/return" in row:
+                bar.set_postfix(ret=f"{row['episode/return']:.1f}",
+                                succ=f"{row.get('episode/success_rate', float('nan')):.0f}")
+        if self.eval_env is not None and crossed(c.eval_every) and now < c.total_steps:
+            self._evaluate(writer)
+        if crossed(c.checkpoint_every) and now < c.total_steps:
+            self.save()
+
+    def _evaluate(self, writer: MetricsWriter) -> dict:
+        result = evaluate(lambda o: self.agent.policy_action(o, deterministic=True),
+                          self.eval_env, self.config.eval_episodes, seed=self.config.seed + 10_000,
+                          control_dt=self.config.control_dt)
+        summary = result.summary()
+        writer.write("eval", self.env_steps, summary)
+        writer.flush()
+        if better(self.best_eval, summary):
+            self.best_eval = dict(summary, env_steps=self.env_steps)
+            save_policy(self.ckpt_dir / "policy_best.pt", self.agent.actor,
+                        {"algo": self.config.algo, "env_steps": self.env_steps,
+                         "config": self.config.to_dict(), "eval": summary})
+        log.info("eval at %d: %s", self.env_steps,
+                 {k: round(v, 3) for k, v in summary.items() if not math.isnan(v)})
+        return summary
+
+    # ------------------------------------------------------------------ Ctrl-C
+    def _install_sigint(self):
+        self._stop = False
+        if threading.current_thread() is not threading.main_thread():
+            return None
+
+        def handler(signum, frame):
+            if self._stop:  # second Ctrl-C: give up immediately
+                raise KeyboardInterrupt
+            self._stop = True
+        return signal.signal(signal.SIGINT, handler)
+
+    def _restore_sigint(self, old) -> None:
+        if old is not None:
+            signal.signal(signal.SIGINT, old)
+
+
+class _NoBar:
+    def update(self, n): pass
+    def set_postfix(self, **kw): pass
+    def close(self): pass
+
+
+def _progress(enabled: bool, total: int, initial: int):
+    if not enabled:
+        return _NoBar()
+    try:
+        from tqdm import tqdm
+    except ImportError:
+        return _NoBar()
+    return tqdm(total=total, initial=initial, unit="step", dynamic_ncols=True)

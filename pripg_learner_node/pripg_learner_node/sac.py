@@ -1,0 +1,341 @@
+"""Soft Actor-Critic (Haarnoja et al. 2018), Section II-E of the paper; the base of P2P-SAC.
+
+Agent interface shared by every learner (sac, p2p_sac, accel_sac, ppo), so that the in-process
+Runner and the ROS learner node drive the same code:
+
+    actions = agent.act(obs, planner_action, planner_valid)   # (B, p) actions to execute
+    agent.observe(TransitionBatch(...))                        # store the vector step
+    metrics = agent.update()                                   # gradient step(s), may be {}
+
+act() never sees privileged state: the planner's answer (u_dagger, h) is passed in, plain SAC
+ignores it. The update of one mini-batch (`update_step`) reads top to bottom:
+
+    y       = r + gamma (1 - d) (min_j Q_targ_j(s', u~') - alpha log pi(u~'|s')),  u~' ~ pi(.|s')
+    L_Q     = sum_j E[(Q_j(s, u) - y)^2]
+    L_pi    = E[alpha log pi(u~|s) - min_j Q_j(s, u~)]  (+ actor_extra_loss, eq. TotalActorLoss)
+    L_alpha = E[-alpha (log pi(u~|s) + H_bar)],  H_bar = -dim(U)
+    phi_targ <- rho phi_targ + (1 - rho) phi
+
+Speed: the twin critics are one batched module (networks.TwinQCritic), the critic weights do
+not form gradients during the actor step (requires_grad off), Adam is one fused kernel per step
+without torch.optim's Python overhead (FusedAdam) and the Polyak step is one
+torch._foreach_lerp_.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+
+import numpy as np
+import torch
+
+from .config import NetworkConfig, RunConfig, SACConfig
+from .networks import SquashedGaussianActor, TwinQCritic
+from .replay import ReplayBuffer, TransitionBatch
+
+log = logging.getLogger(__name__)
+
+
+class FusedAdam:
+    """Adam (Kingma & Ba 2015) over a fixed list of parameters, one fused kernel per step.
+
+    Same update as torch.optim.Adam (betas 0.9/0.999, eps 1e-8, no weight decay), without its
+    per-call Python bookkeeping: torch.optim.Adam.step + zero_grad cost ~0.5-0.8 ms of Python per
+    call on this CPU, several percent of an SAC update that makes three optimizer steps.
+    Uses torch._fused_adam_ where available, else the same math with torch._foreach ops.
+    """
+
+    def __init__(self, params, lr: float, betas: tuple[float, float] = (0.9, 0.999),
+                 eps: float = 1e-8) -> None:
+        self.params = [p for p in params]
+        if not self.params:
+            raise ValueError("FusedAdam needs at least one parameter")
+        self.lr, self.betas, self.eps = float(lr), (float(betas[0]), float(betas[1])), float(eps)
+        self.exp_avg = [torch.zeros_like(p) for p in self.params]
+        self.exp_avg_sq = [torch.zeros_like(p) for p in self.params]
+        device = self.params[0].device
+        self.step_count = torch.zeros((), dtype=torch.float32, device=device)
+        self._steps = [self.step_count] * len(self.params)  # one counter shared by all
+        self._fused = hasattr(torch, "_fused_adam_") and device.type in ("cpu", "cuda")
+
+    def zero_grad(self, set_to_none: bool = True) -> None:
+        for p in self.params:
+            p.grad = None
+
+    @torch.no_grad()
+    def step(self) -> None:
+        if any(p.grad is None for p in self.params):
+            raise ValueError("FusedAdam.step: every parameter needs a gradient")
+        grads = [p.grad for p in self.params]
+        beta1, beta2 = self.betas
+        self.step_count += 1
+        if self._fused:
+            torch._fused_adam_(self.params, grads, self.exp_avg, self.exp_avg_sq, [],
+                               self._steps, lr=self.lr, beta1=beta1, beta2=beta2,
+                               weight_decay=0.0, eps=self.eps, amsgrad=False, maximize=False)
+            return
+        t = float(self.step_count)
+        torch._foreach_lerp_(self.exp_avg, grads, 1.0 - beta1)
+        torch._foreach_mul_(self.exp_avg_sq, beta2)
+        torch._foreach_addcmul_(self.exp_avg_sq, grads, grads, 1.0 - beta2)
+        denom = torch._foreach_sqrt(self.exp_avg_sq)
+        torch._foreach_div_(denom, math.sqrt(1.0 - beta2 ** t))
+        torch._foreach_add_(denom, self.eps)
+        torch._foreach_addcdiv_(self.params, self.exp_avg, denom, -self.lr / (1.0 - beta1 ** t))
+
+    def state_dict(self) -> dict:
+        return {"lr": self.lr, "betas": list(self.betas), "eps": self.eps,
+                "step": self.step_count.detach().clone(),
+                "exp_avg": [t.detach().clone() for t in self.exp_avg],
+                "exp_avg_sq": [t.detach().clone() for t in self.exp_avg_sq]}
+
+    def load_state_dict(self, state: dict) -> None:
+        n = len(self.params)
+        if len(state["exp_avg"]) != n or len(state["exp_avg_sq"]) != n:
+            raise ValueError("optimizer state does not match the parameters")
+        with torch.no_grad():
+            for dst, src in zip(self.exp_avg + self.exp_avg_sq,
+                                list(state["exp_avg"]) + list(state["exp_avg_sq"])):
+                if dst.shape != src.shape:
+                    raise ValueError(f"optimizer state shape {tuple(src.shape)} != "
+                                     f"{tuple(dst.shape)}")
+                dst.copy_(src)
+            self.step_count.copy_(state["step"])
+        self.lr, self.eps = float(state["lr"]), float(state["eps"])
+        self.betas = (float(state["betas"][0]), float(state["betas"][1]))
+
+
+def make_adam(params, lr: float) -> FusedAdam:
+    """Adam with the paper's learning rate (3e-4 by default), see FusedAdam."""
+    return FusedAdam(params, lr)
+
+
+def resolve_device(device: str) -> torch.device:
+    """"auto" -> CUDA when present, else CPU. Asking for CUDA without one is a ValueError."""
+    if device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if str(device).startswith("cuda") and not torch.cuda.is_available():
+        raise ValueError(f"device {device!r} requested but CUDA is not available")
+    return torch.device(device)
+
+
+class SACAgent:
+    """SAC on any Box action space; `action_low/high` are the env bounds."""
+
+    algo = "sac"
+
+    def __init__(self, obs_dim: int, action_dim: int, action_low, action_high,
+                 config: RunConfig | None = None, device: str | torch.device = "cpu",
+                 seed: int = 0) -> None:
+        self.config = config or RunConfig(algo=self.algo)
+        self.cfg: SACConfig = self.config.sac
+        net: NetworkConfig = self.config.network
+        self.device = resolve_device(device) if isinstance(device, str) else device
+        self.obs_dim, self.action_dim = int(obs_dim), int(action_dim)
+        self.action_low = np.asarray(action_low, np.float32).reshape(action_dim)
+        self.action_high = np.asarray(action_high, np.float32).reshape(action_dim)
+        self.actor = SquashedGaussianActor(obs_dim, action_dim, self.action_low, self.action_high,
+                                           tuple(net.hidden_sizes), net.activation,
+                                           net.log_std_min, net.log_std_max).to(self.device)
+        self.critic = TwinQCritic(obs_dim, action_dim, tuple(net.hidden_sizes),
+                                  net.activation).to(self.device)
+        self.critic_target = TwinQCritic(obs_dim, action_dim, tuple(net.hidden_sizes),
+                                         net.activation).to(self.device)
+        self.critic_target.load_state_dict(self.critic.state_dict())
+        self.critic_target.requires_grad_(False)
+        self.log_alpha = torch.tensor(math.log(self.cfg.init_alpha), device=self.device,
+                                      requires_grad=True)
+        self.target_entropy = float(-action_dim if self.cfg.target_entropy is None
+                                    else self.cfg.target_entropy)
+        self.actor_opt = make_adam(self.actor.parameters(), self.cfg.lr)
+        self.critic_opt = make_adam(self.critic.parameters(), self.cfg.lr)
+        self.alpha_opt = make_adam([self.log_alpha], self.cfg.lr)
+        self._critic_params = list(self.critic.parameters())
+        self._target_params = list(self.critic_target.parameters())
+        self.rng = np.random.default_rng(seed)  # replay sampling and warm-up actions
+        self.buffer = self.make_buffer()
+        self.env_steps = 0  # t: env steps summed over envs
+        self.num_updates = 0
+
+    # ------------------------------------------------------------------ hooks for subclasses
+    def make_buffer(self):
+        return ReplayBuffer(self.cfg.buffer_capacity, self.obs_dim, self.action_dim)
+
+    def store(self, batch: TransitionBatch) -> None:
+        self.buffer.add(batch)
+
+    def sample_batch(self) -> dict[str, torch.Tensor]:
+        data = self.buffer.sample(self.cfg.batch_size, self.rng)
+        return {k: torch.from_numpy(v).to(self.device, non_blocking=True) for k, v in data.items()}
+
+    def actor_extra_loss(self, batch: dict[str, torch.Tensor], mu: torch.Tensor,
+                         action: torch.Tensor, log_pi: torch.Tensor, q_pi: torch.Tensor,
+                         alpha: torch.Tensor) -> tuple[torch.Tensor | None, dict]:
+        """Extra actor loss term (P2P-SAC: L_anchor); None for plain SAC."""
+        return None, {}
+
+    def substitute(self, policy_action: np.ndarray, planner_action: np.ndarray | None,
+                   planner_valid: np.ndarray | None) -> np.ndarray:
+        """Behaviour substitution; plain SAC always executes its own action."""
+        return policy_action
+
+    # ------------------------------------------------------------------ agent interface
+    @property
+    def alpha(self) -> float:
+        return float(self.log_alpha.detach().exp())
+
+    @property
+    def learning_started(self) -> bool:
+        return self.env_steps >= self.cfg.learning_starts
+
+    def policy_action(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
+        """pi_theta's action (B, p), in the env bounds. Before learning_starts (and not
+        deterministic) a uniform random action."""
+        obs = np.asarray(obs, np.float32)
+        if obs.ndim != 2 or obs.shape[1] != self.obs_dim:
+            raise ValueError(f"obs must have shape (B, {self.obs_dim}), got {obs.shape}")
+        if not deterministic and not self.learning_started:
+            return self.rng.uniform(self.action_low, self.action_high,
+                                    size=(obs.shape[0], self.action_dim)).astype(np.float32)
+        with torch.no_grad():
+            o = torch.from_numpy(obs).to(self.device)
+            a = self.actor.act_deterministic(o) if deterministic else self.actor.sample(o)[0]
+        return a.cpu().numpy()
+
+    def act(self, obs: np.ndarray, planner_action: np.ndarray | None = None,
+            planner_valid: np.ndarray | None = None, deterministic: bool = False) -> np.ndarray:
+        """Actions to execute for B envs (eq. BehaviorSubstitution in the planner-guided
+        subclasses)."""
+        u = self.policy_action(obs, deterministic)
+        if deterministic:
+            return u
+        return self.substitute(u, planner_action, planner_valid)
+
+    def observe(self, batch: TransitionBatch) -> None:
+        """Store one vector step and advance t by its B transitions."""
+        self.store(batch)
+        self.env_steps += len(batch)
+
+    def update(self) -> dict[str, float]:
+        """cfg.gradient_steps updates once learning has started; metrics of the last one."""
+        if not self.learning_started or len(self.buffer) == 0:
+            return {}
+        out: dict[str, torch.Tensor] = {}
+        for _ in range(self.cfg.gradient_steps):
+            out = self.update_step(self.sample_batch())
+        return {k: float(v) for k, v in out.items()}
+
+    # ------------------------------------------------------------------ one gradient update
+    def update_step(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        obs, action, reward = batch["obs"], batch["action"], batch["reward"]
+        next_obs, terminated = batch["next_obs"], batch["terminated"]
+        alpha = self.log_alpha.detach().exp()
+
+        # Critic: soft Bellman residual of both critics (Section II-E).
+        with torch.no_grad():
+            next_action, next_log_pi, _ = self.actor.sample(next_obs)
+            q_next = self.critic_target(next_obs, next_action).min(0).values
+            y = reward + self.cfg.gamma * (1.0 - terminated) * (q_next - alpha * next_log_pi)
+        q = self.critic(obs, action)  # (2, B)
+        critic_loss = (q - y).pow(2).mean(1).sum()
+        self.critic_opt.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        self.critic_opt.step()
+
+        # Actor: eq. (SACactor) / (SACLoss), critics frozen, plus the subclass's term.
+        for p in self._critic_params:
+            p.requires_grad_(False)
+        pi_action, log_pi, mu = self.actor.sample(obs)
+        q_pi = self.critic(obs, pi_action).min(0).values
+        sac_loss = (alpha * log_pi - q_pi).mean()
+        extra, metrics = self.actor_extra_loss(batch, mu, pi_action, log_pi, q_pi, alpha)
+        actor_loss = sac_loss if extra is None else sac_loss + extra  # eq. (TotalActorLoss)
+        self.actor_opt.zero_grad(set_to_none=True)
+        actor_loss.backward()
+        self.actor_opt.step()
+        for p in self._critic_params:
+            p.requires_grad_(True)
+
+        # Temperature: L_alpha = E[-alpha (log pi + H_bar)].
+        log_pi_d = log_pi.detach()
+        if self.cfg.autotune_alpha:
+            alpha_loss = -(self.log_alpha.exp() * (log_pi_d + self.target_entropy)).mean()
+            self.alpha_opt.zero_grad(set_to_none=True)
+            alpha_loss.backward()
+            self.alpha_opt.step()
+        else:
+            alpha_loss = torch.zeros((), device=self.device)
+
+        # Polyak: phi_targ <- rho phi_targ + (1 - rho) phi.
+        with torch.no_grad():
+            torch._foreach_lerp_(self._target_params, self._critic_params, 1.0 - self.cfg.polyak)
+        self.num_updates += 1
+        metrics.update({"loss/critic": critic_loss.detach(), "loss/actor": actor_loss.detach(),
+                        "loss/sac": sac_loss.detach(), "loss/alpha": alpha_loss.detach(),
+                        "alpha": alpha, "entropy": -log_pi_d.mean(),
+                        "q_mean": q.detach().mean()})
+        return metrics
+
+    # ------------------------------------------------------------------ checkpointing
+    def state_dict(self) -> dict:
+        """Everything needed for an exact resume; plain types and tensors only."""
+        return {
+            "algo": self.algo,
+            "actor": self.actor.state_dict(),
+            "critic": self.critic.state_dict(),
+            "critic_target": self.critic_target.state_dict(),
+            "log_alpha": self.log_alpha.detach().clone(),
+            "actor_opt": self.actor_opt.state_dict(),
+            "critic_opt": self.critic_opt.state_dict(),
+            "alpha_opt": self.alpha_opt.state_dict(),
+            "buffer": self.buffer.state_dict(),
+            "rng": _rng_state_to_plain(self.rng),
+            "env_steps": self.env_steps,
+            "num_updates": self.num_updates,
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        if state.get("algo") != self.algo:
+            raise ValueError(f"checkpoint is for algo {state.get('algo')!r}, not {self.algo!r}")
+        self.actor.load_state_dict(state["actor"])
+        self.critic.load_state_dict(state["critic"])
+        self.critic_target.load_state_dict(state["critic_target"])
+        with torch.no_grad():
+            self.log_alpha.copy_(state["log_alpha"])
+        self.actor_opt.load_state_dict(state["actor_opt"])
+        self.critic_opt.load_state_dict(state["critic_opt"])
+        self.alpha_opt.load_state_dict(state["alpha_opt"])
+        self.buffer.load_state_dict(state["buffer"])
+        self.rng.bit_generator.state = _rng_state_from_plain(state["rng"])
+        self.env_steps = int(state["env_steps"])
+        self.num_updates = int(state["num_updates"])
+
+    def train_metrics(self) -> dict[str, float]:
+        """Per-step quantities worth logging besides the losses."""
+        return {"buffer/size": float(len(self.buffer))}
+
+
+def _rng_state_to_plain(rng: np.random.Generator) -> dict:
+    """numpy Generator state as strings (its 128-bit ints as decimal text)."""
+    return _stringify(rng.bit_generator.state)
+
+
+def _rng_state_from_plain(state: dict) -> dict:
+    return _destringify(state)
+
+
+def _stringify(value):
+    if isinstance(value, dict):
+        return {k: _stringify(v) for k, v in value.items()}
+    if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+        return f"int:{int(value)}"
+    return value
+
+
+def _destringify(value):
+    if isinstance(value, dict):
+        return {k: _destringify(v) for k, v in value.items()}
+    if isinstance(value, str) and value.startswith("int:"):
+        return int(value[4:])
+    return value

@@ -1,0 +1,217 @@
+"""Runner: run folder, planner-guided loop, exact resume, Ctrl-C, PPO, the project's own env."""
+
+import csv
+import json
+import os
+import signal
+import types
+
+import numpy as np
+import pytest
+import torch
+
+from pripg_learner_node.checkpoint import load_policy
+from pripg_learner_node.config import RunConfig
+from pripg_learner_node.runner import Runner, make_gym_vector_env
+
+torch.set_num_threads(1)  # small networks: threads only add overhead
+
+
+class StatefulPendulum:
+    """Gymnasium's Pendulum-v1 vector env (same-step autoreset) with a privileged() view for a
+    synthetic planner and get_state/set_state for exact resume."""
+
+    def __init__(self, num_envs=2):
+        self.env = make_gym_vector_env("Pendulum-v1", num_envs)
+
+    def __getattr__(self, name):
+        return getattr(self.env, name)
+
+    def reset(self, seed=None, options=None):
+        return self.env.reset(seed=seed, options=options)
+
+    def step(self, actions):
+        return self.env.step(actions)
+
+    def privileged(self):
+        theta = np.array([e.unwrapped.state[0] for e in self.env.envs])
+        theta_dot = np.array([e.unwrapped.state[1] for e in self.env.envs])
+        return types.SimpleNamespace(position=np.stack([np.cos(theta), np.sin(theta)], 1),
+                                     yaw=theta_dot, full_state=np.zeros((len(theta), 0)))
+
+    def get_state(self):
+        out = []
+        for e in self.env.envs:
+            bg = e.unwrapped.np_random.bit_generator.state
+            out.append({"state": torch.tensor(e.unwrapped.state, dtype=torch.float64),
+                        "rng": json.dumps(bg), "elapsed": int(e._elapsed_steps)})
+        return {"envs": out}
+
+    def set_state(self, state):
+        self.env.reset()  # gymnasium refuses step() before a reset; then overwrite the state
+        for e, s in zip(self.env.envs, state["envs"]):
+            e.unwrapped.state = s["state"].numpy().copy()
+            e.unwrapped.np_random.bit_generator.state = json.loads(s["rng"])
+            e._elapsed_steps = s["elapsed"]
+
+
+def synthetic_planner(env):
+    """A damping 'planner': u = -2 theta_dot, unavailable (h = 0) in about a third of the steps.
+    Like every planner_fn it reads what it needs from the env (here its privileged() view)."""
+    privileged = env.privileged()
+    u = np.clip(-2.0 * privileged.yaw, -2.0, 2.0).astype(np.float32)[:, None]
+    return u, np.floor(np.abs(privileged.yaw) * 1e4) % 3 != 0
+
+
+def tiny_config(tmp_path, algo="p2p_sac", total=400, **kw):
+    cfg = RunConfig(algo=algo, total_steps=total, num_envs=2, eval_every=200, eval_episodes=2,
+                    checkpoint_every=200, log_every=100, run_dir=str(tmp_path / algo),
+                    progress=False, tensorboard=False, seed=7)
+    cfg.network.hidden_sizes = (32, 32)
+    cfg.sac.batch_size = 32
+    cfg.sac.learning_starts = 100
+    cfg.sac.buffer_capacity = 2000
+    cfg.p2p.planner_capacity = 1000
+    cfg.p2p.schedule.plateau_steps = 150
+    cfg.accel.schedule.plateau_steps = 150
+    cfg.accel.schedule.anneal_steps = 100
+    cfg.ppo.rollout_steps = 50
+    cfg.ppo.minibatch_size = 50
+    cfg.ppo.epochs = 2
+    for k, v in kw.items():
+        setattr(cfg, k, v)
+    return cfg
+
+
+def read_csv(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_run_folder_and_metrics(tmp_path):
+    cfg = tiny_config(tmp_path, "p2p_sac", tensorboard=True)
+    env = StatefulPendulum()
+    result = Runner(cfg, env, planner_fn=synthetic_planner,
+                    eval_env=make_gym_vector_env("Pendulum-v1", 2)).train()
+    run = tmp_path / "p2p_sac"
+    assert result["env_steps"] == 400 and not result["interrupted"]
+    assert RunConfig.from_dict(json.loads((run / "config.json").read_text())) == cfg
+    train = read_csv(run / "train.csv")
+    assert [int(r["env_steps"]) for r in train] == [100, 200, 300, 400]
+    for key in ("schedule/beta", "schedule/maturity", "gate/mean", "loss/critic", "loss/actor",
+                "loss/anchor", "alpha", "rate/env_steps_per_s", "rate/updates_per_s",
+                "episode/return"):
+        assert key in train[0], key
+    assert [float(r["schedule/maturity"]) for r in train] == [0.0, 1.0, 1.0, 1.0]
+    assert float(train[0]["gate/mean"]) == 1.0 and float(train[-1]["gate/mean"]) < 1.0
+    evals = read_csv(run / "eval.csv")
+    assert [int(r["env_steps"]) for r in evals] == [200, 400]
+    assert (run / "tensorboard").is_dir() and any((run / "tensorboard").iterdir())
+    for name in ("last.pt", "policy_last.pt", "policy_best.pt"):
+        torch.load(run / "checkpoints" / name, weights_only=True)
+    actor, meta = load_policy(run / "checkpoints" / "policy_best.pt")
+    assert meta["algo"] == "p2p_sac" and meta["action_low"] == [-2.0]
+    out = actor.act_deterministic(torch.zeros(3, 3))
+    assert out.shape == (3, 1) and torch.all(out.abs() <= 2.0)
+
+
+def test_behavior_substitution_and_buffer_routing_in_the_loop(tmp_path):
+    cfg = tiny_config(tmp_path, "p2p_sac", total=300, eval_every=0)
+    runner = Runner(cfg, StatefulPendulum(), planner_fn=synthetic_planner)
+    runner.train()
+    dp, do = runner.agent.buffer.planner_buffer, runner.agent.buffer.online_buffer
+    assert len(dp) == 152 and len(do) == 148  # t <= T_p = 150: D_P (vector steps of 2)
+    h = dp.data["planner_valid"][: len(dp)] > 0
+    assert 0 < h.sum() < len(dp)
+    np.testing.assert_array_equal(dp.data["action"][: len(dp)][h],
+                                  dp.data["planner_action"][: len(dp)][h])
+    h_o = do.data["planner_valid"][: len(do)] > 0
+    assert h_o.any()
+    online_actions = do.data["action"][: len(do)][h_o]
+    assert not np.any(online_actions == do.data["planner_action"][: len(do)][h_o])
+
+
+@pytest.mark.parametrize("algo", ["p2p_sac", "accel_sac", "sac", "ppo"])
+def test_exact_resume(tmp_path, algo):
+    total = 400
+    straight = Runner(tiny_config(tmp_path / "a", algo, total=total), StatefulPendulum(),
+                      planner_fn=synthetic_planner)
+    straight.train()
+    half = Runner(tiny_config(tmp_path / "b", algo, total=total // 2), StatefulPendulum(),
+                  planner_fn=synthetic_planner)
+    half.train()
+    resumed = Runner(tiny_config(tmp_path / "b", algo, total=total), StatefulPendulum(),
+                     planner_fn=synthetic_planner)
+    resumed.train(resume=True)
+    assert resumed.env_steps == straight.env_steps == total
+    a, b = straight.agent.state_dict(), resumed.agent.state_dict()
+    for key in ("actor", "critic", "value"):
+        if key in a:
+            for k in a[key]:
+                torch.testing.assert_close(a[key][k], b[key][k], rtol=0, atol=0)
+    if "buffer" in a:
+        torch.testing.assert_close(a["buffer"], b["buffer"], rtol=0, atol=0)
+    np.testing.assert_array_equal(straight.obs, resumed.obs)
+    assert straight.recent == resumed.recent
+
+
+def test_ctrl_c_saves_and_resume_finishes(tmp_path):
+    cfg = tiny_config(tmp_path, "p2p_sac", total=300, eval_every=0, checkpoint_every=0)
+    calls = {"n": 0}
+
+    def interrupting_planner(env):
+        calls["n"] += 1
+        if calls["n"] == 60:
+            os.kill(os.getpid(), signal.SIGINT)
+        return synthetic_planner(env)
+
+    result = Runner(cfg, StatefulPendulum(), planner_fn=interrupting_planner).train()
+    assert result["interrupted"] and result["env_steps"] == 120
+    ckpt = tmp_path / "p2p_sac" / "checkpoints" / "last.pt"
+    assert ckpt.exists()
+    resumed = Runner(cfg, StatefulPendulum(), planner_fn=synthetic_planner)
+    result = resumed.train(resume=True)
+    assert not result["interrupted"] and result["env_steps"] == 300
+
+
+def test_bad_inputs(tmp_path):
+    cfg = tiny_config(tmp_path, "p2p_sac")
+    with pytest.raises(ValueError, match="same-step"):
+        import gymnasium as gym
+        Runner(cfg, gym.make_vec("Pendulum-v1", num_envs=2, vectorization_mode="sync"))
+    with pytest.raises(AttributeError, match="privileged"):  # the planner_fn reads the env
+        Runner(cfg, make_gym_vector_env("Pendulum-v1", 2), planner_fn=synthetic_planner).train()
+    runner = Runner(cfg, StatefulPendulum(), planner_fn=lambda p: (np.zeros((3, 1)), np.ones(3)))
+    with pytest.raises(ValueError, match="planner_fn must return"):
+        runner.train()
+    with pytest.raises(ValueError):
+        RunConfig(algo="dqn")
+    from pripg_learner_node.config import validate
+    plain = RunConfig(algo="sac")
+    plain.sac.buffer_capacity = 100
+    validate(plain)  # C_P < C only constrains P2P-SAC
+    p2p = RunConfig(algo="p2p_sac")
+    p2p.sac.buffer_capacity = 100
+    with pytest.raises(ValueError, match="C_P"):
+        Runner(p2p, StatefulPendulum())
+
+
+def test_project_env_and_reap_planner(tmp_path):
+    vector_env = pytest.importorskip("pripg_sim_node.vector_env")
+    reap = pytest.importorskip("pripg_planner_node.reap")
+    from pripg_learner_node.runner import reap_planner_fn
+    env = vector_env.make_vector_env("kinematic", num_envs=4, seed=0)
+    planner = reap.ReapPlanner(env.arena)
+    cfg = tiny_config(tmp_path, "p2p_sac", total=800, eval_every=400, eval_episodes=4)
+    cfg.p2p.schedule.plateau_steps = 600
+    runner = Runner(cfg, env, planner_fn=reap_planner_fn(planner),
+                    eval_env=vector_env.make_vector_env("kinematic", num_envs=4, seed=1),
+                    planner_reset=planner.reset)
+    runner.train()
+    dp = runner.agent.buffer.planner_buffer
+    assert len(dp) == 604 and dp.data["planner_valid"][:604].mean() > 0.5
+    assert np.all(np.abs(dp.data["action"][:604]) <= 0.7)
+    ev = read_csv(tmp_path / "p2p_sac" / "eval.csv")[-1]
+    for key in ("success_rate", "crash_rate", "path_optimality", "runtime_s", "average_velocity"):
+        assert key in ev
+    assert 0.0 <= float(ev["success_rate"]) + float(ev["crash_rate"]) <= 100.0
