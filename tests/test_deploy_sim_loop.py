@@ -43,6 +43,7 @@ def test_deploy_node_drives_the_standin_to_the_goal(processes, ros, tmp_path):
     assert dist < 0.3 + 0.05, final  # goal radius, plus the coasting after StopMove
     assert abs(final["yaw"] - math.pi / 2) < 0.15, final  # yaw hold removed most of 0.25 rad
     assert final["command"] == [0.0, 0.0, 0.0]
+    assert not any(json.loads(m.data)["collided"] for m in states), "touched a cylinder or a wall"
     reqs = [json.loads(m.data) for m in logged]
     assert sum(r["api_id"] == 1008 for r in reqs) > 20
     assert reqs[-1]["api_id"] == 1003  # StopMove was the last request the robot got

@@ -53,7 +53,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--paper", action="store_true", help="the paper's budget (1M steps, T_p = 1e5)")
     p.add_argument("--eval-every", type=int, default=None, help="env steps between evaluations")
     p.add_argument("--eval-episodes", type=int, default=None)
-    p.add_argument("--torch-threads", type=int, default=0, help="torch threads (0: torch's default)")
+    p.add_argument("--torch-threads", type=int, default=1,
+                   help="torch threads (default 1: the sim and planner nodes need the other core; 0: torch's default)")
     p.add_argument("--in-process", action="store_true", help="no ROS: env and planner in this process")
     p.add_argument("--no-planner", action="store_true", help="do not use or start a planner (h = 0)")
     p.add_argument("--sim-namespaces", nargs="+", default=[""], metavar="NS",

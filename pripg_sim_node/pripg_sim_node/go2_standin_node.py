@@ -26,6 +26,7 @@ import time
 
 import numpy as np
 
+from .arena import Arena
 from .kinematic import KINEMATIC_FIT
 
 API_ID_STOP_MOVE = 1003
@@ -36,11 +37,13 @@ class KinematicGo2:
     """One robot: v += (1 - exp(-dt/tau)) (u - v) for u = (vx, vy, wz), then the pose moves with
     the body velocity rotated by the heading (tau from KINEMATIC_FIT, fitted to Go2Sim)."""
 
-    def __init__(self, x: float, y: float, yaw: float, tau: float = KINEMATIC_FIT.tau) -> None:
+    def __init__(self, x: float, y: float, yaw: float, tau: float = KINEMATIC_FIT.tau,
+                 arena: Arena | None = None) -> None:
         self.p = np.array([x, y], dtype=np.float64)
         self.psi = float(yaw)
         self.v = np.zeros(3)
         self.tau = float(tau)
+        self.arena = arena
 
     def tick(self, command: np.ndarray, dt: float = 0.02) -> None:
         self.v += (1.0 - math.exp(-dt / self.tau)) * (np.asarray(command, dtype=np.float64) - self.v)
@@ -54,7 +57,7 @@ class KinematicGo2:
                 np.array([math.cos(self.psi / 2), 0.0, 0.0, math.sin(self.psi / 2)]))
 
     def collided(self) -> bool:
-        return False
+        return self.arena is not None and bool(self.arena.in_collision(self.p))
 
     def fallen(self) -> bool:
         return False
@@ -118,6 +121,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dropout", type=float, default=0.0, help="probability a pose is not sent")
     p.add_argument("--move-timeout", type=float, default=0.5)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--empty-arena", action="store_true",
+                   help="no cylinders or walls (default: the paper's arena, reported in state.collided)")
     return p
 
 
@@ -133,12 +138,13 @@ def main(argv: list[str] | None = None) -> int:
 
     argv = list(sys.argv if argv is None else argv)
     a = build_parser().parse_args(remove_ros_args(argv)[1:])
+    arena = None if a.empty_arena else Arena()  # the paper's cylinders and walls, as in training
     if a.backend == "mujoco":
         from .go2_mujoco import Go2Sim
-        robot = Go2Sim()
+        robot = Go2Sim(arena)
         robot.reset(a.x, a.y, a.yaw)
     else:
-        robot = KinematicGo2(a.x, a.y, a.yaw)
+        robot = KinematicGo2(a.x, a.y, a.yaw, arena=arena)
     rng = np.random.default_rng(a.seed)
     sport = SportState(a.move_timeout)
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
