@@ -1,0 +1,130 @@
+"""Configuration of the REAP-based planner agent (paper Sections II-C, II-D, III, VI-A).
+
+Defaults are the paper's values where the paper gives them (single integrator at 50 Hz,
+N = 15, beta = 100, u_low = u_high = 0.5 m/s, goal from the Arena) and the REAP-T / authors'
+code values where the paper is silent (Q = I, R = 0.5 I; see /work/shared/FACTS.md).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class ReapConfig:
+    """Parameters of eqs. (LinearModel), (TightenedSets), (OptimizationProblemMain),
+    (BarrierFunction) and (REAP).
+
+    Model and cost (eq. LinearModel, eq. MPCCostFunction):
+        dt: sampling period of the single integrator z+ = z + dt u (A = I, B = dt I).
+        horizon: prediction horizon N.
+        q_weight, r_weight: L_x = q_weight I, L_u = r_weight I.
+        terminal_weight: "dare" (default, REAP-T: L_N from the discrete algebraic Riccati
+            equation of (A, B, L_x, L_u)) or "q" (the authors' code: L_N = L_x).
+    Tightened sets (eq. TightenedSets):
+        u_max: box input limit |u_i| <= u_max per world axis (paper: 0.5 m/s).
+        obstacle_margin: inflation = obstacle_radius + arena.robot_radius + obstacle_margin.
+        obstacle_inflation: if not None, the total inflation radius used instead (the
+            authors' code uses 0.30 m, which is less than the physical collision distance
+            0.23 + robot_radius of the Arena; use only to reproduce their planner).
+        wall_margin: if None, arena.robot_radius + obstacle_margin (consistent with the
+            Arena's collision test); the authors' code uses 0.35 m.
+        tie_break_angle: rotation (rad) of an obstacle halfspace normal when the robot is
+            (nearly) straight behind the obstacle as seen from the goal; breaks the symmetric
+            deadlock towards a deterministic side (+x when exactly on the centre line).
+        tie_break_cone: half-angle (rad) of the cone behind an obstacle where the rotation
+            acts (linearly faded to zero at the cone's edge).
+        tie_break_blocked_cone: the wider cone used when the point's own flank of the
+            cylinder is closed by a wall margin or another cylinder (a concave dead end);
+            the rotation then points to the open flank.
+        tie_break_blocked_angle: the largest rotation (rad) in that case (capped by
+            feasibility of the linearization point).
+    Barrier and flow (eq. BarrierFunction, eq. REAP):
+        beta: barrier sharpness (paper: 100).
+        omega: tightening parameter omega of eq. (BarrierFunction); the flow converges to
+            the problem with every constraint tightened by 1/omega (rows of eq. Constraintall
+            are normalized to unit norm, so 1/omega is in m/s).
+            omega >= beta, so the barrier's domain contains the feasible set; the step rule
+            below keeps every iterate strictly feasible.
+        zeta: primal flow speed (Euler step length before the step rule; 1 = full
+            Newton-preconditioned step).
+        zeta_dual: dual flow speed (Euler step in log-coordinates of lambda).
+        dual_predictor: evaluate the dual gradient of eq. (REAP) at the primal flow's target
+            u + d (an extragradient-type discretization) instead of at the feasible iterate;
+            same fixed points, much faster dual convergence when the primal is stopped by the
+            fraction-to-boundary rule.
+        dual_growth_max: per-iteration bound on lambda_new / lambda (part of Psi).
+        lambda_init, lambda_min, lambda_max: initial dual value and the box of the dual
+            projection Psi.
+        fraction_to_boundary: every iterate keeps c_i(u) <= (1 - tau) c_i(u_prev) < 0.
+        armijo: sufficient-decrease constant of the backtracking on the barrier function.
+        backtrack: step shrink factor of the backtracking; max_backtracks candidates.
+        warm_start_duals: also shift the duals lambda of the previous call (else restart
+            them at lambda_init; the primal warm start is always used when feasible).
+    Budget:
+        max_iterations: default iteration budget per plan() call.
+        t_cpu: default wall-clock budget (s) per call, or None for iterations only.
+        tol: an env stops iterating when its primal step and dual change are below tol.
+    Unsafe handling:
+        unsafe_action: "push_out" (a one-step move away from the violated constraints,
+            used only if it keeps every satisfied constraint satisfied and is collision-free;
+            zero otherwise) or "zero".
+    """
+
+    dt: float = 0.02
+    horizon: int = 15
+    q_weight: float = 1.0
+    r_weight: float = 0.5
+    terminal_weight: str = "dare"
+    u_max: float = 0.5
+    obstacle_margin: float = 0.05
+    obstacle_inflation: float | None = None
+    wall_margin: float | None = None
+    tie_break_angle: float = 0.35
+    tie_break_cone: float = 0.35
+    tie_break_blocked_cone: float = 1.5707963267948966
+    tie_break_blocked_angle: float = 1.0
+    beta: float = 100.0
+    omega: float = 1.0e5
+    zeta: float = 1.0
+    zeta_dual: float = 1.0
+    dual_predictor: bool = True
+    dual_growth_max: float = 3.0
+    lambda_init: float = 1.0e-2
+    lambda_min: float = 1.0e-6
+    lambda_max: float = 1.0e6
+    fraction_to_boundary: float = 0.99
+    armijo: float = 1.0e-4
+    backtrack: float = 0.5
+    max_backtracks: int = 12
+    warm_start_duals: bool = True
+    max_iterations: int = 10
+    t_cpu: float | None = None
+    tol: float = 1.0e-10
+    unsafe_action: str = "push_out"
+
+    def __post_init__(self) -> None:
+        if self.dt <= 0 or self.horizon < 1:
+            raise ValueError("ReapConfig: dt must be > 0 and horizon >= 1")
+        if self.q_weight < 0 or self.r_weight <= 0:
+            raise ValueError("ReapConfig: need q_weight >= 0 and r_weight > 0 (L_u > 0)")
+        if self.terminal_weight not in ("dare", "q"):
+            raise ValueError("ReapConfig: terminal_weight must be 'dare' or 'q'")
+        if self.u_max <= 0:
+            raise ValueError("ReapConfig: u_max must be > 0")
+        if self.beta <= 0 or self.omega < self.beta:
+            raise ValueError("ReapConfig: need beta > 0 and omega >= beta")
+        if self.zeta <= 0 or self.zeta_dual <= 0 or self.dual_growth_max <= 1:
+            raise ValueError("ReapConfig: need zeta, zeta_dual > 0 and dual_growth_max > 1")
+        if not 0.0 < self.fraction_to_boundary < 1.0:
+            raise ValueError("ReapConfig: fraction_to_boundary must be in (0, 1)")
+        if not 0.0 < self.backtrack < 1.0 or self.max_backtracks < 0:
+            raise ValueError("ReapConfig: backtrack must be in (0, 1), max_backtracks >= 0")
+        if not 0.0 < self.lambda_min <= self.lambda_init <= self.lambda_max:
+            raise ValueError("ReapConfig: need 0 < lambda_min <= lambda_init <= lambda_max")
+        if self.max_iterations < 0:
+            raise ValueError("ReapConfig: max_iterations must be >= 0")
+        if self.t_cpu is not None and self.t_cpu < 0:
+            raise ValueError("ReapConfig: t_cpu must be >= 0 or None")
+        if self.unsafe_action not in ("push_out", "zero"):
+            raise ValueError("ReapConfig: unsafe_action must be 'push_out' or 'zero'")

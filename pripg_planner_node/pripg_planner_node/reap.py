@@ -1,0 +1,345 @@
+"""REAP-based anytime-feasible planner agent (paper Section III, Definition AnytimePlanner).
+
+The planner runs the primal-dual flow of eq. (REAP) on the modified barrier function of
+eq. (BarrierFunction),
+    B(u, lambda) = J(u) - sum_i lambda_i log(-beta (eta_i^T u + g_i + 1/omega) + 1),
+for the condensed MPC problem of mpc_problem.MpcProblem (eq. Constraintall), batched over B
+environments in one vectorized numpy computation.
+
+Discrete-time integration (documented step rule; every iterate is strictly feasible):
+* Primal: one Euler step of du/drho = -zeta M^{-1} grad_u B, i.e. the flow in the metric of
+  the barrier Hessian M = 2H + sum_i lambda_i beta^2 eta_i eta_i^T / s_i^2 (same fixed
+  points as the plain gradient flow, far better conditioned). The step length alpha is
+  (1) capped by a fraction-to-boundary rule, alpha <= tau (-c_i - m) / (eta_i^T d) for every
+      row with eta_i^T d > 0, so c_i(u_new) + m <= (1 - tau) (c_i(u) + m) < 0 with
+      m = STRICT_MARGIN (strict feasibility of eq. Constraintall is kept exactly: the rows
+      are linear in u), and
+  (2) backtracked (factor `backtrack`) until the Armijo condition on B(., lambda) holds;
+      if no candidate passes, the iterate does not move (still feasible).
+* Dual: one Euler step of d lambda/drho = zeta_dual (grad_lambda B + Psi) taken in
+  log-coordinates (lambda = e^theta, so the step is lambda <- lambda s^(-zeta_dual) with
+  s_i = 1 - beta (c_i + 1/omega)); the projection Psi clips lambda to
+  [lambda_min, lambda_max], which keeps the duals non-negative. Fixed points are those of
+  eq. (REAP): lambda_i = 0 or c_i = -1/omega (up to lambda_min = 1e-6 > 0, which keeps a
+  dormant row able to re-activate within a few iterations after a warm start; its bias on
+  u_dagger measured ~1e-5 m/s).
+  With dual_predictor (default) the dual gradient is evaluated at the primal flow's target
+  u + d (extragradient-type); the step is bounded by dual_growth_max.
+* Strictness guard: after each step the rows are re-evaluated exactly; an env whose new
+  iterate would not satisfy every row strictly (rounding) keeps its previous iterate.
+* omega >= beta: the barrier's domain c_i < 1/beta - 1/omega contains the feasible set,
+  and the fixed point is the QP tightened by 1/omega m/s (u_dagger -> u* as omega grows).
+
+Feasible start: the warm start (previous sequence shifted by one step, zero appended: the
+terminal law of Omega) re-linearized around its own prediction; if that is not strictly
+feasible (model mismatch), u = 0 linearized at z_0, which is strictly feasible whenever
+the robot is strictly inside the tightened set. Otherwise the env is unsafe: valid = False
+and a defined safe action (a checked push-out, or zero). The first input of the last iterate
+is the planner agent's action u_dagger.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from pripg_sim_node.arena import Arena
+from pripg_sim_node.frames import world_to_body
+
+from .config import ReapConfig
+from .mpc_problem import LinearizedConstraints, MpcProblem, _as_positions
+
+log = logging.getLogger(__name__)
+
+# Every iterate keeps eta_i^T u + g_i <= -STRICT_MARGIN (m/s), so that rounding differences
+# between evaluations of eq. (Constraintall) can never make a reported iterate infeasible.
+STRICT_MARGIN = 1e-10
+
+# callback(iteration, u (b, 2N), z0 (b, 2), constraints, env_index (b,)) on every iterate,
+# including the feasible start (iteration 0); b counts only the envs with a feasible start.
+IterateCallback = Callable[[int, np.ndarray, np.ndarray, LinearizedConstraints, np.ndarray], None]
+
+
+@dataclass
+class PlanResult:
+    """Output of ReapPlanner.plan (INTERFACES.md), plus the full sequence for diagnostics."""
+
+    u_world: np.ndarray  # (B, 2) first input u_dagger, world frame
+    u_body: np.ndarray  # (B, 2) world_to_body(u_world, yaw)
+    valid: np.ndarray  # (B,) bool: a feasible start existed (h_t)
+    iterations: np.ndarray  # (B,) int: iterations performed for each env
+    compute_time_s: float
+    u_sequence: np.ndarray  # (B, 2N) last iterate (zeros for invalid envs)
+
+
+class ReapPlanner:
+    """Batched REAP planner: plan(position, yaw) -> PlanResult, with per-env warm starts."""
+
+    def __init__(self, arena: Arena, config: ReapConfig = ReapConfig()) -> None:
+        self.config = config
+        self.arena = arena
+        self.problem = MpcProblem(arena, config)
+        self._u_warm: np.ndarray | None = None
+        self._lam_warm: np.ndarray | None = None
+        self._has_warm: np.ndarray | None = None
+
+    # ------------------------------------------------------------------ warm start
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        """Drop warm starts (all, or the envs where mask is True)."""
+        if mask is None or self._has_warm is None:
+            self._u_warm = self._lam_warm = self._has_warm = None
+            return
+        mask = np.asarray(mask, dtype=bool)
+        if mask.shape != self._has_warm.shape:
+            raise ValueError(f"reset mask must have shape {self._has_warm.shape}")
+        self._has_warm[mask] = False
+
+    def keep(self, mask: np.ndarray) -> None:
+        """Keep only the warm starts of the envs where mask is True (the batch shrinks to
+        mask.sum() envs, in the same order), e.g. to drop finished episodes."""
+        if self._has_warm is None:
+            return
+        mask = np.asarray(mask, dtype=bool)
+        if mask.shape != self._has_warm.shape:
+            raise ValueError(f"keep mask must have shape {self._has_warm.shape}")
+        self._u_warm = self._u_warm[mask]
+        self._lam_warm = self._lam_warm[mask]
+        self._has_warm = self._has_warm[mask]
+
+    def warm_start(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(shifted u (B, 2N), has_warm (B,)) that the next call starts from, or None."""
+        if self._u_warm is None:
+            return None
+        return self._u_warm.copy(), self._has_warm.copy()
+
+    def _store_warm(self, u: np.ndarray, lam: np.ndarray, ok: np.ndarray) -> None:
+        """Shift + append (eq. Tconstraints terminal law u = 0) for the next call."""
+        pr = self.problem
+        bsz = u.shape[0]
+        us = np.zeros_like(u)
+        us[:, :-2] = u[:, 2:]
+        ls = lam.copy()
+        nsr = pr.N * pr.n_s
+        lam_s = lam[:, :nsr].reshape(bsz, pr.N, pr.n_s)
+        lam_u = lam[:, nsr:].reshape(bsz, pr.N, 4)
+        lam_s = np.concatenate([lam_s[:, 1:], lam_s[:, -1:]], axis=1)
+        lam_u = np.concatenate([lam_u[:, 1:], np.full_like(lam_u[:, -1:], self.config.lambda_init)],
+                               axis=1)
+        ls[:, :nsr] = lam_s.reshape(bsz, -1)
+        ls[:, nsr:] = lam_u.reshape(bsz, -1)
+        self._u_warm, self._lam_warm, self._has_warm = us, ls, ok.copy()
+
+    # ------------------------------------------------------------------ structured rows
+    def _g_mul(self, d: np.ndarray, lc: LinearizedConstraints) -> np.ndarray:
+        """eta d for every row, shape (b, n_rows)."""
+        pr = self.problem
+        b = d.shape[0]
+        dd = d.reshape(b, pr.N, 2)
+        dz = pr.dt * np.cumsum(dd, axis=1)
+        cs = (lc.a[..., 0] * dz[:, :, None, 0] + lc.a[..., 1] * dz[:, :, None, 1]) \
+            * pr.stage_scale[None, :, None]
+        cu = np.stack([dd[..., 0], -dd[..., 0], dd[..., 1], -dd[..., 1]], axis=-1)
+        return np.concatenate([cs.reshape(b, -1), cu.reshape(b, -1)], axis=1)
+
+    def _gt_mul(self, v: np.ndarray, lc: LinearizedConstraints) -> np.ndarray:
+        """eta^T v, shape (b, 2N)."""
+        pr = self.problem
+        b = v.shape[0]
+        nsr = pr.N * pr.n_s
+        vs = v[:, :nsr].reshape(b, pr.N, pr.n_s)
+        vu = v[:, nsr:].reshape(b, pr.N, 4)
+        w = (vs[..., None] * lc.a).sum(axis=2) * (pr.dt * pr.stage_scale)[None, :, None]
+        w = np.cumsum(w[:, ::-1], axis=1)[:, ::-1]  # u_j collects stages k >= j
+        w = w + np.stack([vu[..., 0] - vu[..., 1], vu[..., 2] - vu[..., 3]], axis=-1)
+        return w.reshape(b, -1)
+
+    def _gt_w_g(self, wt: np.ndarray, lc: LinearizedConstraints) -> np.ndarray:
+        """eta^T diag(wt) eta, shape (b, 2N, 2N)."""
+        pr = self.problem
+        b = wt.shape[0]
+        n = pr.N
+        nsr = n * pr.n_s
+        ws = wt[:, :nsr].reshape(b, n, pr.n_s)
+        wu = wt[:, nsr:].reshape(b, n, 4)
+        a0, a1 = lc.a[..., 0], lc.a[..., 1]
+        wa0, wa1 = ws * a0, ws * a1
+        s00, s01, s11 = (wa0 * a0).sum(2), (wa0 * a1).sum(2), (wa1 * a1).sum(2)
+        sk = np.stack([np.stack([s00, s01], -1), np.stack([s01, s11], -1)], -2)
+        sk *= ((pr.dt * pr.stage_scale) ** 2)[None, :, None, None]
+        ck = np.cumsum(sk[:, ::-1], axis=1)[:, ::-1]
+        m = ck[:, pr._maxjl]  # (b, N, N, 2, 2): block (j, l) = sum_{k >= max(j, l)}
+        m = m.transpose(0, 1, 3, 2, 4).reshape(b, 2 * n, 2 * n)
+        diag = np.stack([wu[..., 0] + wu[..., 1], wu[..., 2] + wu[..., 3]], axis=-1).reshape(b, -1)
+        idx = np.arange(2 * n)
+        m[:, idx, idx] += diag
+        return m
+
+    # ------------------------------------------------------------------ eq. (REAP)
+    def _iterate(self, z0: np.ndarray, u: np.ndarray, lam: np.ndarray,
+                 lc: LinearizedConstraints, max_iter: int, deadline: float | None,
+                 env_index: np.ndarray, callback: IterateCallback | None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        cfg, pr = self.config, self.problem
+        beta, tau = cfg.beta, cfg.fraction_to_boundary
+        b = u.shape[0]
+        h2 = 2.0 * pr.H
+        f = pr.linear_cost(z0)
+        c = pr.constraint_values(z0, u, lc)
+        iters = np.zeros(b, dtype=np.int64)
+        active = np.ones(b, dtype=bool)
+        inv_omega = 1.0 / cfg.omega
+        alphas_rel = cfg.backtrack ** np.arange(cfg.max_backtracks + 1)
+        if callback is not None:
+            callback(0, u, z0, lc, env_index)
+        for k in range(max_iter):
+            if deadline is not None and time.perf_counter() >= deadline:
+                break
+            s = 1.0 - beta * (c + inv_omega)
+            grad_j = u @ h2 + 2.0 * f  # H symmetric
+            grad = grad_j + self._gt_mul(lam * beta / s, lc)
+            m = self._gt_w_g(lam * beta * beta / (s * s), lc) + h2
+            d = -cfg.zeta * np.linalg.solve(m, grad[..., None])[..., 0]
+            gd = self._g_mul(d, lc)
+            # (1) fraction-to-boundary: c + alpha gd <= (1 - tau) c < 0
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ratio = np.where(gd > 0.0, -(c + STRICT_MARGIN) / gd, np.inf)
+            alpha_max = np.minimum(1.0, tau * ratio.min(axis=1))
+            # (2) Armijo backtracking on B(., lambda); only envs still failing are re-tried
+            dhd = ((d @ pr.H) * d).sum(1)
+            gjd = (grad_j * d).sum(1)
+            gbd = (grad * d).sum(1)
+            log_s = np.log(s)
+            alpha = np.zeros(b)
+            pend = np.arange(b)
+            trial = alpha_max.copy()
+            for _ in range(cfg.max_backtracks + 1):
+                at = trial[pend]
+                sc = 1.0 - beta * (c[pend] + at[:, None] * gd[pend] + inv_omega)
+                okd = (sc > 0.0).all(axis=1)
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    dbar = -(lam[pend] * (np.log(np.where(sc > 0.0, sc, 1.0)) - log_s[pend])).sum(1)
+                dphi = at * gjd[pend] + at * at * dhd[pend] + dbar
+                ok = okd & (dphi <= cfg.armijo * at * gbd[pend])
+                alpha[pend[ok]] = at[ok]
+                pend = pend[~ok]
+                if pend.size == 0:
+                    break
+                trial[pend] *= cfg.backtrack
+            alpha = np.where(active, alpha, 0.0)
+            u_try = u + alpha[:, None] * d
+            c_try = pr.constraint_values(z0, u_try, lc)  # exact rows: strictness guard
+            keep = (c_try >= -STRICT_MARGIN).any(axis=1)
+            alpha = np.where(keep, 0.0, alpha)
+            step = alpha[:, None] * d
+            u = np.where(keep[:, None], u, u_try)
+            c = np.where(keep[:, None], c, c_try)
+            # dual: Euler step of eq. (REAP) in log-coordinates, projection Psi = clip
+            if cfg.dual_predictor:  # dual gradient at the primal flow's target u + d
+                s_new = 1.0 - beta * (c - alpha[:, None] * gd + gd + inv_omega)
+            else:
+                s_new = 1.0 - beta * (c + inv_omega)
+            s_new = np.maximum(s_new, 1.0 / cfg.dual_growth_max)
+            lam_new = np.clip(lam * s_new ** (-cfg.zeta_dual), cfg.lambda_min, cfg.lambda_max)
+            lam_new = np.where(active[:, None], lam_new, lam)
+            dlam = np.abs(lam_new - lam).max(axis=1) * beta
+            lam = lam_new
+            iters += active
+            converged = (np.abs(step).max(axis=1) < cfg.tol) & (dlam < cfg.tol)
+            active &= ~converged
+            if callback is not None:
+                callback(k + 1, u, z0, lc, env_index)
+            if not active.any():
+                break
+        return u, lam, iters
+
+    # ------------------------------------------------------------------ unsafe action
+    def _push_out(self, z0: np.ndarray) -> np.ndarray:
+        """One-step move away from the violated tightened constraints, checked; else zero."""
+        pr, cfg = self.problem, self.config
+        lc = pr.linearize_at_rest(z0)
+        a, bb = lc.a[:, 0], lc.b[:, 0]  # (b, n_s, 2), (b, n_s): unrotated enough at z0
+        val = (a * z0[:, None, :]).sum(-1) + bb
+        viol = val >= 0.0
+        direction = -(a * viol[..., None]).sum(1)
+        if cfg.unsafe_action == "zero":
+            return np.zeros_like(z0)
+        nrm = np.abs(direction).max(axis=1, keepdims=True)
+        u = np.where(nrm > 1e-12, cfg.u_max * direction / np.maximum(nrm, 1e-12), 0.0)
+        z1 = z0 + pr.dt * u
+        val1 = (a * z1[:, None, :]).sum(-1) + bb
+        newly_violated = ((~viol) & (val1 >= 0.0)).any(axis=1)
+        # physical clearance (min over cylinders and walls) must not shrink while colliding
+        ar = self.arena
+        dist0 = np.minimum(ar.obstacle_distances(z0).min(-1), ar.wall_distances(z0).min(-1))
+        dist1 = np.minimum(ar.obstacle_distances(z1).min(-1), ar.wall_distances(z1).min(-1))
+        ok = ~newly_violated & (~ar.in_collision(z1) | (dist1 > dist0))
+        return np.where(ok[:, None], u, 0.0)
+
+    # ------------------------------------------------------------------ public API
+    def plan(self, position: np.ndarray, yaw: np.ndarray | float, budget: int | None = None,
+             t_cpu: float | None = None, callback: IterateCallback | None = None) -> PlanResult:
+        """Planner agent action u_dagger for B envs.
+
+        Args:
+            position: (B, 2) world positions z_t (eq. zObs).
+            yaw: (B,) headings (rad), only for the body-frame output.
+            budget: iteration budget (default config.max_iterations).
+            t_cpu: wall-clock budget in seconds for the whole call (default config.t_cpu);
+                iteration stops at whichever budget ends first.
+            callback: called with every iterate (for feasibility checks).
+        """
+        t0 = time.perf_counter()
+        cfg, pr = self.config, self.problem
+        z0 = _as_positions(position)
+        bsz = z0.shape[0]
+        yaw = np.broadcast_to(np.asarray(yaw, dtype=np.float64), (bsz,))
+        if not np.all(np.isfinite(yaw)):
+            raise ValueError("yaw contains NaN or inf")
+        max_iter = cfg.max_iterations if budget is None else int(budget)
+        if max_iter < 0:
+            raise ValueError("budget must be >= 0")
+        t_cpu = cfg.t_cpu if t_cpu is None else float(t_cpu)
+        deadline = None if t_cpu is None else t0 + t_cpu
+        if self._has_warm is None or self._has_warm.shape[0] != bsz:
+            self._u_warm = np.zeros((bsz, pr.n_u))
+            self._lam_warm = np.full((bsz, pr.n_rows), cfg.lambda_init)
+            self._has_warm = np.zeros(bsz, dtype=bool)
+        # feasible start: warm start re-linearized around its own prediction ...
+        u = np.where(self._has_warm[:, None], self._u_warm, 0.0)
+        lam = np.where(self._has_warm[:, None] & cfg.warm_start_duals, self._lam_warm,
+                       cfg.lambda_init)
+        lc = pr.linearize(pr.predict(z0, u))
+        feasible = pr.constraint_values(z0, u, lc).max(axis=1) < -STRICT_MARGIN
+        # ... else u = 0 linearized at z_0
+        cold = ~feasible
+        if cold.any():
+            u[cold] = 0.0
+            lam[cold] = cfg.lambda_init
+            lc0 = pr.linearize_at_rest(z0[cold])
+            lc.a[cold], lc.b[cold] = lc0.a, lc0.b
+            feasible[cold] = pr.constraint_values(z0[cold], u[cold], lc0).max(axis=1) < -STRICT_MARGIN
+        idx = np.nonzero(feasible)[0]
+        iters = np.zeros(bsz, dtype=np.int64)
+        u_out = np.zeros((bsz, pr.n_u))
+        lam_out = np.full((bsz, pr.n_rows), cfg.lambda_init)
+        if idx.size:
+            uv, lv, it = self._iterate(z0[idx], u[idx], lam[idx], lc.take(idx), max_iter,
+                                       deadline, idx, callback)
+            u_out[idx], lam_out[idx], iters[idx] = uv, lv, it
+        u_world = u_out[:, :2].copy()
+        bad = ~feasible
+        if bad.any():
+            log.debug("REAP: %d env(s) without a feasible start", int(bad.sum()))
+            u_world[bad] = self._push_out(z0[bad])
+        self._store_warm(u_out, lam_out, feasible)
+        if not np.all(np.isfinite(u_world)):  # defensive: never hand out NaN
+            nan = ~np.isfinite(u_world).all(axis=1)
+            u_world[nan] = 0.0
+            feasible = feasible & ~nan
+        return PlanResult(u_world=u_world, u_body=world_to_body(u_world, yaw), valid=feasible,
+                          iterations=iters, compute_time_s=time.perf_counter() - t0,
+                          u_sequence=u_out)

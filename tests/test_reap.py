@@ -1,0 +1,176 @@
+"""REAP planner agent: eqs. (BarrierFunction), (REAP); Definition AnytimePlanner."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from pripg_sim_node.arena import Arena
+from pripg_sim_node.frames import world_to_body
+from pripg_planner_node.closed_loop import run_closed_loop
+from pripg_planner_node.config import ReapConfig
+from pripg_planner_node.osqp_reference import OsqpReference
+from pripg_planner_node.reap import ReapPlanner
+
+ARENA = Arena()
+
+
+@pytest.fixture(scope="module")
+def planner() -> ReapPlanner:
+    return ReapPlanner(ARENA, ReapConfig())
+
+
+def _states(pl: ReapPlanner, n: int, seed: int, slack: float = 0.0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    ar = pl.arena
+    cand = rng.uniform([ar.x_min, ar.y_min], [ar.x_max, ar.y_max], size=(30 * n + 30, 2))
+    return cand[pl.problem.strictly_inside(cand, slack)][:n]
+
+
+class _ConstraintallChecker:
+    """Checks eq. (Constraintall) with the dense rows (independent of the fast path)."""
+
+    def __init__(self, pl: ReapPlanner) -> None:
+        self.pl = pl
+        self.worst = -np.inf
+        self.count = 0
+
+    def __call__(self, k, u, z0, lc, idx) -> None:
+        eta, g = self.pl.problem.condense(z0, lc)
+        c = np.einsum("bij,bj->bi", eta, u) + g
+        assert np.isfinite(u).all()
+        self.worst = max(self.worst, float(c.max()))
+        self.count += 1
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), budget=st.integers(0, 25), steps=st.integers(1, 3),
+       n=st.integers(1, 8))
+def test_every_iterate_is_strictly_feasible(seed: int, budget: int, steps: int, n: int) -> None:
+    pl = ReapPlanner(ARENA, ReapConfig())
+    z = _states(pl, n, seed)
+    check = _ConstraintallChecker(pl)
+    for _ in range(steps):  # warm-started calls re-linearize around the shifted prediction
+        res = pl.plan(z, np.zeros(len(z)), budget=budget, callback=check)
+        assert res.valid.all()
+        z = z + pl.config.dt * res.u_world
+        keep = pl.problem.strictly_inside(z)
+        if not keep.all():
+            break
+    assert check.count >= 1
+    assert check.worst < 0.0
+
+
+def test_warm_start_is_shift_and_append(planner: ReapPlanner) -> None:
+    z = _states(planner, 5, 1)
+    planner.reset()
+    res = planner.plan(z, np.zeros(5), budget=10)
+    u_shift, has = planner.warm_start()
+    assert has.all()
+    np.testing.assert_array_equal(u_shift[:, :-2], res.u_sequence[:, 2:])
+    np.testing.assert_array_equal(u_shift[:, -2:], 0.0)
+    # with budget 0 the next call returns the warm start's first input (it was used)
+    z1 = z + planner.config.dt * res.u_world
+    res0 = planner.plan(z1, np.zeros(5), budget=0)
+    np.testing.assert_allclose(res0.u_world, res.u_sequence[:, 2:4])
+    planner.reset(mask=np.array([True, False, False, False, False]))
+    assert planner.warm_start()[1].tolist() == [False, True, True, True, True]
+    res1 = planner.plan(z1, np.zeros(5), budget=0)
+    np.testing.assert_array_equal(res1.u_world[0], 0.0)  # dropped: cold start u = 0
+    u_before = planner.warm_start()[0]
+    planner.keep(np.array([False, True, False, True, True]))  # envs 1, 3, 4 stay
+    np.testing.assert_array_equal(planner.warm_start()[0], u_before[[1, 3, 4]])
+    planner.reset()
+    assert planner.warm_start() is None
+
+
+def test_unsafe_state_gives_defined_action_and_invalid(planner: ReapPlanner) -> None:
+    c = ARENA.obstacle_centers()[0]
+    r_inf = planner.problem.inflation[0]
+    z = np.array([c + [0.0, -(r_inf - 0.02)],  # inside the margin, not colliding
+                  c + [0.0, -0.1],  # inside the physical cylinder
+                  [ARENA.x_min + 0.1, -1.0],  # in the wall margin
+                  [0.5, -1.0]])  # fine
+    planner.reset()
+    res = planner.plan(z, np.zeros(4))
+    assert res.valid.tolist() == [False, False, False, True]
+    assert np.isfinite(res.u_world).all() and np.isfinite(res.u_body).all()
+    assert (np.abs(res.u_world) <= planner.config.u_max + 1e-12).all()
+    z1 = z + planner.config.dt * res.u_world
+    d0 = np.linalg.norm(z[:2] - c, axis=1)
+    d1 = np.linalg.norm(z1[:2] - c, axis=1)
+    assert (d1 >= d0).all() and d1[0] > d0[0]  # push-out moves away from the cylinder
+    assert res.u_world[2, 0] > 0  # away from the wall
+    zero = ReapPlanner(ARENA, ReapConfig(unsafe_action="zero")).plan(z, np.zeros(4))
+    np.testing.assert_array_equal(zero.u_world[:3], 0.0)
+    planner.reset()
+
+
+def test_converges_to_osqp_at_large_budget(planner: ReapPlanner) -> None:
+    z = _states(planner, 24, 2, slack=0.01)
+    planner.reset()
+    res = planner.plan(z, np.zeros(len(z)), budget=150)
+    lc = planner.problem.linearize_at_rest(z)  # the cold start's linearization
+    u_star = OsqpReference(planner.problem).solve(z, lc)
+    gap = np.linalg.norm(res.u_world - u_star[:, :2], axis=1)
+    assert gap.max() <= 1e-3
+    planner.reset()
+    coarse = planner.plan(z, np.zeros(len(z)), budget=2)
+    assert np.linalg.norm(coarse.u_world - u_star[:, :2], axis=1).mean() > gap.mean()
+    planner.reset()
+
+
+def test_batch_equals_per_env() -> None:
+    cfg = ReapConfig()
+    z = _states(ReapPlanner(ARENA, cfg), 6, 3)
+    yaw = np.linspace(-3, 3, 6)
+    batch = ReapPlanner(ARENA, cfg)
+    single = [ReapPlanner(ARENA, cfg) for _ in range(6)]
+    for _ in range(3):
+        rb = batch.plan(z, yaw, budget=8)
+        for i in range(6):
+            ri = single[i].plan(z[i:i + 1], yaw[i:i + 1], budget=8)
+            np.testing.assert_allclose(rb.u_sequence[i], ri.u_sequence[0], atol=1e-9)
+            assert rb.valid[i] == ri.valid[0]
+        z = z + cfg.dt * rb.u_world
+
+
+def test_body_frame_output_and_time_budget(planner: ReapPlanner) -> None:
+    z = _states(planner, 4, 4)
+    yaw = np.array([0.0, np.pi / 2, -1.0, 2.5])
+    planner.reset()
+    res = planner.plan(z, yaw)
+    np.testing.assert_allclose(res.u_body, world_to_body(res.u_world, yaw))
+    planner.reset()
+    res0 = planner.plan(z, yaw, t_cpu=0.0)  # no time: the feasible start u = 0
+    assert res0.valid.all() and (res0.iterations == 0).all()
+    np.testing.assert_array_equal(res0.u_world, 0.0)
+    with pytest.raises(ValueError):
+        planner.plan(np.array([[np.nan, 0.0]]), 0.0)
+    with pytest.raises(ValueError):
+        planner.plan(np.zeros((2, 3)), np.zeros(2))
+    planner.reset()
+
+
+def test_symmetric_trap_does_not_deadlock() -> None:
+    # A mirror-symmetric arena: straight behind the cylinders at x = 0 the linearization is
+    # symmetric; the tie-break must pick a side deterministically and reach the goal.
+    sym = Arena(x_min=-2.0, x_max=2.0)
+    pl = ReapPlanner(sym, ReapConfig())
+    spawns = np.array([[0.0, -1.0], [0.0, 0.8]])
+    res = run_closed_loop(pl, spawns, max_steps=800, budget=6)
+    assert res.success.all() and not res.collision.any()
+
+
+def test_dead_end_between_cylinder_and_wall_is_avoided() -> None:
+    # Behind-left of the cylinder at (-1.3, -0.45) the inflated disc meets the wall margin:
+    # sliding along its left flank ends in a concave dead end. The planner must take the
+    # open (right) flank and reach the goal.
+    pl = ReapPlanner(ARENA, ReapConfig())
+    k = int(np.argmin(np.linalg.norm(ARENA.obstacle_centers() - [-1.3, -0.45], axis=1)))
+    assert pl.problem.flank_blocked[k].tolist() == [True, False]
+    res = run_closed_loop(pl, np.array([[-1.718, -1.039], [-1.7, -1.146]]), max_steps=900,
+                          budget=6)
+    assert res.success.all() and not res.collision.any()
