@@ -86,6 +86,25 @@ def test_warm_start_is_shift_and_append(planner: ReapPlanner) -> None:
     assert planner.warm_start() is None
 
 
+def test_recovery_inside_the_margin_is_valid_and_never_goes_deeper(planner: ReapPlanner) -> None:
+    c = ARENA.obstacle_centers()[0]
+    r_inf = planner.problem.inflation[0]
+    z = np.array([c + [0.0, -(r_inf - 0.02)],  # behind the entry cylinder, 2 cm into the margin
+                  c + [0.03, -(r_inf - 0.03)],
+                  [ARENA.x_min + planner.problem.wall_margin - 0.02, -1.0]])  # in the wall margin
+    assert not ARENA.in_collision(z).any()
+    planner = ReapPlanner(ARENA, ReapConfig(recovery="relax"))
+    res = planner.plan(z, np.zeros(3), budget=20)
+    assert res.valid.all() and (res.iterations > 0).all() and np.isfinite(res.u_world).all()
+    d0 = np.linalg.norm(z[:2] - c, axis=1)
+    d1 = np.linalg.norm(z[:2] + planner.config.dt * res.u_world[:2] - c, axis=1)
+    assert (d1 >= d0 - planner.config.recovery_slack - 1e-9).all()
+    assert res.u_world[2, 0] >= -1e-9  # not deeper towards the wall
+    assert (res.u_world[:2, 1] != 0).any() or (res.u_world[:2, 0] != 0).any()  # it does move
+    strict = ReapPlanner(ARENA, ReapConfig(recovery="none")).plan(z, np.zeros(3))
+    assert not strict.valid.any()
+
+
 def test_unsafe_state_gives_defined_action_and_invalid(planner: ReapPlanner) -> None:
     c = ARENA.obstacle_centers()[0]
     r_inf = planner.problem.inflation[0]
@@ -93,7 +112,7 @@ def test_unsafe_state_gives_defined_action_and_invalid(planner: ReapPlanner) -> 
                   c + [0.0, -0.1],  # inside the physical cylinder
                   [ARENA.x_min + 0.1, -1.0],  # in the wall margin
                   [0.5, -1.0]])  # fine
-    planner.reset()
+    planner = ReapPlanner(ARENA, ReapConfig(recovery="none"))  # every margin violation unsafe
     res = planner.plan(z, np.zeros(4))
     assert res.valid.tolist() == [False, False, False, True]
     assert np.isfinite(res.u_world).all() and np.isfinite(res.u_body).all()
@@ -103,9 +122,12 @@ def test_unsafe_state_gives_defined_action_and_invalid(planner: ReapPlanner) -> 
     d1 = np.linalg.norm(z1[:2] - c, axis=1)
     assert (d1 >= d0).all() and d1[0] > d0[0]  # push-out moves away from the cylinder
     assert res.u_world[2, 0] > 0  # away from the wall
-    zero = ReapPlanner(ARENA, ReapConfig(unsafe_action="zero")).plan(z, np.zeros(4))
+    zero = ReapPlanner(ARENA, ReapConfig(unsafe_action="zero", recovery="none")).plan(z, np.zeros(4))
     np.testing.assert_array_equal(zero.u_world[:3], 0.0)
-    planner.reset()
+    for recovery in ("push_out", "relax"):  # a clear robot inside the margin recovers, valid
+        recovered = ReapPlanner(ARENA, ReapConfig(recovery=recovery)).plan(z, np.zeros(4))
+        assert recovered.valid.tolist() == [True, False, False, True]
+    np.testing.assert_array_equal(ReapPlanner(ARENA).plan(z, np.zeros(4)).u_world[0], res.u_world[0])
 
 
 def test_converges_to_osqp_at_large_budget(planner: ReapPlanner) -> None:

@@ -26,24 +26,24 @@ from .config import ALGORITHMS, RunConfig
 log = logging.getLogger("pripg_learner_node.train")
 
 # The CPU protocol: about 30 minutes on a 2-core machine, through all three schedule phases.
-CPU_PROTOCOL = dict(total_steps=60_000, plateau_steps=20_000, num_envs=8, eval_every=20_000,
-                    eval_episodes=10, learning_starts=2_000)
+CPU_PROTOCOL = dict(total_steps=300_000, plateau_steps=80_000, anneal_steps=20_000, num_envs=8,
+                    eval_every=25_000, eval_episodes=16, learning_starts=2_000)
 # The paper's budget (Section VI-B/C): T_p = 1e5, 1M-step curves.
-PAPER_PROTOCOL = dict(total_steps=1_000_000, plateau_steps=100_000, num_envs=8, eval_every=50_000,
-                      eval_episodes=10, learning_starts=5_000)
+PAPER_PROTOCOL = dict(total_steps=1_000_000, plateau_steps=100_000, anneal_steps=0, num_envs=8,
+                      eval_every=50_000, eval_episodes=10, learning_starts=5_000)
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="ros2 run pripg_learner_node train",
         description="Train P2P-SAC (paper Algorithm 1) or a baseline on the Go2 arena. Defaults: "
-        "the CPU protocol (P2P-SAC, MuJoCo Go2, 8 envs, 60k steps with T_p = 20k, about 30 min on "
-        "2 cores); --paper gives the paper's budget.",
+        "the CPU protocol (P2P-SAC, MuJoCo Go2, 8 envs, 300k env steps: plateau T_p = 80k, annealing "
+        "T_d = 20k, then maturity; about 30 min on 2 cores); --paper gives the paper's budget (1M, T_p = 1e5, T_d = 0).",
     )
     p.add_argument("--algo", choices=ALGORITHMS, default="p2p_sac")
     p.add_argument("--backend", choices=["mujoco", "kinematic"], default="mujoco")
     p.add_argument("--num-envs", type=int, default=None, help="envs per sim node (default 8)")
-    p.add_argument("--steps", type=int, default=None, help="total env steps (default 60k; --paper 1M)")
+    p.add_argument("--steps", type=int, default=None, help="total env steps (default 300k; --paper 1M)")
     p.add_argument("--plateau-steps", type=int, default=None, help="T_p of the maturity schedule")
     p.add_argument("--anneal-steps", type=int, default=None, help="T_d of the maturity schedule (paper: 0)")
     p.add_argument("--seed", type=int, default=0)
@@ -90,8 +90,7 @@ def run_config(flags: argparse.Namespace) -> RunConfig:
     config.sac.learning_starts = proto["learning_starts"]
     sched = config.p2p.schedule
     sched.plateau_steps = pick(flags.plateau_steps, "plateau_steps")
-    if flags.anneal_steps is not None:
-        sched.anneal_steps = flags.anneal_steps
+    sched.anneal_steps = pick(flags.anneal_steps, "anneal_steps")
     if flags.plateau_steps is not None or not flags.paper:  # Accel. SAC follows the same budget
         scale = sched.plateau_steps / PAPER_PROTOCOL["plateau_steps"]
         accel = config.accel.schedule

@@ -24,6 +24,9 @@ class ReapConfig:
     Tightened sets (eq. TightenedSets):
         u_max: box input limit |u_i| <= u_max per world axis (paper: 0.5 m/s).
         obstacle_margin: inflation = obstacle_radius + arena.robot_radius + obstacle_margin.
+            0.15 (0.70 m in all): on the MuJoCo Go2 (contact 0.567 m head-on, 0.2 s velocity
+            lag) REAP alone reached the goal from 8/8 envs x 33 episodes with 0.15, 91% with
+            0.12, 38% with 0.10 and 3% with 0.05; 0.20 closes the arena's passages.
         obstacle_inflation: if not None, the total inflation radius used instead (the
             authors' code uses 0.30 m, which is less than the physical collision distance
             0.23 + robot_radius of the Arena; use only to reproduce their planner).
@@ -65,7 +68,18 @@ class ReapConfig:
         max_iterations: default iteration budget per plan() call.
         t_cpu: default wall-clock budget (s) per call, or None for iterations only.
         tol: an env stops iterating when its primal step and dual change are below tol.
-    Unsafe handling:
+    Recovery (inside a tightened margin but physically clear, Arena.in_collision false: the
+    real robot lags the single integrator and overshoots into the margin):
+        recovery: "push_out" (default): the checked push-out action (below) is the planner's
+            valid answer (h = 1) until the robot is back inside the tightened set.
+            "relax": the rows z_0 violates are moved to pass recovery_slack beyond z_0, so
+            u = 0 is a strictly feasible start and REAP plans as usual, never deeper into the
+            margin than now (plus the slack), valid. It commands no outward velocity, so a
+            lagging robot keeps drifting inwards: on the kinematic backend (lag 0.2 s) it
+            crashed where push_out did not; use it for robots that track the model.
+            "none": such states are unsafe (below), valid = False.
+        recovery_slack: how far (m) a "relax" plan may go deeper into a violated margin.
+    Unsafe handling (physically in collision, or no feasible start):
         unsafe_action: "push_out" (a one-step move away from the violated constraints,
             used only if it keeps every satisfied constraint satisfied and is collision-free;
             zero otherwise) or "zero".
@@ -77,7 +91,7 @@ class ReapConfig:
     r_weight: float = 0.5
     terminal_weight: str = "dare"
     u_max: float = 0.5
-    obstacle_margin: float = 0.05
+    obstacle_margin: float = 0.15
     obstacle_inflation: float | None = None
     wall_margin: float | None = None
     tie_break_angle: float = 0.35
@@ -101,6 +115,8 @@ class ReapConfig:
     max_iterations: int = 10
     t_cpu: float | None = None
     tol: float = 1.0e-10
+    recovery: str = "push_out"
+    recovery_slack: float = 1.0e-3
     unsafe_action: str = "push_out"
 
     def __post_init__(self) -> None:
@@ -126,5 +142,7 @@ class ReapConfig:
             raise ValueError("ReapConfig: max_iterations must be >= 0")
         if self.t_cpu is not None and self.t_cpu < 0:
             raise ValueError("ReapConfig: t_cpu must be >= 0 or None")
+        if self.recovery not in ("push_out", "relax", "none") or not self.recovery_slack >= 0.0:
+            raise ValueError("ReapConfig: recovery must be push_out, relax or none; recovery_slack >= 0")
         if self.unsafe_action not in ("push_out", "zero"):
             raise ValueError("ReapConfig: unsafe_action must be 'push_out' or 'zero'")

@@ -256,6 +256,18 @@ class ReapPlanner:
                 break
         return u, lam, iters
 
+    # ------------------------------------------------------------------ recovery
+    def _relax_violated(self, z0: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Offsets b' of the halfspaces a^T z + b <= 0 (linearized at rest, every z_k = z_0)
+        where every row that z_0 violates (or nearly) is moved to pass recovery_slack beyond
+        z_0: a^T (z - z_0) <= recovery_slack. u = 0 is then strictly feasible, and REAP's plan
+        never goes deeper into a violated margin than now (plus the slack) while it is free
+        to slide along it or leave it; rows z_0 satisfies are unchanged."""
+        slack = self.config.recovery_slack
+        at_z0 = (a * z0[:, None, None, :]).sum(-1)  # (b, N, n_s)
+        violated = at_z0 + b > -slack
+        return np.where(violated, -at_z0 - slack, b)
+
     # ------------------------------------------------------------------ unsafe action
     def _push_out(self, z0: np.ndarray) -> np.ndarray:
         """One-step move away from the violated tightened constraints, checked; else zero."""
@@ -322,6 +334,18 @@ class ReapPlanner:
             lc0 = pr.linearize_at_rest(z0[cold])
             lc.a[cold], lc.b[cold] = lc0.a, lc0.b
             feasible[cold] = pr.constraint_values(z0[cold], u[cold], lc0).max(axis=1) < -STRICT_MARGIN
+        # ... else, inside a tightened margin but physically clear (model mismatch: the real
+        # robot lags the single integrator): recovery start, see _relax_violated
+        recovering = np.zeros(bsz, dtype=bool)
+        if cfg.recovery == "relax" and (~feasible).any():
+            rec = np.nonzero(~feasible & ~self.arena.in_collision(z0))[0]
+            if rec.size:
+                lc.b[rec] = self._relax_violated(z0[rec], lc.a[rec], lc.b[rec])
+                u[rec] = 0.0
+                lam[rec] = cfg.lambda_init
+                ok = pr.constraint_values(z0[rec], u[rec], lc.take(rec)).max(axis=1) < 0.0
+                feasible[rec] = ok
+                recovering[rec] = ok
         idx = np.nonzero(feasible)[0]
         iters = np.zeros(bsz, dtype=np.int64)
         u_out = np.zeros((bsz, pr.n_u))
@@ -332,14 +356,17 @@ class ReapPlanner:
             u_out[idx], lam_out[idx], iters[idx] = uv, lv, it
         u_world = u_out[:, :2].copy()
         bad = ~feasible
+        valid = feasible.copy()
         if bad.any():
             log.debug("REAP: %d env(s) without a feasible start", int(bad.sum()))
             u_world[bad] = self._push_out(z0[bad])
+            if cfg.recovery == "push_out":  # a checked push-out of a clear robot is a valid answer
+                valid[bad] = ~self.arena.in_collision(z0[bad]) & (np.abs(u_world[bad]).max(axis=1) > 0)
         self._store_warm(u_out, lam_out, feasible)
         if not np.all(np.isfinite(u_world)):  # defensive: never hand out NaN
             nan = ~np.isfinite(u_world).all(axis=1)
             u_world[nan] = 0.0
-            feasible = feasible & ~nan
-        return PlanResult(u_world=u_world, u_body=world_to_body(u_world, yaw), valid=feasible,
+            valid = valid & ~nan
+        return PlanResult(u_world=u_world, u_body=world_to_body(u_world, yaw), valid=valid,
                           iterations=iters, compute_time_s=time.perf_counter() - t0,
                           u_sequence=u_out)
