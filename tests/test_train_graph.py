@@ -33,6 +33,9 @@ def test_trains_on_two_sim_namespaces_and_never_subscribes_privileged(processes,
         processes.ros2_run("pripg_sim_node", "sim", "--backend", "kinematic", "--num-envs", "3",
                            "--ros-args", "-r", f"__ns:={ns}")
         processes.ros2_run("pripg_planner_node", "reap", "--ros-args", "-r", f"__ns:={ns}")
+    from pripg_msgs.msg import TrainingMetrics
+
+    metrics = ros.collect(TrainingMetrics, "/" + ros_io.METRICS, ros_io.BATCH_QOS)
     train = processes.ros2_run("pripg_learner_node", "train", *TRAIN, "--steps", "600",
                                "--sim-namespaces", "/a", "/b", "--out", str(tmp_path / "run"))
     subscriptions: set[str] = set()
@@ -47,6 +50,9 @@ def test_trains_on_two_sim_namespaces_and_never_subscribes_privileged(processes,
     assert {"/a/pripg/observation", "/b/pripg/observation"} <= subscriptions, subscriptions
     assert not [t for t in subscriptions if "privileged" in t], subscriptions
     assert "started: nothing, all running" in train.output()
+    ros.spin_for(0.5)
+    assert metrics and metrics[-1].env_step >= 600 and metrics[-1].run_id == "run"
+    assert "train/rate/env_steps_per_s" in list(metrics[-1].names)
     summary = _summary(train)
     assert summary["env_steps"] >= 600 and summary["planner_unanswered_steps"] == 0
     policy = torch.load(tmp_path / "run/checkpoints/policy_last.pt", weights_only=True)

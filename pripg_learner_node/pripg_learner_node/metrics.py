@@ -18,8 +18,12 @@ log = logging.getLogger(__name__)
 
 
 class MetricsWriter:
-    def __init__(self, run_dir: str | os.PathLike, tensorboard: bool = True) -> None:
+    def __init__(self, run_dir: str | os.PathLike, tensorboard: bool = True,
+                 sinks: tuple = ()) -> None:
+        """sinks: callables sink(group, env_step, row) that also get every row (e.g. the
+        learner node's publisher of pripg_msgs/TrainingMetrics)."""
         self.run_dir = Path(run_dir)
+        self.sinks = tuple(sinks)
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self._columns: dict[str, list[str]] = {}
         self._tb = None
@@ -58,6 +62,8 @@ class MetricsWriter:
         self._columns[group] = cols
         with open(path, "a", newline="") as f:
             csv.DictWriter(f, fieldnames=cols, restval="").writerow(row)
+        for sink in self.sinks:
+            sink(group, int(step), row)
         if self._tb is not None:
             for k, v in row.items():
                 if k != "env_steps" and not math.isnan(v):

@@ -113,9 +113,11 @@ class Runner:
     """
 
     def __init__(self, config: RunConfig, env, planner_fn: PlannerFn | None = None,
-                 eval_env=None, planner_reset: Callable[[np.ndarray], None] | None = None) -> None:
+                 eval_env=None, planner_reset: Callable[[np.ndarray], None] | None = None,
+                 metrics_sinks: tuple = ()) -> None:
         validate(config)  # fields may have been changed after construction
         self.config = config
+        self.metrics_sinks = tuple(metrics_sinks)  # extra MetricsWriter sinks (the ROS publisher)
         self.env, self.eval_env = env, eval_env
         self.planner_fn, self.planner_reset = planner_fn, planner_reset
         space = env.single_action_space
@@ -169,7 +171,8 @@ class Runner:
             self.obs, _ = self.env.reset(seed=self.config.seed)
         with open(self.run_dir / "config.json", "w") as f:
             json.dump(self.config.to_dict(), f, indent=2)
-        writer = MetricsWriter(self.run_dir, tensorboard=self.config.tensorboard)
+        writer = MetricsWriter(self.run_dir, tensorboard=self.config.tensorboard,
+                               sinks=self.metrics_sinks)
         old_handler = self._install_sigint()
         bar = _progress(self.config.progress, self.config.total_steps, self.env_steps)
         interrupted = False
@@ -315,6 +318,7 @@ class Runner:
             row.update(self.agent.train_metrics())
             row.update({"rate/env_steps_per_s": (now - steps0) / dt,
                         "rate/updates_per_s": (self.agent.num_updates - updates0) / dt,
+                        "updates": float(self.agent.num_updates),
                         "episodes": float(self.episodes)})
             writer.write("train", now, row)
             self._last_log = (now, t_now, self.agent.num_updates)

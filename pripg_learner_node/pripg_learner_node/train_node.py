@@ -138,6 +138,27 @@ def _start_recording(node, executor, launcher, env, flags: argparse.Namespace, c
     node.get_logger().info(f"recording {len(topics)} topics to {bag}")
 
 
+def _metrics_publisher(node, config: RunConfig):
+    """A MetricsWriter sink that publishes every train/eval row as pripg_msgs/TrainingMetrics."""
+    import math
+
+    from pripg_msgs.msg import TrainingMetrics
+
+    from pripg_sim_node import ros_io
+
+    pub = node.create_publisher(TrainingMetrics, ros_io.METRICS, ros_io.BATCH_QOS)
+    run_id = Path(config.run_dir).name
+
+    def publish(group: str, env_step: int, row: dict) -> None:
+        items = [(f"{group}/{k}", float(v)) for k, v in row.items()
+                 if k != "env_steps" and not math.isnan(float(v))]
+        msg = TrainingMetrics(run_id=run_id, env_step=int(env_step), update_step=int(row.get("updates", 0)),
+                              names=[k for k, _ in items], values=[v for _, v in items])
+        ros_io.stamp(node, msg.header)
+        pub.publish(msg)
+    return publish
+
+
 def _train_graph(config: RunConfig, flags: argparse.Namespace, ros_argv: list[str]) -> dict:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -165,7 +186,7 @@ def _train_graph(config: RunConfig, flags: argparse.Namespace, ros_argv: list[st
         planner_fn = None if flags.no_planner else RosPlanner(env, timeout=flags.plan_timeout)
         env.reset(seed=config.seed)  # learns the batch size of every sim
         config.num_envs = env.num_envs
-        runner = Runner(config, env, planner_fn, eval_env)
+        runner = Runner(config, env, planner_fn, eval_env, metrics_sinks=(_metrics_publisher(node, config),))
         result = runner.train(resume=bool(flags.resume))
         if planner_fn is not None:
             result["planner_unanswered_steps"] = planner_fn.unanswered_steps

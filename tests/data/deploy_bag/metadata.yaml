@@ -8,23 +8,23 @@ rosbag2_bagfile_information:
     standin_args: '["--backend", "kinematic", "--x", "0.0", "--y", "1.6", "--pose-rate",
       "50"]'
   duration:
-    nanoseconds: 6513020780
+    nanoseconds: 6412201061
   files:
   - duration:
-      nanoseconds: 6513020780
-    message_count: 502
+      nanoseconds: 6412201061
+    message_count: 529
     path: deploy_bag.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797130884959446066
-  message_count: 502
+      nanoseconds_since_epoch: 1797133558662767122
+  message_count: 529
   relative_file_paths:
   - deploy_bag.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797130884959446066
+    nanoseconds_since_epoch: 1797133558662767122
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 312
+  - message_count: 323
     topic_metadata:
       name: /vrpn_mocap/go2/pose
       offered_qos_profiles:
@@ -47,7 +47,7 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/PoseStamped
       type_description_hash: 
         RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8
-  - message_count: 95
+  - message_count: 103
     topic_metadata:
       name: /api/sport/request
       offered_qos_profiles:
@@ -70,7 +70,7 @@ rosbag2_bagfile_information:
       type: unitree_api/msg/Request
       type_description_hash: 
         RIHS01_60dda80d19538b06c8f79b77222b1b7642dd753b8439a6bd535ff0cba08c5378
-  - message_count: 95
+  - message_count: 103
     topic_metadata:
       name: /pripg/deploy/trace
       offered_qos_profiles:

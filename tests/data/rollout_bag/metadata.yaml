@@ -5,20 +5,20 @@ rosbag2_bagfile_information:
     reap_args: '["--state-timeout", "5.0", "--stats-period", "0"]'
     sim_args: '["--backend", "kinematic", "--num-envs", "4", "--seed", "3"]'
   duration:
-    nanoseconds: 4071999201
+    nanoseconds: 4236143540
   files:
   - duration:
-      nanoseconds: 4071999201
+      nanoseconds: 4236143540
     message_count: 165
     path: rollout_bag.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797131109948247434
+      nanoseconds_since_epoch: 1797133550375600329
   message_count: 165
   relative_file_paths:
   - rollout_bag.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797131109948247434
+    nanoseconds_since_epoch: 1797133550375600329
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 41
