@@ -1,0 +1,206 @@
+#!/usr/bin/env python3
+"""Regenerate the paper's Table I and training-curve figure on this machine.
+
+Trains every (algorithm, seed) of the protocol with `ros2 run pripg_learner_node train
+--in-process` (the same learner as the graph, without ROS, so several runs share the cores),
+then evaluates each run's best policy and REAP alone on the same spawns of the MuJoCo Go2 arena,
+and writes into --out:
+
+    table1.csv, table1.md        mean +- std over seeds: success %, crash %, path optimality,
+                                 runtime (s), average velocity (m/s)
+    training_curves.png          episodic reward and success rate vs env steps (mean +- std)
+    runs/<algo>-s<seed>/         the run folders (a finished run is skipped on a rerun)
+    protocol.json                what was run, on which machine, and how long it took
+
+The anytime curve of the planner comes from `benchmarks/bench_planner.py --out DIR`.
+
+    .venv/bin/python scripts/reproduce_results.py --protocol cpu      # this 2-core CPU
+    .venv/bin/python scripts/reproduce_results.py --protocol paper    # 1M steps, 5 seeds
+    .venv/bin/python scripts/reproduce_results.py --protocol smoke    # minutes: checks the pipeline
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures
+import csv
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+PROTOCOLS = {
+    # steps per run, seeds, evaluation episodes per run, plateau/anneal (P2P-SAC)
+    "smoke": dict(steps=6_000, seeds=[0], episodes=8, plateau=3_000, anneal=1_000, eval_every=3_000),
+    "cpu": dict(steps=300_000, seeds=[0, 1, 2], episodes=32, plateau=80_000, anneal=20_000, eval_every=25_000),
+    "paper": dict(steps=1_000_000, seeds=[0, 1, 2, 3, 4], episodes=100, plateau=100_000, anneal=0,
+                  eval_every=50_000),
+}
+ALGOS = ["p2p_sac", "accel_sac", "sac", "ppo"]
+METRICS = ["success_rate", "crash_rate", "path_optimality", "runtime_s", "average_velocity"]
+LABELS = {"p2p_sac": "P2P-SAC", "accel_sac": "Accelerated SAC", "sac": "SAC", "ppo": "PPO", "reap": "REAP"}
+PAPER = {"p2p_sac": "100 / 0 / 1.060", "accel_sac": "35 / 65 / 1.100", "reap": "100 / 0 / 1.10",
+         "sac": "0 / - / -", "ppo": "0 / - / -"}
+
+
+def train_run(algo: str, seed: int, proto: dict, out: Path, backend: str) -> dict:
+    run = out / "runs" / f"{algo}-s{seed}"
+    done = run / "summary.json"
+    if done.exists():
+        return json.loads(done.read_text())
+    if run.exists():  # an unfinished run: resume it exactly
+        argv = ["--resume", str(run)]
+    else:
+        argv = ["--algo", algo, "--seed", str(seed), "--backend", backend, "--steps", str(proto["steps"]),
+                "--plateau-steps", str(proto["plateau"]), "--anneal-steps", str(proto["anneal"]),
+                "--eval-every", str(proto["eval_every"]), "--out", str(run)]
+    ros2 = Path(sys.prefix) / "bin" / "ros2"
+    cmd = [str(ros2) if ros2.exists() else "ros2", "run", "pripg_learner_node", "train", "--in-process",
+           "--no-progress", "--torch-threads", "1", *argv]
+    t0 = time.time()
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    lines = [line for line in proc.stdout.splitlines() if line.startswith("{")]
+    if proc.returncode != 0 or not lines:
+        raise RuntimeError(f"{algo} seed {seed} failed: {proc.stderr.strip().splitlines()[-1:]}")
+    summary = json.loads(lines[-1]) | {"wall_s": time.time() - t0}
+    done.write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+def evaluate_policy(path: Path, episodes: int, seed: int, backend: str) -> dict:
+    import torch
+
+    from pripg_learner_node.checkpoint import load_policy
+    from pripg_learner_node.evaluation import evaluate
+    from pripg_sim_node.vector_env import make_vector_env
+
+    actor, _ = load_policy(path)
+    env = make_vector_env(backend, 8, seed=seed)
+
+    def act(obs):
+        with torch.no_grad():
+            return actor.act_deterministic(torch.as_tensor(obs, dtype=torch.float32)).numpy()
+    return evaluate(act, env, episodes, seed=seed).summary()
+
+
+def evaluate_reap(episodes: int, seed: int, backend: str) -> dict:
+    import numpy as np
+
+    from pripg_learner_node.evaluation import evaluate
+    from pripg_planner_node.reap import ReapPlanner
+    from pripg_sim_node.vector_env import make_vector_env
+
+    env = make_vector_env(backend, 8, seed=seed)
+    planner = ReapPlanner(env.arena)
+
+    def act(obs):  # REAP reads the privileged state of the same env (it is the planner agent)
+        p = env.privileged()
+        return planner.plan(p.position, p.yaw).u_body.astype(np.float32)
+    return evaluate(act, env, episodes, seed=seed).summary()
+
+
+def mean_std(values: list[float]) -> str:
+    vals = [v for v in values if v == v]  # NaN where no episode succeeded
+    if not vals:
+        return "-"
+    m = statistics.fmean(vals)
+    s = statistics.stdev(vals) if len(vals) > 1 else 0.0
+    return f"{m:.3f} ± {s:.3f}" if abs(m) < 10 else f"{m:.1f} ± {s:.1f}"
+
+
+def write_table(rows: dict[str, list[dict]], out: Path) -> None:
+    with open(out / "table1.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["method", "seed", *METRICS])
+        for method, results in rows.items():
+            for r in results:
+                w.writerow([method, r["seed"], *[r[m] for m in METRICS]])
+    lines = ["| method | success % | crash % | path optimality | runtime (s) | avg. velocity (m/s) | paper (success / crash / path) |",
+             "|---|---|---|---|---|---|---|"]
+    for method, results in rows.items():
+        cells = [mean_std([r[m] for r in results]) for m in METRICS]
+        lines.append(f"| {LABELS[method]} | " + " | ".join(cells) + f" | {PAPER.get(method, '-')} |")
+    (out / "table1.md").write_text("\n".join(lines) + "\n")
+
+
+def plot_curves(out: Path, algos: list[str], seeds: list[int]) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, (ax_r, ax_s) = plt.subplots(1, 2, figsize=(11, 4))
+    for algo in algos:
+        for ax, group, column in ((ax_r, "train", "episode/return"), (ax_s, "eval", "success_rate")):
+            curves = []
+            for seed in seeds:
+                path = out / "runs" / f"{algo}-s{seed}" / f"{group}.csv"
+                if path.exists():
+                    with open(path) as f:
+                        data = [(float(r["env_steps"]), float(r[column])) for r in csv.DictReader(f)
+                                if r.get(column) not in (None, "", "nan")]
+                    if data:
+                        curves.append(np.array(data))
+            if not curves:
+                continue
+            grid = np.unique(np.concatenate([c[:, 0] for c in curves]))
+            ys = np.array([np.interp(grid, c[:, 0], c[:, 1]) for c in curves])
+            m, s = ys.mean(0), ys.std(0)
+            ax.plot(grid, m, label=LABELS[algo])
+            ax.fill_between(grid, m - s, m + s, alpha=0.2)
+    ax_r.set(xlabel="env steps", ylabel="episodic reward (last 100 episodes)")
+    ax_s.set(xlabel="env steps", ylabel="deterministic eval success (%)", ylim=(-5, 105))
+    ax_s.legend()
+    fig.tight_layout()
+    fig.savefig(out / "training_curves.png", dpi=120)
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--protocol", choices=sorted(PROTOCOLS), default="cpu")
+    p.add_argument("--algos", nargs="+", choices=ALGOS, default=ALGOS)
+    p.add_argument("--seeds", nargs="+", type=int, default=None, help="override the protocol's seeds")
+    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
+                   help="training runs in parallel (default: one per core)")
+    p.add_argument("--backend", choices=["mujoco", "kinematic"], default="mujoco")
+    p.add_argument("--out", default=None, help="default results/<protocol>")
+    args = p.parse_args()
+    proto = dict(PROTOCOLS[args.protocol])
+    seeds = args.seeds if args.seeds is not None else proto["seeds"]
+    out = Path(args.out or f"results/{args.protocol}")
+    (out / "runs").mkdir(parents=True, exist_ok=True)
+    t0 = time.time()
+    jobs = [(a, s) for a in args.algos for s in seeds]
+    with concurrent.futures.ThreadPoolExecutor(max_workers=args.jobs) as pool:
+        futures = {pool.submit(train_run, a, s, proto, out, args.backend): (a, s) for a, s in jobs}
+        for future in concurrent.futures.as_completed(futures):
+            a, s = futures[future]
+            summary = future.result()
+            print(f"trained {a} seed {s}: {summary['env_steps']} steps, best eval "
+                  f"{(summary.get('best_eval') or {}).get('success_rate')} % success", file=sys.stderr)
+    train_s = time.time() - t0
+    rows: dict[str, list[dict]] = {}
+    for a in args.algos:
+        for s in seeds:
+            policy = out / "runs" / f"{a}-s{s}" / "checkpoints" / "policy_best.pt"
+            if not policy.exists():
+                policy = policy.with_name("policy_last.pt")
+            rows.setdefault(a, []).append(evaluate_policy(policy, proto["episodes"], 50_000 + s, args.backend) | {"seed": s})
+    rows["reap"] = [evaluate_reap(proto["episodes"], 50_000 + s, args.backend) | {"seed": s} for s in seeds]
+    write_table(rows, out)
+    plot_curves(out, args.algos, seeds)
+    (out / "protocol.json").write_text(json.dumps({
+        "protocol": args.protocol, **proto, "seeds": seeds, "algos": args.algos, "backend": args.backend,
+        "jobs": args.jobs, "train_wall_s": train_s, "total_wall_s": time.time() - t0,
+        "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version()},
+    }, indent=2))
+    print((out / "table1.md").read_text())
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
