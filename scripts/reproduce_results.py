@@ -103,13 +103,16 @@ def evaluate_reap(episodes: int, seed: int, backend: str) -> dict:
     return evaluate(act, env, episodes, seed=seed).summary()
 
 
-def mean_std(values: list[float]) -> str:
+DIGITS = {"success_rate": 1, "crash_rate": 1, "path_optimality": 3, "runtime_s": 2, "average_velocity": 3}
+
+
+def mean_std(values: list[float], digits: int) -> str:
     vals = [v for v in values if v == v]  # NaN where no episode succeeded
     if not vals:
         return "-"
     m = statistics.fmean(vals)
     s = statistics.stdev(vals) if len(vals) > 1 else 0.0
-    return f"{m:.3f} ± {s:.3f}" if abs(m) < 10 else f"{m:.1f} ± {s:.1f}"
+    return f"{m:.{digits}f} ± {s:.{digits}f}"
 
 
 def write_table(rows: dict[str, list[dict]], out: Path) -> None:
@@ -122,7 +125,7 @@ def write_table(rows: dict[str, list[dict]], out: Path) -> None:
     lines = ["| method | success % | crash % | path optimality | runtime (s) | avg. velocity (m/s) | paper (success / crash / path) |",
              "|---|---|---|---|---|---|---|"]
     for method, results in rows.items():
-        cells = [mean_std([r[m] for r in results]) for m in METRICS]
+        cells = [mean_std([r[m] for r in results], DIGITS[m]) for m in METRICS]
         lines.append(f"| {LABELS[method]} | " + " | ".join(cells) + f" | {PAPER.get(method, '-')} |")
     (out / "table1.md").write_text("\n".join(lines) + "\n")
 

@@ -11,14 +11,11 @@ learner goes on without the planner. The node holds no algorithm: REAP is reap.R
 from __future__ import annotations
 
 import argparse
-import sys
 from collections import OrderedDict
 from collections.abc import Sequence
 
 import numpy as np
-import rclpy
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.task import Future
 
@@ -206,20 +203,4 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    flags, ros_argv = ros_io.parse_node_args(build_parser(), argv)
-    rclpy.init(args=ros_argv)
-    node = None
-    try:
-        node = ReapNode(flags)
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as err:
-        print(f"reap: error: {err}", file=sys.stderr)
-        return 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
-
+    return ros_io.run_node("reap", ReapNode, build_parser(), argv, user_errors=(ValueError,))

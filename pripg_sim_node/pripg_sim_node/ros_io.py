@@ -107,6 +107,38 @@ def arenas_from_msg(msg: Any) -> list[Arena]:
 
 
 # ----------------------------------------------------------------------- CLI + params
+def run_node(prog: str, make_node: Any, parser: argparse.ArgumentParser, argv: Sequence[str] | None,
+             user_errors: tuple = (ValueError, FileNotFoundError, RuntimeError)) -> int:
+    """main() of a graph node: parse flags, init, build the node, spin until Ctrl-C/shutdown.
+
+    A user mistake raised while building the node (user_errors) is one line on stderr and
+    exit code 2, never a traceback. `make_node(flags)` returns the node; its close() (or
+    destroy_node()) runs on the way out.
+    """
+    import sys
+
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    flags, ros_argv = parse_node_args(parser, argv)
+    rclpy.init(args=ros_argv)
+    node = None
+    try:
+        node = make_node(flags)
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except user_errors as err:
+        print(f"{prog}: error: {err}", file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            getattr(node, "close", node.destroy_node)()
+        rclpy.try_shutdown()
+    return 0
+
+
+
 def parse_node_args(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> tuple[argparse.Namespace, list[str]]:
     """Split ROS arguments (--ros-args ...) from the executable's own flags and parse those.
 

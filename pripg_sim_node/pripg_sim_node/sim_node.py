@@ -12,12 +12,9 @@ vector_env.
 from __future__ import annotations
 
 import argparse
-import sys
 from collections.abc import Sequence
 
 import numpy as np
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from . import ros_io
@@ -157,19 +154,4 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    flags, ros_argv = ros_io.parse_node_args(build_parser(), argv)
-    rclpy.init(args=ros_argv)
-    node = None
-    try:
-        node = SimNode(flags)
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValueError, FileNotFoundError, RuntimeError) as err:
-        print(f"sim: error: {err}", file=sys.stderr)
-        return 2
-    finally:
-        if node is not None:
-            node.close()
-        rclpy.try_shutdown()
-    return 0
+    return ros_io.run_node("sim", SimNode, build_parser(), argv)
