@@ -165,7 +165,8 @@ def plot_curves(out: Path, algos: list[str], seeds: list[int]) -> None:
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--protocol", choices=sorted(PROTOCOLS), default="cpu")
-    p.add_argument("--algos", nargs="+", choices=ALGOS, default=ALGOS)
+    p.add_argument("--algos", nargs="*", choices=ALGOS, default=ALGOS,
+                   help="learners to train and evaluate (none: evaluate REAP alone)")
     p.add_argument("--seeds", nargs="+", type=int, default=None, help="override the protocol's seeds")
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
                    help="training runs in parallel (default: one per core)")
@@ -195,7 +196,8 @@ def main() -> int:
             rows.setdefault(a, []).append(evaluate_policy(policy, proto["episodes"], 50_000 + s, args.backend) | {"seed": s})
     rows["reap"] = [evaluate_reap(proto["episodes"], 50_000 + s, args.backend) | {"seed": s} for s in seeds]
     write_table(rows, out)
-    plot_curves(out, args.algos, seeds)
+    if args.algos:
+        plot_curves(out, args.algos, seeds)
     (out / "protocol.json").write_text(json.dumps({
         "protocol": args.protocol, **proto, "seeds": seeds, "algos": args.algos, "backend": args.backend,
         "jobs": args.jobs, "train_wall_s": train_s, "total_wall_s": time.time() - t0,
