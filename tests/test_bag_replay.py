@@ -75,7 +75,7 @@ def test_recorded_rollout_replayed_into_reap_reproduces_the_recorded_plans(proce
 
 def test_rollout_replayed_by_the_replay_command_gives_reap_the_same_plans(processes, ros):
     """The same through the `replay` command, with the recorded timing, into a live graph."""
-    from pripg_msgs.msg import PrivilegedStateBatch
+    from pripg_msgs.msg import ArenaGeometry, PrivilegedStateBatch
     from pripg_msgs.srv import Plan
 
     from pripg_sim_node import ros_io
@@ -87,13 +87,17 @@ def test_rollout_replayed_by_the_replay_command_gives_reap_the_same_plans(proces
                                          for m in reader.messages(["/pripg/recorded/plan"]))}
     processes.ros2_run("pripg_planner_node", "reap", *json.loads(reader.custom_data["reap_args"]))
     states = ros.collect(PrivilegedStateBatch, ros_io.PRIVILEGED_STATE, ros_io.BATCH_QOS)
+    ros.collect(ArenaGeometry, ros_io.PRIVILEGED_ARENA, ros_io.LATCHED_QOS)
     ros.spin_until(lambda: ros.node.count_subscribers("/" + ros_io.PRIVILEGED_STATE) >= 2, 20.0,
                    "the planner's state subscription")
+    # The replay starts once it has matched both subscribers (planner and this test) on both
+    # topics, so no recorded step is published before the test can see it (even under load).
     replay = processes.start(replay_command(bag, rate=0.5, topics=["/pripg/privileged/arena",
                                                                    "/pripg/privileged/state"],
-                                            wait_for_subscribers=20.0) + ["--delay", "0.5"], name="replay")
+                                            wait_for_subscribers=30.0, min_subscribers=2)
+                             + ["--delay", "0.5"], name="replay")
     replanned, seen = {}, 0
-    deadline = time.monotonic() + 30.0
+    deadline = time.monotonic() + 60.0
     while len(replanned) < len(recorded):
         assert time.monotonic() < deadline, f"replanned {sorted(replanned)}: {replay.output()[-1500:]}"
         ros.spin_for(0.01)

@@ -17,6 +17,7 @@ from collections.abc import Sequence
 import numpy as np
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 
 from pripg_sim_node import ros_io
@@ -25,7 +26,12 @@ from .config import ReapConfig
 from .reap import PlanResult, ReapPlanner
 
 PARAMETERS = ["iterations", "t_cpu", "state_timeout", "u_max", "obstacle_margin", "stats_period"]
-KEEP_STEPS = 8  # planned steps kept for late requests
+# Planned steps kept for late requests. The state subscription queues as many: a burst of
+# states (a replayed bag, a sim that outpaces a loaded planner) must not drop a step that a
+# learner will still ask for.
+KEEP_STEPS = 64
+STATE_QOS = QoSProfile(depth=KEEP_STEPS, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
 
 
 class ReapNode(Node):
@@ -52,7 +58,7 @@ class ReapNode(Node):
         self.group = ReentrantCallbackGroup()
         self.create_subscription(ArenaGeometry, ros_io.PRIVILEGED_ARENA, self.on_arena, ros_io.LATCHED_QOS,
                                  callback_group=self.group)
-        self.create_subscription(PrivilegedStateBatch, ros_io.PRIVILEGED_STATE, self.on_state, ros_io.BATCH_QOS,
+        self.create_subscription(PrivilegedStateBatch, ros_io.PRIVILEGED_STATE, self.on_state, STATE_QOS,
                                  callback_group=self.group)
         self.create_service(Plan, ros_io.PLAN, self.on_plan, callback_group=self.group)
         if flags.stats_period > 0:

@@ -491,7 +491,7 @@ def record_command(directory: str | os.PathLike, topics: Sequence[str] = (), *,
 
 def replay_command(bag: str | os.PathLike, *, rate: float | None = None, fast: bool = False,
                    topics: Sequence[str] = (), wait_for_subscribers: float = 0.0,
-                   ros_args: Sequence[str] = ()) -> list[str]:
+                   min_subscribers: int = 1, ros_args: Sequence[str] = ()) -> list[str]:
     """argv that replays a bag into the graph (`ros2 run pripg_sim_node replay BAG ...`)."""
     argv = [*_ros2(), "run", "pripg_sim_node", "replay", str(bag)]
     if fast:
@@ -502,6 +502,8 @@ def replay_command(bag: str | os.PathLike, *, rate: float | None = None, fast: b
         argv += ["--topics", *topics]
     if wait_for_subscribers > 0:
         argv += ["--wait-for-subscribers", str(float(wait_for_subscribers))]
+        if min_subscribers > 1:
+            argv += ["--min-subscribers", str(int(min_subscribers))]
     if ros_args:
         argv += ["--ros-args", *ros_args]
     return argv

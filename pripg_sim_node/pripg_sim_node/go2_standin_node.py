@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import signal
 import sys
 import time
 
@@ -131,10 +130,11 @@ def main(argv: list[str] | None = None) -> int:
     import rclpy.executors
     from geometry_msgs.msg import PoseStamped
     from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-    from rclpy.signals import SignalHandlerOptions
     from rclpy.utilities import remove_ros_args
     from std_msgs.msg import String
     from unitree_api.msg import Request, Response
+
+    from .ros_io import init_stoppable
 
     argv = list(sys.argv if argv is None else argv)
     a = build_parser().parse_args(remove_ros_args(argv)[1:])
@@ -147,10 +147,7 @@ def main(argv: list[str] | None = None) -> int:
         robot = KinematicGo2(a.x, a.y, a.yaw, arena=arena)
     rng = np.random.default_rng(a.seed)
     sport = SportState(a.move_timeout)
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    stop: list[int] = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda s, _f: stop.append(s))
+    stop = init_stoppable(argv)
     node = rclpy.create_node("go2_standin")
     reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
     pose_pub = node.create_publisher(PoseStamped, a.pose_topic, qos_profile_sensor_data)

@@ -15,7 +15,6 @@ with one line on stderr. SIGINT/SIGTERM stop it early (exit 0).
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import time
 from collections.abc import Sequence
@@ -25,11 +24,11 @@ from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
 from .bag_io import BagError, BagReader
 from .record_node import message_class, qos_from_dicts
+from .ros_io import init_stoppable
 
 
 class ReplayNode(Node):
@@ -77,9 +76,10 @@ def replay(node: ReplayNode, executor: SingleThreadedExecutor, stop: list[str]) 
     pubs = node.publishers_by_topic
     if flags.wait_for_subscribers > 0:
         deadline = time.monotonic() + flags.wait_for_subscribers
-        while not stop and any(p.get_subscription_count() == 0 for p in pubs.values()):
+        want = max(1, flags.min_subscribers)
+        while not stop and any(p.get_subscription_count() < want for p in pubs.values()):
             if time.monotonic() > deadline:
-                idle = sorted(t for t, p in pubs.items() if p.get_subscription_count() == 0)
+                idle = sorted(t for t, p in pubs.items() if p.get_subscription_count() < want)
                 node.get_logger().warning(f"no subscriber on {idle} after {flags.wait_for_subscribers} s; "
                                           "replaying anyway")
                 break
@@ -119,6 +119,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--topics", nargs="+", default=[], metavar="TOPIC", help="topics to replay; default all")
     parser.add_argument("--wait-for-subscribers", dest="wait_for_subscribers", type=float, default=0.0,
                         metavar="S", help="wait up to S s for a subscriber on every replayed topic")
+    parser.add_argument("--min-subscribers", dest="min_subscribers", type=int, default=1, metavar="N",
+                        help="with --wait-for-subscribers: wait for N subscribers on every topic (default 1)")
     parser.add_argument("--delay", type=float, default=0.0, help="seconds to wait before the first message")
     parser.add_argument("--node-name", dest="node_name", default="pripg_replay")
     return parser
@@ -127,10 +129,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv if argv is None else argv)
     flags = build_parser().parse_args(remove_ros_args(argv)[1:])
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    stop: list[str] = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda s, _f: stop.append(signal.Signals(s).name))
+    stop = init_stoppable(argv)
     node = None
     try:
         try:

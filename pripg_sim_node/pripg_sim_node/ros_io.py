@@ -138,6 +138,21 @@ def run_node(prog: str, make_node: Any, parser: argparse.ArgumentParser, argv: S
     return 0
 
 
+def init_stoppable(argv: Sequence[str]) -> list[str]:
+    """rclpy.init without rclpy's signal handlers; SIGINT/SIGTERM append their name to the
+    returned list instead, so a node's own loop can finish its work (close a bag, send a last
+    message) before it exits."""
+    import signal
+
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    rclpy.init(args=list(argv), signal_handler_options=SignalHandlerOptions.NO)
+    stop: list[str] = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda s, _f: stop.append(signal.Signals(s).name))
+    return stop
+
 
 def parse_node_args(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> tuple[argparse.Namespace, list[str]]:
     """Split ROS arguments (--ros-args ...) from the executable's own flags and parse those.
