@@ -1,0 +1,83 @@
+"""Sim-in-the-loop course: the deploy node drives the MuJoCo Go2 stand-in from random
+lower-half spawns to the goal, with a checkpoint trained by `train`.
+
+For each spawn (Arena.sample_spawns, seeded): start `ros2 run pripg_sim_node go2_standin
+--backend mujoco --x X --y Y` (real time, OptiTrack-like poses), then `ros2 run
+pripg_deploy_node go2 --policy P`, and watch the stand-in's state until the deploy node exits.
+A spawn counts as reached when the deploy node exits 0 (goal reached, StopMove sent) with the
+robot within the goal radius (+5 cm of coasting), never in contact with a cylinder or wall and
+never fallen. Prints one JSON line per spawn, then a JSON summary.
+
+    .venv/bin/python benchmarks/bench_deploy_course.py --policy runs/<run>/checkpoints/policy_best.pt [--spawns 6]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))  # the test harness: isolated domain, process groups
+
+from ros_harness import ProcessManager, RosClient, isolate_ros_environment, reserve_domain_id  # noqa: E402
+
+
+def run_spawn(policy: str, x: float, y: float, log_dir: Path, timeout: float) -> dict:
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+
+    processes, ros = ProcessManager(log_dir), RosClient()
+    try:
+        states = ros.collect(String, "/go2_standin/state", QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE))
+        processes.ros2_run("pripg_sim_node", "go2_standin", "--backend", "mujoco", "--x", f"{x}", "--y", f"{y}")
+        ros.spin_until(lambda: bool(states), 40.0, "the stand-in")
+        t0 = time.monotonic()
+        deploy = processes.ros2_run("pripg_deploy_node", "go2", "--policy", policy)
+        while deploy.alive() and time.monotonic() - t0 < timeout:
+            ros.spin_for(0.1)
+        ros.spin_for(0.5)
+        trace = [json.loads(m.data) for m in states]
+        final = trace[-1]
+        return {"spawn": [round(x, 3), round(y, 3)], "exit_code": deploy.popen.poll(),
+                "wall_s": round(time.monotonic() - t0, 2), "final": [round(final["x"], 3), round(final["y"], 3)],
+                "goal_distance": round(math.hypot(final["x"], final["y"] - 2.8), 3),
+                "collided": any(t["collided"] for t in trace), "fallen": any(t["fallen"] for t in trace)}
+    finally:
+        processes.stop_all()
+        ros.close()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--policy", required=True)
+    parser.add_argument("--spawns", type=int, default=6)
+    parser.add_argument("--seed", type=int, default=7)
+    parser.add_argument("--timeout", type=float, default=90.0, help="seconds per spawn")
+    args = parser.parse_args()
+    isolate_ros_environment(reserve_domain_id())
+    from pripg_sim_node.arena import Arena
+
+    arena = Arena()
+    results = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for i, (x, y) in enumerate(arena.sample_spawns(np.random.default_rng(args.seed), args.spawns)):
+            log_dir = Path(tmp) / f"spawn{i}"
+            log_dir.mkdir()
+            results.append(run_spawn(args.policy, float(x), float(y), log_dir, args.timeout))
+            print(json.dumps(results[-1]), flush=True)
+    reached = [r for r in results if r["exit_code"] == 0 and r["goal_distance"] < arena.goal_radius + 0.05
+               and not r["collided"] and not r["fallen"]]
+    print(json.dumps({"benchmark": "deploy_course", "policy": args.policy, "spawns": len(results),
+                      "reached_goal_without_collision": len(reached),
+                      "mean_wall_s": float(np.mean([r["wall_s"] for r in reached])) if reached else None}))
+
+
+if __name__ == "__main__":
+    main()
