@@ -86,7 +86,9 @@ def test_rollout_replayed_by_the_replay_command_gives_reap_the_same_plans(proces
     recorded = {int(p.step): p for p in (store.deserialize_cdr(m.data, m.msgtype)
                                          for m in reader.messages(["/pripg/recorded/plan"]))}
     processes.ros2_run("pripg_planner_node", "reap", *json.loads(reader.custom_data["reap_args"]))
-    states = ros.collect(PrivilegedStateBatch, ros_io.PRIVILEGED_STATE, ros_io.BATCH_QOS)
+    from pripg_planner_node.reap_node import STATE_QOS  # deep: the bag has bursts of states
+
+    states = ros.collect(PrivilegedStateBatch, ros_io.PRIVILEGED_STATE, STATE_QOS)
     ros.collect(ArenaGeometry, ros_io.PRIVILEGED_ARENA, ros_io.LATCHED_QOS)
     ros.spin_until(lambda: ros.node.count_subscribers("/" + ros_io.PRIVILEGED_STATE) >= 2, 20.0,
                    "the planner's state subscription")
