@@ -10,7 +10,8 @@ updates each) and report medians, so machine noise hits both alike.
 Matmul-bound limit: the update's matmul FLOPs (counted layer by layer below) divided by the
 sgemm rate measured in this run on the update's own matmul shapes; ratio = ours / limit.
 
-    python benchmarks/bench_sac_update.py [--threads 1] [--updates 200] [--rounds 5]
+    .venv/bin/pip install -r benchmarks/requirements.txt   # Stable-Baselines3, pinned
+    .venv/bin/python benchmarks/bench_sac_update.py [--threads 1] [--updates 200] [--rounds 5]
 """
 
 from __future__ import annotations
