@@ -7,9 +7,12 @@ then evaluates each run's best policy and REAP alone on the same spawns of the M
 and writes into --out:
 
     table1.csv, table1.md        mean +- std over seeds: success %, crash %, path optimality,
-                                 runtime (s), average velocity (m/s)
+                                 runtime (s), average velocity (m/s) of each run's best policy
+                                 on fresh spawns, and the success % of the run's last
+                                 periodic evaluation (the policy at the end of training)
     training_curves.png          episodic reward and success rate vs env steps (mean +- std)
-    runs/<algo>-s<seed>/         the run folders (a finished run is skipped on a rerun)
+    runs/<algo>-s<seed>/         the run folders (a rerun skips finished runs, and evaluations
+                                 whose policy did not change: table1_eval.json)
     protocol.json                what was run, on which machine, and how long it took
 
 The anytime curve of the planner comes from `benchmarks/bench_planner.py --out DIR`.
@@ -105,7 +108,27 @@ def evaluate_reap(episodes: int, seed: int, backend: str) -> dict:
     return evaluate(act, env, episodes, seed=seed).summary()
 
 
-DIGITS = {"success_rate": 1, "crash_rate": 1, "path_optimality": 3, "runtime_s": 2, "average_velocity": 3}
+DIGITS = {"success_rate": 1, "crash_rate": 1, "path_optimality": 3, "runtime_s": 2, "average_velocity": 3,
+          "final_eval_success": 1}
+
+
+def cached(path: Path, key: dict, compute) -> dict:
+    """compute() once per key: a rerun reuses an evaluation whose inputs did not change."""
+    if path.exists():
+        stored = json.loads(path.read_text())
+        if stored.get("key") == key:
+            return stored["result"]
+    result = compute()
+    path.write_text(json.dumps({"key": key, "result": result}, indent=2))
+    return result
+
+
+def final_eval_success(run: Path) -> float:
+    """Deterministic success % of the run's last periodic evaluation (the policy at the end of
+    training, where Table I's columns use the best checkpoint)."""
+    with open(run / "eval.csv") as f:
+        rows = list(csv.DictReader(f))
+    return float(rows[-1]["success_rate"]) if rows else float("nan")
 
 
 def mean_std(values: list[float], digits: int) -> str:
@@ -120,14 +143,17 @@ def mean_std(values: list[float], digits: int) -> str:
 def write_table(rows: dict[str, list[dict]], out: Path) -> None:
     with open(out / "table1.csv", "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["method", "seed", *METRICS])
+        w.writerow(["method", "seed", *METRICS, "final_eval_success"])
         for method, results in rows.items():
             for r in results:
-                w.writerow([method, r["seed"], *[r[m] for m in METRICS]])
-    lines = ["| method | success % | crash % | path optimality | runtime (s) | avg. velocity (m/s) | paper (success / crash / path) |",
-             "|---|---|---|---|---|---|---|"]
+                w.writerow([method, r["seed"], *[r[m] for m in METRICS], r.get("final_eval_success", "")])
+    lines = ["| method | success % | crash % | path optimality | runtime (s) | avg. velocity (m/s) "
+             "| success % of the last policy | paper (success / crash / path) |",
+             "|---|---|---|---|---|---|---|---|"]
     for method, results in rows.items():
         cells = [mean_std([r[m] for r in results], DIGITS[m]) for m in METRICS]
+        cells.append(mean_std([r["final_eval_success"] for r in results if "final_eval_success" in r],
+                              DIGITS["final_eval_success"]))
         lines.append(f"| {LABELS[method]} | " + " | ".join(cells) + f" | {PAPER.get(method, '-')} |")
     (out / "table1.md").write_text("\n".join(lines) + "\n")
 
@@ -181,28 +207,39 @@ def main() -> int:
     (out / "runs").mkdir(parents=True, exist_ok=True)
     t0 = time.time()
     jobs = [(a, s) for a in args.algos for s in seeds]
+    run_wall: dict[str, float] = {}  # each run's own training wall time (from its summary)
     with concurrent.futures.ThreadPoolExecutor(max_workers=args.jobs) as pool:
         futures = {pool.submit(train_run, a, s, proto, out, args.backend): (a, s) for a, s in jobs}
         for future in concurrent.futures.as_completed(futures):
             a, s = futures[future]
             summary = future.result()
+            run_wall[f"{a}-s{s}"] = round(summary["wall_s"], 1)
             print(f"trained {a} seed {s}: {summary['env_steps']} steps, best eval "
                   f"{(summary.get('best_eval') or {}).get('success_rate')} % success", file=sys.stderr)
     train_s = time.time() - t0
     rows: dict[str, list[dict]] = {}
     for a in args.algos:
         for s in seeds:
-            policy = out / "runs" / f"{a}-s{s}" / "checkpoints" / "policy_best.pt"
+            run = out / "runs" / f"{a}-s{s}"
+            policy = run / "checkpoints" / "policy_best.pt"
             if not policy.exists():
                 policy = policy.with_name("policy_last.pt")
-            rows.setdefault(a, []).append(evaluate_policy(policy, proto["episodes"], 50_000 + s, args.backend) | {"seed": s})
-    rows["reap"] = [evaluate_reap(proto["episodes"], 50_000 + s, args.backend) | {"seed": s} for s in seeds]
+            key = {"policy": str(policy), "mtime": policy.stat().st_mtime, "episodes": proto["episodes"],
+                   "seed": 50_000 + s, "backend": args.backend}
+            result = cached(run / "table1_eval.json", key,
+                            lambda: evaluate_policy(policy, proto["episodes"], 50_000 + s, args.backend))
+            rows.setdefault(a, []).append(result | {"seed": s, "final_eval_success": final_eval_success(run)})
+    rows["reap"] = [cached(out / f"reap_eval_s{s}.json", {"episodes": proto["episodes"], "seed": 50_000 + s,
+                                                            "backend": args.backend},
+                           lambda: evaluate_reap(proto["episodes"], 50_000 + s, args.backend)) | {"seed": s}
+                    for s in seeds]
     write_table(rows, out)
     if args.algos:
         plot_curves(out, args.algos, seeds)
     (out / "protocol.json").write_text(json.dumps({
         "protocol": args.protocol, **proto, "seeds": seeds, "algos": args.algos, "backend": args.backend,
         "jobs": args.jobs, "train_wall_s": train_s, "total_wall_s": time.time() - t0,
+        "run_wall_s": run_wall,
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version()},
     }, indent=2))
     print((out / "table1.md").read_text())
