@@ -1,6 +1,7 @@
 """Benchmark of the REAP planner agent against the OSQP reference (issue 3).
 
-One command:  python benchmarks/bench_planner.py --out DIR   (prints JSON, writes DIR/gap_curves.png)
+One command:  .venv/bin/python benchmarks/bench_planner.py --out DIR [--mujoco-episodes 500]
+              (prints JSON, writes DIR/gap_curves.png and DIR/result.json)
 
 Measures, all in one run on the same machine:
 1. feasibility: violations of eq. (Constraintall) at EVERY iterate over >= 1e4 random
@@ -11,7 +12,8 @@ Measures, all in one run on the same machine:
 4. throughput side by side: batched REAP plans/s at the smallest budget with mean gap
    <= 1e-2 m/s against OSQP solves/s on the same QPs (goal >= 5x at B = 64).
 5. closed loop: REAP alone drives z+ = z + 0.02 u from 500 Arena.sample_spawns spawns
-   (goal: >= 99% success within 0.3 m, 0 collisions, mean path optimality <= 1.10).
+   (goal: >= 99% success within 0.3 m, 0 collisions, mean path optimality <= 1.10);
+   with --mujoco-episodes N, also REAP alone driving the MuJoCo Go2 arena (the paper's metrics).
 """
 
 from __future__ import annotations
@@ -245,6 +247,8 @@ def main() -> None:
     ap.add_argument("--feasibility-states", type=int, default=10_000)
     ap.add_argument("--spawns", type=int, default=500)
     ap.add_argument("--max-steps", type=int, default=3000)
+    ap.add_argument("--mujoco-episodes", type=int, default=0,
+                    help="also: REAP alone driving the MuJoCo Go2 arena (8 envs) for this many episodes")
     ap.add_argument("--quick", action="store_true", help="small sizes (smoke test)")
     args = ap.parse_args()
     # OSQP's C code prints polishing notes to fd 1 even with verbose=False: keep stdout JSON-only
@@ -265,6 +269,17 @@ def main() -> None:
         with open(os.path.join(args.out, "result.json"), "w") as fh:
             fh.write(text)
         plot(os.path.join(args.out, "gap_curves.png"), result["gap"], result["throughput_warm"])
+
+
+def bench_mujoco(episodes: int, seed: int) -> dict:
+    """REAP alone (default ReapConfig) on the MuJoCo Go2 vector env: the paper's metrics."""
+    from pripg_learner_node.evaluation import evaluate_planner
+    from pripg_sim_node.vector_env import make_vector_env
+
+    env = make_vector_env("mujoco", 8, seed=seed)
+    summary = evaluate_planner(ReapPlanner(env.arena, ReapConfig()), env, episodes, seed=seed).summary()
+    env.close()
+    return {"episodes": episodes, "num_envs": 8, **summary}
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -308,6 +323,15 @@ def run(args: argparse.Namespace) -> dict:
         "closed_loop_collisions_0": main_cl["collisions"] == 0,
         "closed_loop_path_optimality_le_1.10": (main_cl["mean_path_optimality_success"] or 9.0) <= 1.10,
     }
+    if args.mujoco_episodes > 0:
+        result["closed_loop_mujoco"] = bench_mujoco(args.mujoco_episodes, args.seed)
+        progress("closed loop MuJoCo", t_start)
+        mj = result["closed_loop_mujoco"]
+        result["goals"].update({
+            "mujoco_success_ge_99": mj["success_rate"] >= 99.0,
+            "mujoco_collisions_0": mj["collision_rate"] == 0.0,
+            "mujoco_path_optimality_le_1.10": (mj["path_optimality"] or 9.0) <= 1.10,
+        })
     result["wall_time_s"] = time.perf_counter() - t_start
     return result
 

@@ -93,19 +93,12 @@ def evaluate_policy(path: Path, episodes: int, seed: int, backend: str) -> dict:
 
 
 def evaluate_reap(episodes: int, seed: int, backend: str) -> dict:
-    import numpy as np
-
-    from pripg_learner_node.evaluation import evaluate
+    from pripg_learner_node.evaluation import evaluate_planner
     from pripg_planner_node.reap import ReapPlanner
     from pripg_sim_node.vector_env import make_vector_env
 
     env = make_vector_env(backend, 8, seed=seed)
-    planner = ReapPlanner(env.arena)
-
-    def act(obs):  # REAP reads the privileged state of the same env (it is the planner agent)
-        p = env.privileged()
-        return planner.plan(p.position, p.yaw).u_body.astype(np.float32)
-    return evaluate(act, env, episodes, seed=seed).summary()
+    return evaluate_planner(ReapPlanner(env.arena), env, episodes, seed=seed).summary()
 
 
 DIGITS = {"success_rate": 1, "crash_rate": 1, "path_optimality": 3, "runtime_s": 2, "average_velocity": 3,

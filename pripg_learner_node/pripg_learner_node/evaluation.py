@@ -152,3 +152,14 @@ def _summarize(records: list[tuple], control_dt: float) -> EvalResult:
             res.average_velocity = float(np.nanmean(path / runtime)) \
                 if np.any(np.isfinite(path)) else math.nan
     return res
+
+
+def evaluate_planner(planner, env, num_episodes: int = 10, seed: int | None = None,
+                     **kwargs) -> EvalResult:
+    """The planner agent alone (REAP's row of Table I): at every step it reads the privileged
+    state of the same env (env.privileged(): position and yaw) and its body-frame u_dagger is
+    executed. `planner` has plan(position, yaw) -> PlanResult (pripg_planner_node.reap)."""
+    def act(_obs: np.ndarray) -> np.ndarray:
+        p = env.privileged()
+        return planner.plan(p.position, p.yaw).u_body.astype(np.float32)
+    return evaluate(act, env, num_episodes, seed=seed, **kwargs)
