@@ -222,16 +222,20 @@ def main() -> int:
             result = cached(run / "table1_eval.json", key,
                             lambda: evaluate_policy(policy, proto["episodes"], 50_000 + s, args.backend))
             rows.setdefault(a, []).append(result | {"seed": s, "final_eval_success": final_eval_success(run)})
-    rows["reap"] = [cached(out / f"reap_eval_s{s}.json", {"episodes": proto["episodes"], "seed": 50_000 + s,
-                                                            "backend": args.backend},
-                           lambda: evaluate_reap(proto["episodes"], 50_000 + s, args.backend)) | {"seed": s}
-                    for s in seeds]
+    rows["reap"] = []
+    for s in seeds:
+        key = {"episodes": proto["episodes"], "seed": 50_000 + s, "backend": args.backend}
+        result = cached(out / "runs" / f"reap_eval_s{s}.json", key,
+                        lambda: evaluate_reap(proto["episodes"], 50_000 + s, args.backend))
+        rows["reap"].append(result | {"seed": s})
     write_table(rows, out)
     if args.algos:
         plot_curves(out, args.algos, seeds)
     (out / "protocol.json").write_text(json.dumps({
         "protocol": args.protocol, **proto, "seeds": seeds, "algos": args.algos, "backend": args.backend,
-        "jobs": args.jobs, "train_wall_s": train_s, "total_wall_s": time.time() - t0,
+        "jobs": args.jobs,
+        # this invocation only: a rerun that skips finished runs and evaluations takes seconds
+        "invocation_train_wall_s": train_s, "invocation_total_wall_s": time.time() - t0,
         "run_wall_s": run_wall,
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version()},
     }, indent=2))
