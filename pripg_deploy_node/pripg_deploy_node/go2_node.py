@@ -94,7 +94,8 @@ def build_parser() -> argparse.ArgumentParser:
 def start_recording(node: "Go2DeployNode", directory: str):
     """Start the recorder (own process group: a Ctrl-C reaches this node first, so the final
     StopMove is recorded before the bag closes) and wait, before the control loop runs, until
-    our command publisher has matched it (so the first command is in the bag)."""
+    it listens to every topic that has a publisher and our command publisher has matched it
+    (so the first command, and the poses it came from, are in the bag)."""
     import subprocess
 
     from pripg_sim_node.bag_io import record_command
@@ -109,9 +110,16 @@ def start_recording(node: "Go2DeployNode", directory: str):
     proc = subprocess.Popen(record_command(bag, topics, stop_with_parent=True), stdin=subprocess.DEVNULL,
                             start_new_session=True)
 
-    def matched() -> bool:  # the recorder subscribes, and our publisher has matched every subscriber
+    def recorder_listens(topic: str) -> bool:
+        return any(i.node_name == "pripg_recorder" for i in node.get_subscriptions_info_by_topic(topic))
+
+    def matched() -> bool:
+        # the recorder subscribes to every topic that has a publisher now (the pose stream too,
+        # so a short run is not over before its poses are recorded), and our command publisher
+        # has matched every subscriber
         subs = node.get_subscriptions_info_by_topic(watched.topic_name)
-        return any(i.node_name == "pripg_recorder" for i in subs) and watched.get_subscription_count() >= len(subs)
+        return (all(recorder_listens(t) for t in topics if node.count_publishers(t) > 0)
+                and recorder_listens(watched.topic_name) and watched.get_subscription_count() >= len(subs))
 
     deadline = time.monotonic() + 30.0
     while not matched():  # no spinning meanwhile: no command goes out before the bag listens
