@@ -39,7 +39,7 @@ from pathlib import Path
 PROTOCOLS = {
     # steps per run, seeds, evaluation episodes per run, plateau/anneal (P2P-SAC)
     "smoke": dict(steps=6_000, seeds=[0], episodes=8, plateau=3_000, anneal=1_000, eval_every=3_000),
-    # sized to a 2-core CPU: 12 runs of 150k steps, two at a time (about an hour); P2P-SAC
+    # sized to a 2-core CPU: 12 runs of 150k steps, two at a time (46.5 min there); P2P-SAC
     # still passes through all three phases of the maturity schedule (T_p + T_d = 60k)
     "cpu": dict(steps=150_000, seeds=[0, 1, 2], episodes=32, plateau=40_000, anneal=20_000, eval_every=25_000),
     "paper": dict(steps=1_000_000, seeds=[0, 1, 2, 3, 4], episodes=100, plateau=100_000, anneal=0,
