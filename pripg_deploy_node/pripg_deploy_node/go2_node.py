@@ -114,12 +114,11 @@ def start_recording(node: "Go2DeployNode", directory: str):
         return any(i.node_name == "pripg_recorder" for i in node.get_subscriptions_info_by_topic(topic))
 
     def matched() -> bool:
-        # the recorder subscribes to every topic that has a publisher now (the pose stream too,
-        # so a short run is not over before its poses are recorded), and our command publisher
-        # has matched every subscriber
-        subs = node.get_subscriptions_info_by_topic(watched.topic_name)
+        # the recorder subscribes to every topic that has a publisher now (ours, and the pose
+        # stream too, so a short run is not over before its poses are recorded), and our
+        # command publisher has matched every subscriber
         return (all(recorder_listens(t) for t in topics if node.count_publishers(t) > 0)
-                and recorder_listens(watched.topic_name) and watched.get_subscription_count() >= len(subs))
+                and watched.get_subscription_count() >= node.count_subscribers(watched.topic_name))
 
     deadline = time.monotonic() + 30.0
     while not matched():  # no spinning meanwhile: no command goes out before the bag listens
