@@ -1,11 +1,12 @@
 """Simulator benchmark: MuJoCo Go2 rates, kinematic rate, walking tracking, falls; kinematic fit.
 
-    python benchmarks/bench_sim.py [--long] [--fit] [--out DIR]
+    python benchmarks/bench_sim.py [--long] [--fit] [--out DIR] [--rates-only]
 
 Prints one JSON object. Definitions:
   - env step = one 50 Hz control tick of one env (pi_ll inference + 4 physics steps at dt 0.005 s);
     env_steps_per_s counts N x calls; physics_steps_per_s = env_steps_per_s x substeps.
-  - raw_mj_step_per_s: mj_step alone on one MjData of the same model (arena included), same run.
+  - raw_mj_step_per_s: mj_step alone on one MjData of the same model (arena included), on a
+    recorded walking trajectory, interleaved with the env timing in 150-call chunks (RawPhysics).
   - ratio_to_physics_limit = physics_steps_per_s / raw_mj_step_per_s, per round, median
     (goal >= 0.7).
   - tracking: |mean measured - commanded| body velocity over 3 s after 5 s of settling, yaw hold on.
@@ -19,6 +20,7 @@ Prints one JSON object. Definitions:
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import os
 import sys
@@ -37,37 +39,58 @@ from pripg_sim_node.task import TaskConfig  # noqa: E402
 from pripg_sim_node.vector_env import make_vector_env  # noqa: E402
 
 
-def raw_mj_step_rate(model: mujoco.MjModel, ticks: int = 1500) -> float:
-    """mj_step/s of the physics alone, on the same walking trajectory.
+class RawPhysics:
+    """mj_step alone on one MjData of the model, on a recorded walking trajectory.
 
-    A Go2Sim walks under random commands recording its actuator targets each tick; the same
-    ctrl sequence is then replayed from the same initial state with mj_step only (MuJoCo is
-    deterministic, so the replay visits the same states and contacts), and timed.
+    A Go2Sim walks under random commands recording its actuator targets each tick, with a
+    snapshot of its MjData every `segment` ticks; replay(n) runs the next n ticks of that ctrl
+    sequence with mj_step only, from the snapshot where they start (MuJoCo is deterministic, so
+    the replay visits the walking states and contacts), and returns the seconds it took
+    (snapshot restores are not timed).
     """
-    sim = Go2Sim(config=Go2Config(), model=model, policy=None)
-    rng = np.random.default_rng(0)
-    sim.reset(-1.0, -1.0, np.pi / 2)
-    ctrls = []
-    cmd = np.zeros(3)
-    for k in range(ticks):
-        if k % 100 == 0:
-            cmd = np.array([*rng.uniform(-0.3, 0.3, 2), 0.0])
-        sim.tick(cmd)
-        ctrls.append(sim.data.ctrl.copy())
-    sim.reset(-1.0, -1.0, np.pi / 2)
-    m, d, sub = model, sim.data, sim.config.substeps
-    t0 = time.perf_counter()
-    for c in ctrls:
-        d.ctrl[:] = c
-        for _ in range(sub):
-            mujoco.mj_step(m, d)
-    return ticks * sub / (time.perf_counter() - t0)
+
+    def __init__(self, model: mujoco.MjModel, ticks: int = 1500, segment: int = 50) -> None:
+        sim = Go2Sim(config=Go2Config(), model=model, policy=None)
+        rng = np.random.default_rng(0)
+        sim.reset(-1.0, -1.0, np.pi / 2)
+        self.model, self.sub, self.segment = model, sim.config.substeps, segment
+        self.ctrls, self.snapshots = [], []
+        cmd = np.zeros(3)
+        for k in range(ticks):
+            if k % segment == 0:
+                self.snapshots.append(copy.copy(sim.data))
+            if k % 100 == 0:
+                cmd = np.array([*rng.uniform(-0.3, 0.3, 2), 0.0])
+            sim.tick(cmd)
+            self.ctrls.append(sim.data.ctrl.copy())
+        self.data = mujoco.MjData(model)
+        self._k = 0
+
+    def replay(self, n: int) -> float:
+        m, d, sub, elapsed = self.model, self.data, self.sub, 0.0
+        while n > 0:
+            k = self._k % len(self.ctrls)
+            if k % self.segment == 0:
+                mujoco.mj_copyData(d, m, self.snapshots[k // self.segment])
+            run = min(n, self.segment - k % self.segment)
+            t0 = time.perf_counter()
+            for c in self.ctrls[k:k + run]:
+                d.ctrl[:] = c
+                for _ in range(sub):
+                    mujoco.mj_step(m, d)
+            elapsed += time.perf_counter() - t0
+            self._k += run
+            n -= run
+        return elapsed
 
 
-def mujoco_env_rate(num_envs: int, rounds: int = 3, seconds: float = 1.5) -> dict:
-    """Env steps/s of make_vector_env("mujoco") against the raw mj_step rate, measured back to
-    back in each of `rounds` rounds (a shared, noisy machine); medians are reported, and the
-    ratio is the median of the per-round ratios."""
+def mujoco_env_rate(num_envs: int, rounds: int = 5, chunks: int = 10,
+                    chunk_calls: int = 150) -> dict:
+    """Env steps/s of make_vector_env("mujoco") against the raw mj_step rate (RawPhysics). The
+    machine is shared and noisy, so the two are interleaved: each round alternates, `chunks`
+    times, chunk_calls env.step calls with the same number of robot ticks of raw physics; a
+    round's ratio is its env physics rate over its raw rate. Medians over rounds are reported,
+    the ratio as the median of the per-round ratios."""
     env = make_vector_env("mujoco", num_envs=num_envs, seed=0)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
@@ -75,22 +98,26 @@ def mujoco_env_rate(num_envs: int, rounds: int = 3, seconds: float = 1.5) -> dic
     for _ in range(20):
         env.step(act)
     sub = env.backend.go2.substeps
+    raw = RawPhysics(env.backend.model)
     env_rates, raw_rates = [], []
     for _ in range(rounds):
-        calls, t0 = 0, time.perf_counter()
-        while time.perf_counter() - t0 < seconds:
-            if calls % 100 == 0:
-                act = rng.uniform(-0.3, 0.3, (num_envs, 2)).astype(np.float32)
-            env.step(act)
-            calls += 1
-        env_rates.append(calls * num_envs / (time.perf_counter() - t0))
-        raw_rates.append(raw_mj_step_rate(env.backend.model))
+        env_time = raw_time = 0.0
+        for _ in range(chunks):
+            act = rng.uniform(-0.3, 0.3, (num_envs, 2)).astype(np.float32)
+            t0 = time.perf_counter()
+            for _ in range(chunk_calls):
+                env.step(act)
+            env_time += time.perf_counter() - t0
+            raw_time += raw.replay(chunk_calls * num_envs)
+        env_rates.append(chunks * chunk_calls * num_envs / env_time)
+        raw_rates.append(chunks * chunk_calls * num_envs * sub / raw_time)
     ratios = [e * sub / r for e, r in zip(env_rates, raw_rates)]
-    steps, raw = float(np.median(env_rates)), float(np.median(raw_rates))
+    steps, raw_med = float(np.median(env_rates)), float(np.median(raw_rates))
     return {"num_envs": num_envs, "env_steps_per_s": round(steps, 1),
             "physics_steps_per_s": round(steps * sub, 1), "substeps": sub,
-            "raw_mj_step_per_s": round(raw, 1),
+            "raw_mj_step_per_s": round(raw_med, 1),
             "ratio_to_physics_limit": round(float(np.median(ratios)), 3),
+            "goal_0.7_met": float(np.median(ratios)) >= 0.7,
             "rounds_ratio": [round(r, 3) for r in ratios],
             "rounds_env_steps_per_s": [round(r, 1) for r in env_rates],
             "rounds_raw_mj_step_per_s": [round(r, 1) for r in raw_rates]}
@@ -237,11 +264,16 @@ def main() -> None:
     ap.add_argument("--long", action="store_true", help="300 s random-command fall check")
     ap.add_argument("--fit", action="store_true", help="fit the kinematic model")
     ap.add_argument("--out", default=None, help="optional folder for the JSON")
+    ap.add_argument("--rates-only", action="store_true",
+                    help="only the MuJoCo and kinematic rates (no tracking)")
     args = ap.parse_args()
     res: dict = {}
     res["mujoco"] = [mujoco_env_rate(1), mujoco_env_rate(8)]
     res["kinematic"] = kinematic_rate(1024)
     res["kinematic"]["goal_1e6_met"] = res["kinematic"]["env_steps_per_s"] >= 1e6
+    if args.rates_only:
+        print(json.dumps(res, indent=1))
+        return
     tr = tracking()
     res["tracking"] = tr
     res["tracking_max_error_up_to_0.5"] = max(r["error_m_s"] for r in tr if r["speed"] <= 0.5)

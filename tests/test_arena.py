@@ -74,3 +74,20 @@ def test_frames_paper_map_at_plus_90():
     u_body = world_to_body(u_world, np.pi / 2)
     np.testing.assert_allclose(u_body, np.stack([u_world[:, 1], -u_world[:, 0]], 1), atol=1e-12)
     np.testing.assert_allclose(body_to_world(u_body, np.pi / 2), u_world, atol=1e-12)
+
+
+def test_yaw_hold_scalar_equals_the_batched_hold():
+    """The per-robot float form of the heading hold (MuJoCo hot path) gives the numpy form's
+    numbers, across the +-pi wrap and the rate clip."""
+    import math
+
+    from pripg_sim_node.task import TaskConfig
+
+    cfg = TaskConfig()
+    yaws = np.linspace(-3 * math.pi, 3 * math.pi, 97)
+    for ref in (math.pi / 2, -math.pi + 1e-3, math.pi, 0.0):
+        want = cfg.yaw_hold(yaws, np.full_like(yaws, ref))
+        got = np.array([cfg.yaw_hold_scalar(float(y), ref) for y in yaws])
+        np.testing.assert_array_equal(got, want)
+    assert abs(cfg.yaw_hold_scalar(math.pi / 2 - 0.1, math.pi / 2) - 0.15) < 1e-12
+    assert cfg.yaw_hold_scalar(0.0, math.pi / 2) == cfg.yaw_rate_limit

@@ -71,6 +71,38 @@ def test_batched_policy_matches_batch_one_original():
     assert abs(len(dynamic_batch_onnx(raw)) - len(raw)) < 64
 
 
+def test_bound_policy_equals_session_run_across_batch_sizes():
+    """The IOBinding path gives session.run's numbers exactly, for interleaved batch sizes
+    (each size has its own buffers), and returns arrays the next call does not overwrite."""
+    policy = WalkingPolicy(ASSETS.policy)
+    ref = ort.InferenceSession(dynamic_batch_onnx(ASSETS.policy.read_bytes()),
+                               providers=["CPUExecutionProvider"])
+    rng = np.random.default_rng(1)
+    kept = []
+    for n in (1, 8, 1, 3, 8):
+        obs = rng.normal(0, 0.5, (n, 45)).astype(np.float32)
+        out = policy(obs)
+        (want,) = ref.run(None, {"obs": obs})
+        np.testing.assert_array_equal(out, np.clip(want, -100, 100).astype(np.float64))
+        kept.append((out, out.copy()))
+    for out, copy in kept:
+        np.testing.assert_array_equal(out, copy)
+    with pytest.raises(ValueError, match="shape"):
+        policy(np.zeros((2, 44), np.float32))
+
+
+def test_backend_readings_equal_the_single_readings():
+    env = make_vector_env("mujoco", num_envs=3, seed=2)
+    env.reset(seed=2)
+    for _ in range(30):
+        env.step(np.full((3, 2), 0.3, np.float32))
+    pos, hit, fell = env.backend.readings()
+    np.testing.assert_array_equal(pos, env.backend.position())
+    np.testing.assert_array_equal(hit, env.backend.collided())
+    np.testing.assert_array_equal(fell, env.backend.fallen())
+    assert pos.dtype == np.float64 and hit.dtype == fell.dtype == bool
+
+
 @pytest.mark.parametrize("cmd", [(0.3, 0.0), (0.5, 0.0), (0.0, -0.3), (-0.2, 0.2)])
 def test_walking_tracks_command(sim, cmd):
     """Tracking error <= 0.05 m/s after 5 s of settling (mean over the next 2 s)."""

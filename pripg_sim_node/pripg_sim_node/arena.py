@@ -114,7 +114,9 @@ class Arena:
 
     def at_goal(self, xy: np.ndarray) -> np.ndarray:
         """True where the robot centre is within goal_radius of the goal."""
-        return np.linalg.norm(np.asarray(xy) - self.goal_array(), axis=-1) < self.goal_radius
+        xy = np.asarray(xy, dtype=np.float64)
+        gx, gy = self.goal
+        return np.hypot(xy[..., 0] - gx, xy[..., 1] - gy) < self.goal_radius
 
     # -------------------------------------------------------------------------- spawning
     def spawn_valid(self, xy: np.ndarray) -> np.ndarray:

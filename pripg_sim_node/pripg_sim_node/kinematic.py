@@ -169,5 +169,9 @@ class KinematicBackend:
     def fallen(self) -> np.ndarray:
         return np.zeros(self.num_envs, dtype=bool)
 
+    def readings(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """position(), collided() and fallen() together (the env's step)."""
+        return self.position(), self.collided(), self.fallen()
+
     def close(self) -> None:
         pass

@@ -10,6 +10,7 @@ state for bootstrapping).
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -105,3 +106,10 @@ class TaskConfig:
         """wz command of the heading hold: gain * wrap(yaw_ref - yaw), clipped."""
         err = (np.asarray(yaw_ref) - np.asarray(yaw) + np.pi) % (2 * np.pi) - np.pi
         return np.clip(self.yaw_hold_gain * err, -self.yaw_rate_limit, self.yaw_rate_limit)
+
+    def yaw_hold_scalar(self, yaw: float, yaw_ref: float) -> float:
+        """yaw_hold() of one robot in float arithmetic (the same numbers, without numpy's
+        per-call cost on a scalar)."""
+        err = (yaw_ref - yaw + math.pi) % (2 * math.pi) - math.pi
+        limit = self.yaw_rate_limit
+        return min(max(self.yaw_hold_gain * err, -limit), limit)

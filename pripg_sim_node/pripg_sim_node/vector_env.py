@@ -23,7 +23,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 
 from .arena import Arena
 from .privileged import PrivilegedState
-from .task import RUNNING, TIMEOUT, TaskConfig
+from .task import TIMEOUT, TaskConfig
 
 logger = logging.getLogger(__name__)
 
@@ -109,27 +109,32 @@ class NavigationVectorEnv(VectorEnv):
         cfg = self.config
 
         self.backend.step(u)
-        pos = self.backend.position()
+        pos, collided, fallen = self.backend.readings()
         delta = pos - self._pos
         self._path += np.hypot(delta[:, 0], delta[:, 1])
         self._length += 1
         success = cfg.arena.at_goal(pos)  # the goal is never randomized
-        outcome = cfg.outcome(success, self.backend.collided(), self.backend.fallen(), self._length)
+        b = self.num_envs
         reward = cfg.step_reward(u)
-        ended = outcome != RUNNING
-        truncated = outcome == TIMEOUT
-        terminated = ended & ~truncated
-        if terminated.any():
+        ended = success | collided | fallen | (self._length >= cfg.t_max)
+        any_ended = bool(ended.any())
+        if any_ended:
+            outcome = cfg.outcome(success, collided, fallen, self._length)
+            truncated = outcome == TIMEOUT
+            terminated = ended & ~truncated
             reward += cfg.terminal_reward(outcome)
+        else:  # the common step: nothing ended (outcome RUNNING everywhere)
+            outcome = np.zeros(b, dtype=np.int8)
+            truncated = np.zeros(b, dtype=bool)
+            terminated = np.zeros(b, dtype=bool)
         self._return += reward
 
         final_obs = self._obs(pos)
-        b = self.num_envs
         ep_return = np.full(b, np.nan)
         ep_length = np.zeros(b, dtype=np.int64)
         ep_path = np.full(b, np.nan)
         ep_spawn = np.full((b, 2), np.nan)
-        if ended.any():
+        if any_ended:
             ep_return[ended] = self._return[ended]
             ep_length[ended] = self._length[ended]
             ep_path[ended] = self._path[ended]
