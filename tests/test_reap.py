@@ -106,6 +106,37 @@ def test_recovery_inside_the_margin_is_valid_and_never_goes_deeper(planner: Reap
     assert not strict.valid.any()
 
 
+def test_relax_push_recovery_moves_out_and_keeps_progress() -> None:
+    """relax_push: the relaxed plan plus an outward term proportional to the depth. From
+    inside a cylinder's and a wall's margin (clear) the answer is valid, leaves the margin
+    faster than the relaxed plan alone, grows with the depth, and still moves along the
+    margin (not a pure radial push-out)."""
+    cfg = ReapConfig(recovery="relax_push")
+    pl = ReapPlanner(ARENA, cfg)
+    relax = ReapPlanner(ARENA, ReapConfig(recovery="relax"))
+    c = ARENA.obstacle_centers()[0]
+    r_inf = pl.problem.inflation[0]
+    side = np.array([np.sin(0.6), -np.cos(0.6)])  # below-right of the entry cylinder
+    z = np.array([c + side * (r_inf - 0.02), c + side * (r_inf - 0.06),
+                  [ARENA.x_min + pl.problem.wall_margin - 0.03, 2.2]])
+    assert not ARENA.in_collision(z).any()
+    res = pl.plan(z, np.zeros(3), budget=20)
+    base = relax.plan(z, np.zeros(3), budget=20)
+    assert res.valid.all() and np.isfinite(res.u_world).all()
+    assert (np.abs(res.u_world) <= cfg.u_max + 1e-12).all()
+    out = lambda u, zz: (u * (zz - c)).sum(-1) / np.linalg.norm(zz - c, axis=-1)  # noqa: E731
+    radial = out(res.u_world[:2], z[:2])
+    assert (radial > out(base.u_world[:2], z[:2]) + 1e-3).all()  # leaves faster than relax
+    assert radial[1] > radial[0] > 0.0  # deeper -> stronger outward
+    tangent = np.array([side[1], -side[0]])
+    assert np.abs(res.u_world[:2] @ tangent).max() > 0.05  # still slides along the margin
+    assert res.u_world[2, 0] > base.u_world[2, 0] and res.u_world[2, 0] > 0.0  # off the wall
+    with pytest.raises(ValueError, match="recovery"):
+        ReapConfig(recovery="relax_push", recovery_gain=-1.0)
+    with pytest.raises(ValueError, match="recovery"):
+        ReapConfig(recovery="sideways")
+
+
 def test_unsafe_state_gives_defined_action_and_invalid(planner: ReapPlanner) -> None:
     c = ARENA.obstacle_centers()[0]
     r_inf = planner.problem.inflation[0]
@@ -126,10 +157,11 @@ def test_unsafe_state_gives_defined_action_and_invalid(planner: ReapPlanner) -> 
     assert res.u_world[2, 0] > 0  # away from the wall
     zero = ReapPlanner(ARENA, ReapConfig(unsafe_action="zero", recovery="none")).plan(z, np.zeros(4))
     np.testing.assert_array_equal(zero.u_world[:3], 0.0)
-    for recovery in ("push_out", "relax"):  # a clear robot inside the margin recovers, valid
+    for recovery in ("push_out", "relax", "relax_push"):  # a clear robot in the margin recovers
         recovered = ReapPlanner(ARENA, ReapConfig(recovery=recovery)).plan(z, np.zeros(4))
         assert recovered.valid.tolist() == [True, False, True, True]
-    np.testing.assert_array_equal(ReapPlanner(ARENA).plan(z, np.zeros(4)).u_world[0], res.u_world[0])
+    push_out = ReapPlanner(ARENA, ReapConfig(recovery="push_out")).plan(z, np.zeros(4))
+    np.testing.assert_array_equal(push_out.u_world[0], res.u_world[0])  # the same push-out
 
 
 def test_converges_to_osqp_at_large_budget(planner: ReapPlanner) -> None:
@@ -203,6 +235,10 @@ def test_dead_end_between_cylinder_and_wall_is_avoided() -> None:
     spawns = np.array([[-1.69, -1.2], [-1.7, -1.146], [-1.63, -1.25]])
     res = run_closed_loop(pl, spawns, max_steps=900, budget=6)
     assert res.success.all() and not res.collision.any()
-    blind = ReapPlanner(ARENA, ReapConfig())
-    blind.problem.flank_blocked[:] = False  # the plain tie-break: into the dead end
+    # The plain tie-break leads into the dead end (without lag compensation, which on its own
+    # happens to carry the third spawn past the pocket).
+    blind = ReapPlanner(ARENA, ReapConfig(lag_lookahead=0.0))
+    blind.problem.flank_blocked[:] = False
     assert not run_closed_loop(blind, spawns, max_steps=900, budget=6).success.any()
+    assert run_closed_loop(ReapPlanner(ARENA, ReapConfig(lag_lookahead=0.0)), spawns,
+                           max_steps=900, budget=6).success.all()

@@ -70,15 +70,35 @@ class ReapConfig:
         tol: an env stops iterating when its primal step and dual change are below tol.
     Recovery (inside a tightened margin but physically clear, Arena.in_collision false: the
     real robot lags the single integrator and overshoots into the margin):
-        recovery: "push_out" (default): the checked push-out action (below) is the planner's
-            valid answer (h = 1) until the robot is back inside the tightened set.
+        recovery: "relax_push" (default): the rows z_0 violates are relaxed as in "relax"
+            and REAP plans as usual (valid, h = 1); its first input then gets an outward
+            velocity recovery_gain * (depth in each margin) along the cylinder's radial or the
+            wall's normal, clipped to the box and checked like the push-out. The robot keeps
+            sliding along the margin while it leaves it.
+            "push_out": the checked push-out action (below) is the planner's valid answer
+            until the robot is back inside the tightened set. A full-speed move along the
+            violated normals with no motion along the margin: on the MuJoCo Go2 the robot
+            then zig-zags in and out of the margin (REAP alone, 500 episodes: 96.2% success,
+            3.8% collisions, path optimality 1.56; relax_push with lag compensation: 100%,
+            0 collisions, 1.09; see the README's planner results).
             "relax": the rows z_0 violates are moved to pass recovery_slack beyond z_0, so
             u = 0 is a strictly feasible start and REAP plans as usual, never deeper into the
             margin than now (plus the slack), valid. It commands no outward velocity, so a
             lagging robot keeps drifting inwards: on the kinematic backend (lag 0.2 s) it
             crashed where push_out did not; use it for robots that track the model.
             "none": such states are unsafe (below), valid = False.
-        recovery_slack: how far (m) a "relax" plan may go deeper into a violated margin.
+        recovery_slack: how far (m) a "relax"/"relax_push" plan may go deeper into a
+            violated margin.
+        recovery_gain: relax_push's outward speed per metre of depth (1/s). On the MuJoCo Go2
+            (REAP alone, 96 episodes, margin 0.15, no lag compensation) 3/s: 23 of 24 reached,
+            6/s: 96/96 and 0 collisions, 8-12/s: longer paths; 4/s had 1 collision in 96.
+    Lag compensation (lag_compensation.LagCompensator; beyond the paper):
+        lag_lookahead: REAP plans from z_t + lag_lookahead * v_hat_t, the robot's position when
+            the new input takes effect (the Go2's velocity lag is ~0.2 s); 0 plans from z_t
+            as in the paper.
+        lag_smoothing: exponential smoothing factor (per step) of the finite-difference
+            velocity estimate v_hat.
+        lag_jump: a position step larger than this (m) restarts the estimate (a reset).
     Unsafe handling (physically in collision, or no feasible start):
         unsafe_action: "push_out" (a one-step move away from the violated constraints,
             used only if it keeps every satisfied constraint satisfied and is collision-free;
@@ -115,8 +135,12 @@ class ReapConfig:
     max_iterations: int = 10
     t_cpu: float | None = None
     tol: float = 1.0e-10
-    recovery: str = "push_out"
+    recovery: str = "relax_push"
     recovery_slack: float = 1.0e-3
+    recovery_gain: float = 6.0
+    lag_lookahead: float = 0.2
+    lag_smoothing: float = 0.3
+    lag_jump: float = 0.1
     unsafe_action: str = "push_out"
 
     def __post_init__(self) -> None:
@@ -142,7 +166,12 @@ class ReapConfig:
             raise ValueError("ReapConfig: max_iterations must be >= 0")
         if self.t_cpu is not None and self.t_cpu < 0:
             raise ValueError("ReapConfig: t_cpu must be >= 0 or None")
-        if self.recovery not in ("push_out", "relax", "none") or not self.recovery_slack >= 0.0:
-            raise ValueError("ReapConfig: recovery must be push_out, relax or none; recovery_slack >= 0")
+        if self.recovery not in ("push_out", "relax", "relax_push", "none") \
+                or not self.recovery_slack >= 0.0 or not self.recovery_gain >= 0.0:
+            raise ValueError("ReapConfig: recovery must be push_out, relax, relax_push or none; "
+                             "recovery_slack >= 0, recovery_gain >= 0")
+        if self.lag_lookahead < 0 or not 0.0 < self.lag_smoothing <= 1.0 or self.lag_jump <= 0:
+            raise ValueError("ReapConfig: need lag_lookahead >= 0, 0 < lag_smoothing <= 1, "
+                             "lag_jump > 0")
         if self.unsafe_action not in ("push_out", "zero"):
             raise ValueError("ReapConfig: unsafe_action must be 'push_out' or 'zero'")

@@ -51,6 +51,7 @@ from pripg_sim_node.arena import Arena
 from pripg_sim_node.frames import world_to_body
 
 from .config import ReapConfig
+from .lag_compensation import LagCompensator
 from .mpc_problem import LinearizedConstraints, MpcProblem, _as_positions
 
 log = logging.getLogger(__name__)
@@ -86,10 +87,15 @@ class ReapPlanner:
         self._u_warm: np.ndarray | None = None
         self._lam_warm: np.ndarray | None = None
         self._has_warm: np.ndarray | None = None
+        self.lag = (LagCompensator(config.lag_lookahead, config.lag_smoothing, config.lag_jump,
+                                   config.dt, 2.0 * config.u_max)
+                    if config.lag_lookahead > 0 else None)
 
     # ------------------------------------------------------------------ warm start
     def reset(self, mask: np.ndarray | None = None) -> None:
-        """Drop warm starts (all, or the envs where mask is True)."""
+        """Drop warm starts and the lag compensator's history (all, or where mask is True)."""
+        if self.lag is not None:
+            self.lag.reset(mask)
         if mask is None or self._has_warm is None:
             self._u_warm = self._lam_warm = self._has_warm = None
             return
@@ -106,6 +112,8 @@ class ReapPlanner:
         mask = np.asarray(mask, dtype=bool)
         if mask.shape != self._has_warm.shape:
             raise ValueError(f"keep mask must have shape {self._has_warm.shape}")
+        if self.lag is not None:
+            self.lag.keep(mask)
         self._u_warm = self._u_warm[mask]
         self._lam_warm = self._lam_warm[mask]
         self._has_warm = self._has_warm[mask]
@@ -268,6 +276,34 @@ class ReapPlanner:
         violated = at_z0 + b > -slack
         return np.where(violated, -at_z0 - slack, b)
 
+    def _recovery_push(self, z0: np.ndarray, u_plan: np.ndarray) -> np.ndarray:
+        """relax_push: the relaxed plan's first input plus an outward velocity proportional to
+        the depth in each tightened margin, recovery_gain * sum_i depth_i n_i, clipped to the
+        input box. Depths are geometric, not those of the (tie-break rotated) linearization:
+        for a cylinder depth = inflation - |z_0 - c| along the radial n = (z_0 - c) / |z_0 - c|,
+        for a wall its margin halfspace's violation along its inward normal. Checked like the
+        push-out: kept only if the one-step prediction violates no linearized margin that z_0
+        satisfies and does not move into (or deeper into) a collision; else the relaxed plan.
+        """
+        pr, cfg = self.problem, self.config
+        v = z0[:, None, :] - pr.centers  # (b, K, 2)
+        dist = np.linalg.norm(v, axis=-1)
+        radial = v / np.maximum(dist, 1e-9)[..., None]
+        push = (radial * np.maximum(pr.inflation - dist, 0.0)[..., None]).sum(1)
+        wall_depth = z0 @ pr.wall_a.T + pr.wall_b  # (b, walls), > 0 inside a wall margin
+        push -= np.maximum(wall_depth, 0.0) @ pr.wall_a
+        u = np.clip(u_plan + cfg.recovery_gain * push, -cfg.u_max, cfg.u_max)
+        lc = pr.linearize_at_rest(z0)
+        a, bb = lc.a[:, 0], lc.b[:, 0]
+        z1 = z0 + pr.dt * u
+        satisfied = (a * z0[:, None, :]).sum(-1) + bb < 0.0
+        newly_violated = (satisfied & ((a * z1[:, None, :]).sum(-1) + bb >= 0.0)).any(axis=1)
+        ar = self.arena
+        dist0 = np.minimum(ar.obstacle_distances(z0).min(-1), ar.wall_distances(z0).min(-1))
+        dist1 = np.minimum(ar.obstacle_distances(z1).min(-1), ar.wall_distances(z1).min(-1))
+        ok = ~newly_violated & (~ar.in_collision(z1) | (dist1 > dist0))
+        return np.where(ok[:, None], u, u_plan)
+
     # ------------------------------------------------------------------ unsafe action
     def _push_out(self, z0: np.ndarray) -> np.ndarray:
         """One-step move away from the violated tightened constraints, checked; else zero."""
@@ -307,6 +343,9 @@ class ReapPlanner:
         t0 = time.perf_counter()
         cfg, pr = self.config, self.problem
         z0 = _as_positions(position)
+        if self.lag is not None:  # plan from where the input takes effect (lag_compensation)
+            z_pred = self.lag.predict(z0)
+            z0 = np.where(self.arena.in_collision(z_pred)[:, None], z0, z_pred)
         bsz = z0.shape[0]
         yaw = np.broadcast_to(np.asarray(yaw, dtype=np.float64), (bsz,))
         if not np.all(np.isfinite(yaw)):
@@ -337,7 +376,7 @@ class ReapPlanner:
         # ... else, inside a tightened margin but physically clear (model mismatch: the real
         # robot lags the single integrator): recovery start, see _relax_violated
         recovering = np.zeros(bsz, dtype=bool)
-        if cfg.recovery == "relax" and (~feasible).any():
+        if cfg.recovery in ("relax", "relax_push") and (~feasible).any():
             rec = np.nonzero(~feasible & ~self.arena.in_collision(z0))[0]
             if rec.size:
                 lc.b[rec] = self._relax_violated(z0[rec], lc.a[rec], lc.b[rec])
@@ -355,6 +394,8 @@ class ReapPlanner:
                                        deadline, idx, callback)
             u_out[idx], lam_out[idx], iters[idx] = uv, lv, it
         u_world = u_out[:, :2].copy()
+        if cfg.recovery == "relax_push" and recovering.any():
+            u_world[recovering] = self._recovery_push(z0[recovering], u_world[recovering])
         bad = ~feasible
         valid = feasible.copy()
         if bad.any():

@@ -25,7 +25,8 @@ from pripg_sim_node import ros_io
 from .config import ReapConfig
 from .reap import PlanResult, ReapPlanner
 
-PARAMETERS = ["iterations", "t_cpu", "state_timeout", "u_max", "obstacle_margin", "stats_period"]
+PARAMETERS = ["iterations", "t_cpu", "state_timeout", "u_max", "obstacle_margin", "recovery",
+              "recovery_gain", "stats_period"]
 # Planned steps kept for late requests. The state subscription queues as many: a burst of
 # states (a replayed bag, a sim that outpaces a loaded planner) must not drop a step that a
 # learner will still ask for.
@@ -47,6 +48,8 @@ class ReapNode(Node):
             t_cpu=float(flags.t_cpu) if flags.t_cpu > 0 else None,
             u_max=float(flags.u_max),
             obstacle_margin=float(flags.obstacle_margin),
+            recovery=str(flags.recovery),
+            recovery_gain=float(flags.recovery_gain),
         )
         self.planners: list[ReapPlanner] = []  # one for a shared arena, else one per env
         self.arena_version = -1
@@ -203,6 +206,12 @@ def build_parser() -> argparse.ArgumentParser:
                         help="input box limit per world axis (m/s)")
     parser.add_argument("--obstacle-margin", dest="obstacle_margin", type=float, default=defaults.obstacle_margin,
                         help="inflation beyond obstacle radius + robot radius (m)")
+    parser.add_argument("--recovery", default=defaults.recovery,
+                        choices=["relax_push", "push_out", "relax", "none"],
+                        help="answer for a clear robot inside a tightened margin (ReapConfig)")
+    parser.add_argument("--recovery-gain", dest="recovery_gain", type=float,
+                        default=defaults.recovery_gain,
+                        help="relax_push: outward speed per metre of margin depth (1/s)")
     parser.add_argument("--stats-period", dest="stats_period", type=float, default=10.0,
                         help="seconds between compute-time log lines (0: off)")
     return parser
