@@ -8,8 +8,9 @@ cycle start and the publish time (wall clock, one machine, so the clocks agree).
 
 Modes:
   timer: the default node (50 Hz wall timer) with an OptiTrack-like 120 Hz pose stream;
-  pose:  --trigger pose (a cycle on each pose arrival, <= 50 Hz) with a 50 Hz pose stream,
-         the case of a mocap rate that is a multiple of the control rate.
+  pose:  --trigger pose (a cycle on each pose arrival, <= 50 Hz) with a 50 Hz pose stream
+         (--pose-trigger-rates: others, e.g. 100 200), the case of a mocap rate that is a
+         multiple of the control rate.
 Reported (ms): pose_to_command = listener receipt of the command - publish time of the pose it
 used (end to end; includes, in timer mode, the wait for the next 20 ms cycle: the pose sampling
 wait, reported separately as sample_wait = cycle start - pose arrival); cycle_to_command =
@@ -19,6 +20,7 @@ compute = publish - cycle start; jitter = |interval between consecutive command 
 
     python benchmarks/bench_deploy.py [--duration 15] [--modes timer pose]
         [--executors single events] [--realtime-priority 0] [--policy P.pt]
+        [--pose-trigger-rates 50 100]
 """
 
 from __future__ import annotations
@@ -89,14 +91,15 @@ def pct(x: list[float] | np.ndarray, q: float) -> float | None:
 
 
 def measure(mode: str, executor: str, policy: Path, duration: float, warmup: float,
-            realtime: int = 0) -> dict:
+            realtime: int = 0, pose_rate: float | None = None) -> dict:
     import rclpy
     from rclpy.experimental import EventsExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64MultiArray
     from unitree_api.msg import Request
 
-    pose_rate = 120.0 if mode == "timer" else 50.0
+    if pose_rate is None:
+        pose_rate = 120.0 if mode == "timer" else 50.0
     total = duration + warmup + 30.0  # the publisher outlives node start-up
     procs = [
         subprocess.Popen([sys.executable, __file__, "--role", "poses", "--rate", str(pose_rate),
@@ -185,6 +188,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--realtime-priority", type=int, default=0,
                    help="SCHED_FIFO priority for all three processes (needs CAP_SYS_NICE)")
     p.add_argument("--policy", type=Path, help="policy file (default: a random 2x256 actor)")
+    p.add_argument("--pose-trigger-rates", nargs="+", type=float, default=[50.0],
+                   help="pose stream rates (Hz) for the pose mode; multiples of 50 Hz")
     a = p.parse_args(argv)
     _isolate()
     set_fifo(a.realtime_priority)  # all three processes alike, so the measurement is fair
@@ -197,8 +202,10 @@ def main(argv: list[str] | None = None) -> int:
 
             policy = Path(tmp) / "random_2x256.pt"
             write_demo_policy(policy, random=True)
-        results = [measure(m, e, policy, a.duration, a.warmup, a.realtime_priority)
-                   for m in a.modes for e in a.executors]
+        runs = [(m, e, r) for m in a.modes for e in a.executors
+                for r in (a.pose_trigger_rates if m == "pose" else [None])]
+        results = [measure(m, e, policy, a.duration, a.warmup, a.realtime_priority, r)
+                   for m, e, r in runs]
     goals = {"latency_p99_ms": 5.0, "jitter_p99_ms": 2.0}
     out = {"benchmark": "deploy", "policy": str(a.policy or "random 2x256 actor (relu)"),
            "cpu_count": os.cpu_count(), "load_avg_1min": round(os.getloadavg()[0], 2),

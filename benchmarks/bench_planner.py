@@ -8,7 +8,9 @@ Measures, all in one run on the same machine:
    feasible states and random budgets (cold and warm-started calls); goal 0.
 2. gap ||u_REAP - u_OSQP|| at a large budget (goal <= 1e-3).
 3. gap vs iterations and vs t_cpu, B = 1 and B = 64 (cold random states), and along
-   closed-loop trajectories (warm-started, B = 64).
+   closed-loop trajectories (warm-started, B = 64), with the default config and with the
+   lag compensation off (the paper's plain MPC; the compensated start moves against the
+   shifted warm start). OSQP always solves the QP REAP solved (same start, same rows).
 4. throughput side by side: batched REAP plans/s at the smallest budget with mean gap
    <= 1e-2 m/s against OSQP solves/s on the same QPs (goal >= 5x at B = 64).
 5. closed loop: REAP alone drives z+ = z + 0.02 u from 500 Arena.sample_spawns spawns
@@ -19,6 +21,7 @@ Measures, all in one run on the same machine:
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import platform
@@ -179,8 +182,9 @@ def bench_closed_loop_warm(arena: Arena, cfg: ReapConfig, rng: np.random.Generat
         captured = {}
 
         def grab(it, u, z0, lc, idx):
-            if it == 0:
+            if it == 0:  # the QP REAP solves: its planning start (lag-compensated) and rows
                 captured["lc"] = lc
+                captured["z0"] = z0.copy()
                 captured["idx"] = idx
 
         z = spawns.copy()
@@ -190,10 +194,10 @@ def bench_closed_loop_warm(arena: Arena, cfg: ReapConfig, rng: np.random.Generat
             t_reap.append(res.compute_time_s)
             if not res.valid.all():
                 break
-            lc = captured["lc"]
-            u_star = ref.solve(z, lc)
+            lc, z_plan = captured["lc"], captured["z0"]
+            u_star = ref.solve(z_plan, lc)
             t0 = time.perf_counter()
-            ref_default.solve(z, lc)  # warm-started per env from its previous solution
+            ref_default.solve(z_plan, lc)  # warm-started per env from its previous solution
             t_def.append(time.perf_counter() - t0)
             gaps.append(np.linalg.norm(res.u_world - u_star[:, :2], axis=1))
             z = z + cfg.dt * res.u_world
@@ -303,6 +307,11 @@ def run(args: argparse.Namespace) -> dict:
     progress("throughput cold", t_start)
     warm = bench_closed_loop_warm(arena, cfg, rng)
     result["throughput_warm"] = warm
+    # The same with the paper's plain MPC (no lag compensation): the compensated start moves
+    # against the shifted warm start, so REAP needs more iterations for the same gap there.
+    plain = dataclasses.replace(cfg, lag_lookahead=0.0)
+    warm_plain = bench_closed_loop_warm(arena, plain, np.random.default_rng(args.seed + 1))
+    result["throughput_warm_no_lag_compensation"] = warm_plain
     progress("throughput warm", t_start)
     spawns = arena.sample_spawns(np.random.default_rng(args.seed), args.spawns)
     cl = {}
@@ -319,6 +328,9 @@ def run(args: argparse.Namespace) -> dict:
         "speedup_ge_5x_B64_cold": result["throughput_cold"]["speedup_vs_osqp_default"] >= 5.0,
         "speedup_ge_5x_B64_warm": bool(warm["speedup_vs_osqp_default_warm"] is not None
                                        and warm["speedup_vs_osqp_default_warm"] >= 5.0),
+        "speedup_ge_5x_B64_warm_no_lag_compensation": bool(
+            warm_plain["speedup_vs_osqp_default_warm"] is not None
+            and warm_plain["speedup_vs_osqp_default_warm"] >= 5.0),
         "closed_loop_success_ge_0.99": main_cl["success_rate"] >= 0.99,
         "closed_loop_collisions_0": main_cl["collisions"] == 0,
         "closed_loop_path_optimality_le_1.10": (main_cl["mean_path_optimality_success"] or 9.0) <= 1.10,

@@ -90,8 +90,9 @@ class ReapConfig:
         recovery_slack: how far (m) a "relax"/"relax_push" plan may go deeper into a
             violated margin.
         recovery_gain: relax_push's outward speed per metre of depth (1/s). On the MuJoCo Go2
-            (REAP alone, 96 episodes, margin 0.15, no lag compensation) 3/s: 23 of 24 reached,
-            6/s: 96/96 and 0 collisions, 8-12/s: longer paths; 4/s had 1 collision in 96.
+            (REAP alone, margin 0.15, no lag compensation, a scratch script, 2026-12-15):
+            6/s reached 96/96 with 0 collisions (path 1.18); 4/s and 8/s had 1 and 2
+            collisions in 96; on 24 episodes 3/s had 1 and 12/s none but a longer path (1.21).
     Lag compensation (lag_compensation.LagCompensator; beyond the paper):
         lag_lookahead: REAP plans from z_t + lag_lookahead * v_hat_t, the robot's position when
             the new input takes effect (the Go2's velocity lag is ~0.2 s); 0 plans from z_t
