@@ -13,9 +13,13 @@ and writes into --out:
     training_curves.png          episodic reward and success rate vs env steps (mean +- std)
     runs/<algo>-s<seed>/         the run folders (a rerun skips finished runs, and evaluations
                                  whose policy did not change: table1_eval.json)
-    protocol.json                what was run, on which machine, and how long it took
-
-The anytime curve of the planner comes from `benchmarks/bench_planner.py --out DIR`.
+    planner/gap_curves.png       the planner's anytime curve (gap to OSQP vs budget and t_cpu)
+    planner/result.json          and the rest of benchmarks/bench_planner.py (feasibility,
+                                 throughput against OSQP, single-integrator closed loop; REAP
+                                 on the MuJoCo Go2 is the REAP row of the table); skipped on a
+                                 rerun once written
+    protocol.json                what was run, on which machine, and how long each invocation
+                                 took (earlier invocations are kept: a rerun takes seconds)
 
     .venv/bin/python scripts/reproduce_results.py --protocol cpu      # this 2-core CPU
     .venv/bin/python scripts/reproduce_results.py --protocol paper    # 1M steps, 5 seeds
@@ -36,11 +40,13 @@ import sys
 import time
 from pathlib import Path
 
+ROOT = Path(__file__).resolve().parents[1]
 PROTOCOLS = {
     # steps per run, seeds, evaluation episodes per run, plateau/anneal (P2P-SAC)
     "smoke": dict(steps=6_000, seeds=[0], episodes=8, plateau=3_000, anneal=1_000, eval_every=3_000),
-    # sized to a 2-core CPU: 12 runs of 150k steps, two at a time (46.5 min there); P2P-SAC
-    # still passes through all three phases of the maturity schedule (T_p + T_d = 60k)
+    # sized to a 2-core CPU: 12 runs of 150k steps, two at a time (44 min there, plus ~5 min
+    # for the planner benchmark); P2P-SAC still passes through all three phases of the
+    # maturity schedule (T_p + T_d = 60k)
     "cpu": dict(steps=150_000, seeds=[0, 1, 2], episodes=32, plateau=40_000, anneal=20_000, eval_every=25_000),
     "paper": dict(steps=1_000_000, seeds=[0, 1, 2, 3, 4], episodes=100, plateau=100_000, anneal=0,
                   eval_every=50_000),
@@ -103,6 +109,17 @@ def evaluate_reap(episodes: int, seed: int, backend: str) -> dict:
 
 DIGITS = {"success_rate": 1, "crash_rate": 1, "path_optimality": 3, "runtime_s": 2, "average_velocity": 3,
           "final_eval_success": 1}
+
+
+def planner_benchmark(out: Path, quick: bool) -> float | None:
+    """benchmarks/bench_planner.py --out OUT (the anytime curve), unless OUT has its result;
+    returns its wall time in seconds, or None when skipped."""
+    if (out / "result.json").exists() and (out / "gap_curves.png").exists():
+        return None
+    t0 = time.time()
+    cmd = [sys.executable, str(ROOT / "benchmarks" / "bench_planner.py"), "--out", str(out)]
+    subprocess.run(cmd + (["--quick"] if quick else []), check=True, stdout=subprocess.DEVNULL)
+    return round(time.time() - t0, 1)
 
 
 def cached(path: Path, key: dict, compute) -> dict:
@@ -231,12 +248,20 @@ def main() -> int:
     write_table(rows, out)
     if args.algos:
         plot_curves(out, args.algos, seeds)
-    (out / "protocol.json").write_text(json.dumps({
+    eval_s = time.time() - t0 - train_s
+    planner_s = planner_benchmark(out / "planner", quick=args.protocol == "smoke")
+    record = {"started": time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(t0)),
+              "train_wall_s": round(train_s, 1), "eval_wall_s": round(eval_s, 1),
+              "planner_benchmark_wall_s": planner_s, "total_wall_s": round(time.time() - t0, 1),
+              "run_wall_s": run_wall}  # each run's own training time (cached runs: as trained)
+    path = out / "protocol.json"
+    previous = json.loads(path.read_text()).get("invocations", []) if path.exists() else []
+    path.write_text(json.dumps({
         "protocol": args.protocol, **proto, "seeds": seeds, "algos": args.algos, "backend": args.backend,
         "jobs": args.jobs,
-        # this invocation only: a rerun that skips finished runs and evaluations takes seconds
-        "invocation_train_wall_s": train_s, "invocation_total_wall_s": time.time() - t0,
-        "run_wall_s": run_wall,
+        # every invocation, oldest first: one from scratch trains everything; a rerun that
+        # skips finished runs and evaluations takes seconds
+        "invocations": [*previous, record],
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version()},
     }, indent=2))
     print((out / "table1.md").read_text())

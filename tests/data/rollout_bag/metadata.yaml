@@ -5,20 +5,20 @@ rosbag2_bagfile_information:
     reap_args: '["--state-timeout", "5.0", "--stats-period", "0"]'
     sim_args: '["--backend", "kinematic", "--num-envs", "4", "--seed", "3"]'
   duration:
-    nanoseconds: 4236143540
+    nanoseconds: 4622817038
   files:
   - duration:
-      nanoseconds: 4236143540
+      nanoseconds: 4622817038
     message_count: 165
     path: rollout_bag.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797133550375600329
+      nanoseconds_since_epoch: 1797376362485528208
   message_count: 165
   relative_file_paths:
   - rollout_bag.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797133550375600329
+    nanoseconds_since_epoch: 1797376362485528208
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 41
