@@ -294,15 +294,22 @@ class ReapPlanner:
         push -= np.maximum(wall_depth, 0.0) @ pr.wall_a
         u = np.clip(u_plan + cfg.recovery_gain * push, -cfg.u_max, cfg.u_max)
         lc = pr.linearize_at_rest(z0)
-        a, bb = lc.a[:, 0], lc.b[:, 0]
-        z1 = z0 + pr.dt * u
+        ok = self._step_is_checked(z0, u, lc.a[:, 0], lc.b[:, 0])
+        return np.where(ok[:, None], u, u_plan)
+
+    def _step_is_checked(self, z0: np.ndarray, u: np.ndarray, a: np.ndarray,
+                         bb: np.ndarray) -> np.ndarray:
+        """The check of a recovery or push-out input u (B, 2): its one-step prediction violates
+        no margin a^T z + b <= 0 (rows linearized at rest at z_0) that z_0 satisfies, and does
+        not move into a collision, or when already colliding increases the clearance."""
+        z1 = z0 + self.problem.dt * u
         satisfied = (a * z0[:, None, :]).sum(-1) + bb < 0.0
         newly_violated = (satisfied & ((a * z1[:, None, :]).sum(-1) + bb >= 0.0)).any(axis=1)
+        # physical clearance (min over cylinders and walls) must not shrink while colliding
         ar = self.arena
         dist0 = np.minimum(ar.obstacle_distances(z0).min(-1), ar.wall_distances(z0).min(-1))
         dist1 = np.minimum(ar.obstacle_distances(z1).min(-1), ar.wall_distances(z1).min(-1))
-        ok = ~newly_violated & (~ar.in_collision(z1) | (dist1 > dist0))
-        return np.where(ok[:, None], u, u_plan)
+        return ~newly_violated & (~ar.in_collision(z1) | (dist1 > dist0))
 
     # ------------------------------------------------------------------ unsafe action
     def _push_out(self, z0: np.ndarray) -> np.ndarray:
@@ -317,14 +324,7 @@ class ReapPlanner:
             return np.zeros_like(z0)
         nrm = np.abs(direction).max(axis=1, keepdims=True)
         u = np.where(nrm > 1e-12, cfg.u_max * direction / np.maximum(nrm, 1e-12), 0.0)
-        z1 = z0 + pr.dt * u
-        val1 = (a * z1[:, None, :]).sum(-1) + bb
-        newly_violated = ((~viol) & (val1 >= 0.0)).any(axis=1)
-        # physical clearance (min over cylinders and walls) must not shrink while colliding
-        ar = self.arena
-        dist0 = np.minimum(ar.obstacle_distances(z0).min(-1), ar.wall_distances(z0).min(-1))
-        dist1 = np.minimum(ar.obstacle_distances(z1).min(-1), ar.wall_distances(z1).min(-1))
-        ok = ~newly_violated & (~ar.in_collision(z1) | (dist1 > dist0))
+        ok = self._step_is_checked(z0, u, a, bb)
         return np.where(ok[:, None], u, 0.0)
 
     # ------------------------------------------------------------------ public API

@@ -239,11 +239,10 @@ class Go2Sim:
         sensors = [m.sensor(i) for i in range(m.nsensor)]
         adr = [int(m.sensor_adr[x.id]) for x in sensors
                if x.name.startswith(("contact_obstacle_", "contact_walls"))]
-        # a slice when they are adjacent (build_go2_model adds them in a row; no arena: empty)
-        adjacent = adr == list(range(adr[0], adr[0] + len(adr))) if adr else True
+        # a slice when they are adjacent (build_go2_model adds them in a row); no arena: empty
+        adjacent = bool(adr) and adr == list(range(adr[0], adr[0] + len(adr)))
         self._obstacle_sensors: slice | np.ndarray = (
-            slice(adr[0], adr[-1] + 1) if adr and adjacent
-            else np.array(adr, dtype=np.int64) if adr else slice(0, 0))
+            slice(adr[0], adr[-1] + 1) if adjacent else np.array(adr, dtype=np.int64))
         self._substeps = config.substeps
         floor = [int(m.sensor_adr[x.id]) for x in sensors if x.name == "contact_trunk_floor"]
         if not floor:
@@ -462,15 +461,10 @@ class Go2MujocoBackend:
                 sim.set_obstacles(arenas[k].obstacle_centers())
             sim.reset(float(positions[k, 0]), float(positions[k, 1]), float(yaws[k]))
 
-    def commands(self, u_body: np.ndarray) -> np.ndarray:
-        """(N, 3) walking commands: the learner's (vx, vy) and the yaw hold's wz."""
-        hold = self.config.yaw_hold_scalar
-        return np.array([(vx, vy, hold(s.yaw(), s.yaw_ref))
-                         for s, (vx, vy) in zip(self.sims, np.asarray(u_body).tolist())])
-
     def step(self, u_body: np.ndarray) -> None:
-        """One control tick of every robot: commands -> observations written into one (N, 45)
-        buffer -> one batched pi_ll inference -> joint targets and physics per robot."""
+        """One control tick of every robot: walking command (the learner's (vx, vy) and the yaw
+        hold's wz) -> observation written into one (N, 45) buffer -> one batched pi_ll
+        inference -> joint targets and physics per robot."""
         hold, obs = self.config.yaw_hold_scalar, self._policy_obs
         for i, (s, (vx, vy)) in enumerate(zip(self.sims, np.asarray(u_body).tolist())):
             s.write_policy_observation((vx, vy, hold(s.yaw(), s.yaw_ref)), obs[i])
@@ -485,8 +479,8 @@ class Go2MujocoBackend:
         hit = np.empty(self.num_envs, dtype=bool)
         fell = np.empty(self.num_envs, dtype=bool)
         for i, s in enumerate(self.sims):
-            pos[i] = s.data.qpos[s._bq:s._bq + 2]
-            hit[i] = s._contact_flags[0]
+            pos[i] = s.position()
+            hit[i] = s.collided()
             fell[i] = s.fallen()
         return pos, hit, fell
 
