@@ -7,7 +7,8 @@ trace names, per command, the request id, the stamp and arrival time of the pose
 cycle start and the publish time (wall clock, one machine, so the clocks agree).
 
 Modes:
-  timer: the default node (50 Hz wall timer) with an OptiTrack-like 120 Hz pose stream;
+  timer: the default node (50 Hz wall timer) with an OptiTrack-like 120 Hz pose stream
+         (--timer-pose-rates: others, e.g. 240, where a pose waits at most 4.2 ms);
   pose:  --trigger pose (a cycle on each pose arrival, <= 50 Hz) with a 50 Hz pose stream
          (--pose-trigger-rates: others, e.g. 100 200), the case of a mocap rate that is a
          multiple of the control rate.
@@ -20,7 +21,7 @@ compute = publish - cycle start; jitter = |interval between consecutive command 
 
     python benchmarks/bench_deploy.py [--duration 15] [--modes timer pose]
         [--executors single events] [--realtime-priority 0] [--policy P.pt]
-        [--pose-trigger-rates 50 100]
+        [--pose-trigger-rates 50 100] [--timer-pose-rates 120 240]
 """
 
 from __future__ import annotations
@@ -70,7 +71,7 @@ def run_pose_publisher(rate: float, duration: float) -> int:
     t0 = time.monotonic()
     k = 0
     try:
-        while time.monotonic() - t0 < duration:
+        while rclpy.ok() and time.monotonic() - t0 < duration:
             k += 1
             delay = t0 + k / rate - time.monotonic()
             if delay > 0:
@@ -81,6 +82,9 @@ def run_pose_publisher(rate: float, duration: float) -> int:
             pub.publish(msg)
     except KeyboardInterrupt:
         pass
+    except Exception:  # rclpy's SIGINT handler invalidated the context mid-publish: the end
+        if rclpy.ok():
+            raise
     node.destroy_node()
     rclpy.try_shutdown()
     return 0
@@ -190,6 +194,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--policy", type=Path, help="policy file (default: a random 2x256 actor)")
     p.add_argument("--pose-trigger-rates", nargs="+", type=float, default=[50.0],
                    help="pose stream rates (Hz) for the pose mode; multiples of 50 Hz")
+    p.add_argument("--timer-pose-rates", nargs="+", type=float, default=[120.0],
+                   help="pose stream rates (Hz) for the timer mode")
     a = p.parse_args(argv)
     _isolate()
     set_fifo(a.realtime_priority)  # all three processes alike, so the measurement is fair
@@ -203,7 +209,7 @@ def main(argv: list[str] | None = None) -> int:
             policy = Path(tmp) / "random_2x256.pt"
             write_demo_policy(policy, random=True)
         runs = [(m, e, r) for m in a.modes for e in a.executors
-                for r in (a.pose_trigger_rates if m == "pose" else [None])]
+                for r in (a.pose_trigger_rates if m == "pose" else a.timer_pose_rates)]
         results = [measure(m, e, policy, a.duration, a.warmup, a.realtime_priority, r)
                    for m, e, r in runs]
     goals = {"latency_p99_ms": 5.0, "jitter_p99_ms": 2.0}

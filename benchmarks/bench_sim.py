@@ -9,6 +9,10 @@ Prints one JSON object. Definitions:
     recorded walking trajectory, interleaved with the env timing in 150-call chunks (RawPhysics).
   - ratio_to_physics_limit = physics_steps_per_s / raw_mj_step_per_s, per round, median
     (goal >= 0.7).
+  - backend tick = the MuJoCo backend's part of an env step (Go2MujocoBackend.step: command,
+    pi_ll, joint targets, physics, contacts; .readings(): positions and termination flags),
+    timed inside the same env loop; backend_ratio_to_physics_limit is its ratio to the same raw
+    rate. The rest of an env step is the task layer (reward, outcome, info arrays, resets).
   - tracking: |mean measured - commanded| body velocity over 3 s after 5 s of settling, yaw hold on.
   - --long: falls in 300 s of random commands (a new uniform command in [-0.5, 0.5]^2 every 2 s).
   - --fit: the kinematic model's fit (tau of the velocity step response; heading drift) and
@@ -84,6 +88,29 @@ class RawPhysics:
         return elapsed
 
 
+def _time_backend_ticks(backend) -> list[float]:
+    """Wrap the backend's tick (step: pi_ll, joint targets, physics, contacts; readings:
+    positions and termination flags) so that the env loop also measures the seconds spent in it;
+    returns the accumulator [seconds]. The env's own bookkeeping (reward, outcome, info, resets)
+    is what remains of env.step."""
+    spent = [0.0]
+    step, readings, clock = backend.step, backend.readings, time.perf_counter
+
+    def timed_step(u):
+        t = clock()
+        step(u)
+        spent[0] += clock() - t
+
+    def timed_readings():
+        t = clock()
+        out = readings()
+        spent[0] += clock() - t
+        return out
+
+    backend.step, backend.readings = timed_step, timed_readings
+    return spent
+
+
 def mujoco_env_rate(num_envs: int, rounds: int = 5, chunks: int = 10,
                     chunk_calls: int = 150) -> dict:
     """Env steps/s of make_vector_env("mujoco") against the raw mj_step rate (RawPhysics). The
@@ -99,9 +126,11 @@ def mujoco_env_rate(num_envs: int, rounds: int = 5, chunks: int = 10,
         env.step(act)
     sub = env.backend.go2.substeps
     raw = RawPhysics(env.backend.model)
-    env_rates, raw_rates = [], []
+    backend_time = _time_backend_ticks(env.backend)
+    env_rates, raw_rates, tick_rates = [], [], []
     for _ in range(rounds):
         env_time = raw_time = 0.0
+        backend_time[0] = 0.0
         for _ in range(chunks):
             act = rng.uniform(-0.3, 0.3, (num_envs, 2)).astype(np.float32)
             t0 = time.perf_counter()
@@ -110,10 +139,17 @@ def mujoco_env_rate(num_envs: int, rounds: int = 5, chunks: int = 10,
             env_time += time.perf_counter() - t0
             raw_time += raw.replay(chunk_calls * num_envs)
         env_rates.append(chunks * chunk_calls * num_envs / env_time)
+        tick_rates.append(chunks * chunk_calls * num_envs / backend_time[0])
         raw_rates.append(chunks * chunk_calls * num_envs * sub / raw_time)
     ratios = [e * sub / r for e, r in zip(env_rates, raw_rates)]
+    tick_ratios = [t * sub / r for t, r in zip(tick_rates, raw_rates)]
     steps, raw_med = float(np.median(env_rates)), float(np.median(raw_rates))
-    return {"num_envs": num_envs, "env_steps_per_s": round(steps, 1),
+    return {"num_envs": num_envs,
+            "backend_ticks_per_s": round(float(np.median(tick_rates)), 1),
+            "backend_ratio_to_physics_limit": round(float(np.median(tick_ratios)), 3),
+            "backend_goal_0.7_met": float(np.median(tick_ratios)) >= 0.7,
+            "rounds_backend_ratio": [round(r, 3) for r in tick_ratios],
+            "env_steps_per_s": round(steps, 1),
             "physics_steps_per_s": round(steps * sub, 1), "substeps": sub,
             "raw_mj_step_per_s": round(raw_med, 1),
             "ratio_to_physics_limit": round(float(np.median(ratios)), 3),

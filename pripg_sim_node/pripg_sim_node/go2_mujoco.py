@@ -225,6 +225,7 @@ class Go2Sim:
         self.policy = policy if policy is not None else WalkingPolicy(assets.policy)
         m = self.model
         self.data = mujoco.MjData(m)
+        self._badqacc = self.data.warning[_BADQACC]  # a view: reads this MjData's counter
         joints = [m.joint(n).id for n in JOINT_NAMES]
         self._qadr = m.jnt_qposadr[joints]
         self._dadr = m.jnt_dofadr[joints]
@@ -350,10 +351,8 @@ class Go2Sim:
 
     def advance(self) -> None:
         """The physics substeps of one control tick, then the contact check of the tick."""
-        m, d = self.model, self.data
-        for _ in range(self._substeps):
-            mujoco.mj_step(m, d)
-        if d.warning[_BADQACC].number > 0:
+        mujoco.mj_step(self.model, self.data, self._substeps)
+        if self._badqacc.number > 0:
             self._diverged = True
         self._contact_flags = self._classify_contacts()
 

@@ -57,6 +57,9 @@ class NavigationVectorEnv(VectorEnv):
         self._path = np.zeros(b)
         self._spawn = np.zeros((b, 2))
         self._pos = np.zeros((b, 2))
+        # per-step info templates, copied (faster than np.full/np.zeros with a fill each step)
+        self._nan_b, self._nan_b2 = np.full(b, np.nan), np.full((b, 2), np.nan)
+        self._zero_i8, self._false = np.zeros(b, dtype=np.int8), np.zeros(b, dtype=bool)
         self._needs_reset = True
 
     # ------------------------------------------------------------------------- helpers
@@ -124,16 +127,16 @@ class NavigationVectorEnv(VectorEnv):
             terminated = ended & ~truncated
             reward += cfg.terminal_reward(outcome)
         else:  # the common step: nothing ended (outcome RUNNING everywhere)
-            outcome = np.zeros(b, dtype=np.int8)
-            truncated = np.zeros(b, dtype=bool)
-            terminated = np.zeros(b, dtype=bool)
+            outcome = self._zero_i8.copy()
+            truncated = self._false.copy()
+            terminated = self._false.copy()
         self._return += reward
 
         final_obs = self._obs(pos)
-        ep_return = np.full(b, np.nan)
+        ep_return = self._nan_b.copy()
         ep_length = np.zeros(b, dtype=np.int64)
-        ep_path = np.full(b, np.nan)
-        ep_spawn = np.full((b, 2), np.nan)
+        ep_path = self._nan_b.copy()
+        ep_spawn = self._nan_b2.copy()
         if any_ended:
             ep_return[ended] = self._return[ended]
             ep_length[ended] = self._length[ended]
