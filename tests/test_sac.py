@@ -139,3 +139,108 @@ def test_device_selection():
     if not torch.cuda.is_available():
         with pytest.raises(ValueError):
             resolve_device("cuda")
+
+
+# ---------------------------------------------------------------------- manual backward
+def reference_update(agent, batch):
+    """The update of sac.py's docstring with plain autograd over the networks' forward
+    functions (the implementation before the hand-written backward). Returns its gradients."""
+    obs, action, reward = batch["obs"], batch["action"], batch["reward"]
+    next_obs, terminated = batch["next_obs"], batch["terminated"]
+    alpha = agent.log_alpha.detach().exp()
+    with torch.no_grad():
+        next_action, next_log_pi, _ = agent.actor.sample(next_obs)
+        q_next = agent.critic_target(next_obs, next_action).min(0).values
+        y = reward + agent.cfg.gamma * (1.0 - terminated) * (q_next - alpha * next_log_pi)
+    critic_params = list(agent.critic.parameters())
+    critic_loss = (agent.critic(obs, action) - y).pow(2).mean(1).sum()
+    g_critic = torch.autograd.grad(critic_loss, critic_params)
+    agent.critic_opt.step(list(g_critic))
+    pi_action, log_pi, mu = agent.actor.sample(obs)
+    q_pi = agent.critic(obs, pi_action).min(0).values
+    actor_loss = (alpha * log_pi - q_pi).mean()
+    extra, _ = agent.actor_extra_loss(batch, mu, pi_action, log_pi, q_pi, alpha)
+    if extra is not None:
+        actor_loss = actor_loss + extra
+    actor_params = list(agent.actor.parameters())
+    g_actor = torch.autograd.grad(actor_loss, actor_params)  # critics: no gradient
+    agent.actor_opt.step(list(g_actor))
+    alpha_loss = -(agent.log_alpha.exp() * (log_pi.detach() + agent.target_entropy)).mean()
+    (g_alpha,) = torch.autograd.grad(alpha_loss, [agent.log_alpha])
+    agent.alpha_opt.step([g_alpha])
+    with torch.no_grad():
+        rho = agent.cfg.polyak
+        for t, p in zip(agent.critic_target.parameters(), critic_params):
+            t.mul_(rho).add_((1 - rho) * p)
+    return {"critic": g_critic, "actor": g_actor, "log_alpha": [g_alpha],
+            "loss/critic": critic_loss.detach(), "loss/actor": actor_loss.detach()}
+
+
+def _agent_for(kind, hidden=(64, 64), activation="relu"):
+    from pripg_learner_node.accel_sac import AccelSACAgent
+    from pripg_learner_node.p2p_sac import P2PSACAgent
+    algo = kind.split("-")[0]
+    cfg = RunConfig(algo=algo)
+    cfg.network.hidden_sizes, cfg.network.activation = hidden, activation
+    cfg.sac.batch_size, cfg.sac.learning_starts, cfg.sac.buffer_capacity = 128, 0, 2000
+    low, high = [-1.0, 0.0], [3.0, 0.5]  # asymmetric: scale and bias matter
+    if algo == "p2p_sac":
+        cfg.p2p.planner_capacity = 1000
+        cfg.p2p.schedule.plateau_steps = 0 if kind.endswith("-mature") else 10_000
+        agent = P2PSACAgent(4, 2, low, high, cfg, "cpu", seed=0)
+    elif algo == "accel_sac":
+        cfg.accel.schedule.beta_0 = 0.0 if kind.endswith("beta0") else 10.0
+        agent = AccelSACAgent(4, 2, low, high, cfg, "cpu", seed=0)
+    else:
+        agent = SACAgent(4, 2, low, high, cfg, "cpu", seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(4):
+        b = random_batch(rng, 128)
+        b.action = rng.uniform(low, high, (128, 2)).astype(np.float32)
+        b.planner_action = rng.uniform(low, high, (128, 2)).astype(np.float32)
+        b.planner_valid = rng.random(128) < 0.7
+        b.terminated = rng.random(128) < 0.2
+        agent.observe(b)
+    return agent
+
+
+def _assert_grads_close(got, want, what):
+    for i, (g, w) in enumerate(zip(got, want)):
+        scale = float(w.abs().max()) + 1e-12
+        torch.testing.assert_close(g, w, rtol=1e-5, atol=1e-5 * scale,
+                                   msg=lambda m: f"{what}[{i}]: {m}")
+
+
+@pytest.mark.parametrize("kind,hidden,activation", [
+    ("sac", (64, 64), "relu"), ("sac", (32, 48, 40), "tanh"), ("sac", (48,), "elu"),
+    ("p2p_sac-immature", (64, 64), "relu"), ("p2p_sac-mature", (64, 64), "relu"),
+    ("accel_sac", (64, 64), "relu"), ("accel_sac-beta0", (64, 64), "relu")])
+def test_manual_backward_matches_autograd(kind, hidden, activation):
+    """One hand-written update == the plain autograd update: same start (after a few updates,
+    so Adam's moments are not trivial), batch and noise; gradients of critic, actor and
+    log_alpha, the losses and every parameter afterwards."""
+    import copy
+    torch.manual_seed(0)
+    agent = _agent_for(kind, hidden, activation)
+    if kind.startswith("p2p_sac"):
+        assert agent.maturity == (1 if kind.endswith("-mature") else 0)
+    for _ in range(3):
+        agent.update()
+    ref = copy.deepcopy(agent)
+    batch = agent.sample_batch()
+    assert batch["planner_valid"].sum() > 0
+    torch.manual_seed(1)
+    metrics = agent.update_step(batch)
+    torch.manual_seed(1)
+    want = reference_update(ref, batch)
+    for what in ("critic", "actor", "log_alpha"):
+        _assert_grads_close(agent.grads[what], want[what], what)
+    for what in ("loss/critic", "loss/actor"):
+        torch.testing.assert_close(metrics[what], want[what], rtol=1e-5, atol=1e-6)
+    if kind.startswith("p2p_sac"):
+        assert float(metrics["loss/anchor"]) > 0
+    for module in ("actor", "critic", "critic_target"):
+        for (name, p), q in zip(getattr(agent, module).named_parameters(),
+                                getattr(ref, module).parameters()):
+            torch.testing.assert_close(p, q, rtol=1e-5, atol=1e-6, msg=f"{module}.{name}")
+    torch.testing.assert_close(agent.log_alpha, ref.log_alpha)

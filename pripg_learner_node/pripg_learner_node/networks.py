@@ -9,6 +9,24 @@ each layer is a single batched matmul (torch.baddbmm) for both critics, which ha
 of kernel launches and Python calls of an SAC update compared with two nn.Sequential critics
 (on the 2-core CPU at one thread, forward + backward measured the same as two nn.Linear
 stacks: the matmuls dominate there; the launch savings matter on a GPU).
+
+Manual backward (used by the SAC update, sac.py, under torch.no_grad()): both modules offer a
+forward that keeps the layer activations and a hand-written backward over them, so an update
+needs no autograd graph. For a layer h_out = act(h_in W + b) (actor: h_in W^T + b, nn.Linear
+layout) and an upstream gradient G = dL/dh_out:
+
+    D = G * act'(.)      act' from the output: relu: [h_out > 0], tanh: 1 - h_out^2,
+                         elu: 1 if h_out > 0 else h_out + 1
+    dL/dW = h_in^T D     (critic: one bmm for both critics; actor: D^T h_in)
+    dL/db = sum_batch D
+    dL/dh_in = D W^T     (actor: D W)
+
+TwinQCritic.backward stops at the first layer either with its parameter gradients (critic step)
+or with dL/du, the gradient w.r.t. the action columns of the input only (actor step: the
+critics are frozen, their weight gradients are never formed). SquashedGaussianActor.
+sample_backward is the derivative of the reparameterized sample (see its docstring) and
+params_backward that of the trunk and the two heads, computed as one head of 2 dim(U) outputs
+(the parameters stay the separate `mean` / `log_std` nn.Linear of the checkpoint format).
 """
 
 from __future__ import annotations
@@ -24,6 +42,13 @@ _ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
 # output) and it saves one allocation per layer and pass.
 _FUNCTIONAL_INPLACE = {"relu": torch.relu_, "tanh": torch.tanh_,
                        "elu": lambda x: F.elu(x, inplace=True)}
+# act'(x) * g from the activation's output h = act(x), written into g (a fresh gradient).
+_ACTIVATION_BACKWARD_ = {
+    "relu": lambda g, h: torch.ops.aten.threshold_backward.grad_input(g, h, 0.0, grad_input=g),
+    "tanh": lambda g, h: torch.ops.aten.tanh_backward.grad_input(g, h, grad_input=g),
+    "elu": lambda g, h: torch.ops.aten.elu_backward.grad_input(g, 1.0, 1.0, 1.0, True, h,
+                                                               grad_input=g),
+}
 LOG_2 = math.log(2.0)
 
 
@@ -65,6 +90,7 @@ class SquashedGaussianActor(nn.Module):
         if not torch.all(torch.isfinite(low) & torch.isfinite(high) & (high > low)):
             raise ValueError("action bounds must be finite with high > low")
         self.obs_dim, self.action_dim = int(obs_dim), int(action_dim)
+        self.activation = activation
         self.trunk = mlp(obs_dim, hidden_sizes, activation)
         last = int(hidden_sizes[-1]) if len(hidden_sizes) else obs_dim
         self.mean = nn.Linear(last, action_dim)
@@ -76,9 +102,18 @@ class SquashedGaussianActor(nn.Module):
     def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         x = self.trunk(obs)
         mu = self.mean(x)
-        log_std = torch.tanh(self.log_std(x))  # smooth clamp into [log_std_min, log_std_max]
-        log_std = self.log_std_min + 0.5 * (self.log_std_max - self.log_std_min) * (log_std + 1)
+        log_std, _ = self.squash_log_std(self.log_std(x))
         return mu, log_std
+
+    @property
+    def log_std_half_range(self) -> float:
+        return 0.5 * (self.log_std_max - self.log_std_min)
+
+    def squash_log_std(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """log_std head pre-activation z -> (log_std, tanh(z)): a smooth clamp into
+        [log_std_min, log_std_max]."""
+        t = torch.tanh(z)
+        return self.log_std_min + self.log_std_half_range * (t + 1), t
 
     def squash(self, raw: torch.Tensor) -> torch.Tensor:
         """Pre-activation -> action in the env bounds."""
@@ -87,12 +122,87 @@ class SquashedGaussianActor(nn.Module):
     def sample(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Reparameterized sample: (u~ in env bounds, log pi(u~|s) of shape (B,), mu)."""
         mu, log_std = self(obs)
-        noise = torch.randn_like(mu)
-        raw = mu + log_std.exp() * noise
+        action, log_prob, _, _ = self.sample_given_noise(mu, log_std, torch.randn_like(mu))
+        return action, log_prob, mu
+
+    def sample_given_noise(self, mu: torch.Tensor, log_std: torch.Tensor, noise: torch.Tensor
+                           ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """u~ = scale tanh(raw) + bias with raw = mu + exp(log_std) noise. Returns (u~,
+        log pi(u~|s) of shape (B,), std, tanh(raw)); the last two are what sample_backward
+        needs."""
+        std = log_std.exp()
+        raw = mu + std * noise
+        tanh_raw = torch.tanh(raw)
         # (raw - mu) / std is the noise itself: the Gaussian term needs no division.
         gauss = -0.5 * noise.pow(2) - log_std - 0.5 * math.log(2 * math.pi)
         log_prob = (gauss - tanh_log_det_jacobian(raw)).sum(-1) - torch.log(self.action_scale).sum()
-        return self.squash(raw), log_prob, mu
+        return tanh_raw * self.action_scale + self.action_bias, log_prob, std, tanh_raw
+
+    # ------------------------------------------------------------------ manual forward/backward
+    def trunk_linears(self) -> list[nn.Linear]:
+        return [m for m in self.trunk if isinstance(m, nn.Linear)]
+
+    def forward_with_activations(self, obs: torch.Tensor, ws: "ActorWorkspace | None" = None
+                                 ) -> tuple[torch.Tensor, torch.Tensor, list[torch.Tensor]]:
+        """Same math as forward, keeping what params_backward needs: (mu, z, [obs, h_1, ...,
+        h_L]) with z the log_std head's pre-activation (squash_log_std(z) = log_std). With ws,
+        everything is written into its buffers."""
+        act = _FUNCTIONAL_INPLACE[self.activation]
+        acts = [obs]
+        for i, lin in enumerate(self.trunk_linears()):
+            out = None if ws is None else ws.hidden[i]
+            acts.append(act(torch.addmm(lin.bias, acts[-1], lin.weight.t(), out=out)))
+        # Two (B, 2) heads rather than one (B, 4): contiguous mu and z keep the elementwise ops
+        # of the sample vectorized (tanh of a strided view measured 10x slower).
+        mu = torch.addmm(self.mean.bias, acts[-1], self.mean.weight.t(),
+                         out=None if ws is None else ws.mu)
+        z = torch.addmm(self.log_std.bias, acts[-1], self.log_std.weight.t(),
+                        out=None if ws is None else ws.z)
+        return mu, z, acts
+
+    def sample_backward(self, noise: torch.Tensor, std: torch.Tensor, tanh_raw: torch.Tensor,
+                        tanh_z: torch.Tensor, g_action: torch.Tensor | None,
+                        g_log_pi: torch.Tensor | float) -> tuple[torch.Tensor, torch.Tensor]:
+        """Gradient (dL/dmu, dL/dz) of a loss w.r.t. the head outputs, given its gradient
+        g_action (B, dim(U)) or None (zero) w.r.t. u~ and g_log_pi ((B, 1) or a scalar) w.r.t.
+        log pi(u~|s), the noise held fixed (reparameterization). With raw = mu + std noise,
+        log_std = lo + c (tanh z + 1), c = (log_std_max - log_std_min) / 2:
+
+            d u~ / d raw       = scale (1 - tanh^2 raw)
+            d log pi / d raw   = 2 tanh raw        (of -log(1 - tanh^2 raw); the Gaussian term
+                                                    -noise^2/2 does not depend on mu, log_std)
+            d log pi / d log_std = -1 (direct) + d log pi / d raw * std noise
+            d / d mu = d / d raw,  d / d z = d / d log_std * c (1 - tanh^2 z)
+        """
+        g_raw = (2.0 * g_log_pi) * tanh_raw
+        if g_action is not None:
+            g_raw.addcmul_(g_action * self.action_scale, 1.0 - tanh_raw * tanh_raw)
+        g_log_std = (g_raw * std).mul_(noise).sub_(g_log_pi)
+        g_z = g_log_std.mul_(self.log_std_half_range * (1.0 - tanh_z * tanh_z))
+        return g_raw, g_z
+
+    def params_backward(self, acts: list[torch.Tensor], g_mu: torch.Tensor, g_z: torch.Tensor,
+                        grads: "ActorGrads", ws: "ActorWorkspace | None" = None) -> None:
+        """Backprop (dL/dmu, dL/dz) (B, dim(U)) each through the heads and the trunk into the
+        buffers of `grads` (acts from forward_with_activations on the same batch rows); with
+        ws, the hidden-layer gradients are written into its buffers."""
+        act_backward = _ACTIVATION_BACKWARD_[self.activation]
+        x = acts[-1]
+        torch.mm(g_mu.t(), x, out=grads.mean_weight)
+        torch.sum(g_mu, 0, out=grads.mean_bias)
+        torch.mm(g_z.t(), x, out=grads.log_std_weight)
+        torch.sum(g_z, 0, out=grads.log_std_bias)
+        linears = self.trunk_linears()
+        if not linears:
+            return
+        scratch = [None] * len(linears) if ws is None else ws.grad_hidden
+        d = torch.mm(g_mu, self.mean.weight, out=scratch[-1]).addmm_(g_z, self.log_std.weight)
+        for i in range(len(linears) - 1, -1, -1):
+            d = act_backward(d, acts[i + 1])
+            torch.mm(d.t(), acts[i], out=grads.weights[i])
+            torch.sum(d, 0, out=grads.biases[i])
+            if i > 0:
+                d = torch.mm(d, linears[i].weight, out=scratch[i - 1])
 
     def sample_raw(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(pre-tanh sample, its log-probability); used by PPO, which stores the raw sample."""
@@ -144,14 +254,110 @@ class TwinQCritic(nn.Module):
                 torch.empty(num_critics, 1, fan_out).uniform_(-bound, bound)))
 
     def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        return self.forward_with_activations(obs, action)[0]
+
+    def forward_with_activations(self, obs: torch.Tensor, action: torch.Tensor,
+                                 ws: "CriticWorkspace | None" = None
+                                 ) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        """(q of shape (n, B), [input, h_1, ..., h_L]): the layer inputs backward needs. With
+        ws, everything is written into its buffers (valid until ws is used again)."""
         act = _FUNCTIONAL_INPLACE[self.activation]
         # Both critics read the same input: a stride-0 expand, no copy. Every layer is then one
         # contiguous (2, B, in) x (2, in, out) batched matmul (a first layer computed as one
         # (B, in) x (in, 2h) matmul needs a transposed, copied layout and measured slower).
-        h = torch.cat([obs, action], dim=-1).expand(self.num_critics, -1, -1)
+        h = torch.cat([obs, action], dim=-1, out=None if ws is None else ws.input)
+        h = h.expand(self.num_critics, -1, -1)
+        acts = [h]
         last = len(self.weights) - 1
         for i, (w, b) in enumerate(zip(self.weights, self.biases)):
-            h = torch.baddbmm(b, h, w)
+            h = torch.baddbmm(b, h, w, out=None if ws is None else ws.layers[i])
             if i < last:
                 h = act(h)
-        return h.squeeze(-1)
+                acts.append(h)
+        return h.squeeze(-1), acts
+
+    def backward(self, acts: list[torch.Tensor], dq: torch.Tensor,
+                 grads: "CriticGrads | None" = None, input_cols: slice | None = None,
+                 ws: "CriticWorkspace | None" = None) -> torch.Tensor | None:
+        """Backprop dq = dL/dq (n, B) through both critics (acts from forward_with_activations).
+
+        grads given: the parameter gradients are written into its buffers (critic step).
+        input_cols given: returns dL/d input[:, input_cols], summed over the critics (the
+        actor step's dL/du with input_cols = the action columns); the first layer's weight
+        rows outside input_cols then take part in no matmul at all. With ws, the hidden-layer
+        gradients are written into its buffers.
+        """
+        act_backward = _ACTIVATION_BACKWARD_[self.activation]
+        scratch = [None] * len(self.weights) if ws is None else ws.grad_hidden
+        d = dq.unsqueeze(-1)
+        for i in range(len(self.weights) - 1, -1, -1):
+            if grads is not None:
+                torch.bmm(acts[i].transpose(1, 2), d, out=grads.weights[i])
+                torch.sum(d, 1, keepdim=True, out=grads.biases[i])
+            if i > 0:
+                d = torch.bmm(d, self.weights[i].transpose(1, 2), out=scratch[i - 1])
+                d = act_backward(d, acts[i])
+            elif input_cols is not None:
+                return torch.bmm(d, self.weights[0][:, input_cols].transpose(1, 2)).sum(0)
+        return None
+
+
+class CriticWorkspace:
+    """Preallocated forward and backward buffers of a TwinQCritic (and of its target, same
+    shapes) for batch size n. A fresh tensor of this size costs page faults and cold cache
+    lines on every update (measured ~20% of the update on the 2-core CPU); these stay put."""
+
+    def __init__(self, critic: TwinQCritic, n: int) -> None:
+        k = critic.num_critics
+        kw = {"dtype": critic.weights[0].dtype, "device": critic.weights[0].device}
+        self.input = torch.empty(n, critic.weights[0].shape[1], **kw)
+        self.layers = [torch.empty(k, n, w.shape[2], **kw) for w in critic.weights]
+        self.grad_hidden = [torch.empty(k, n, w.shape[2], **kw) for w in critic.weights[:-1]]
+
+
+class ActorWorkspace:
+    """Preallocated buffers of a SquashedGaussianActor: the forward over `rows` rows, the
+    backward over `n` rows (see CriticWorkspace)."""
+
+    def __init__(self, actor: SquashedGaussianActor, rows: int, n: int) -> None:
+        linears = actor.trunk_linears()
+        kw = {"dtype": actor.mean.weight.dtype, "device": actor.mean.weight.device}
+        self.hidden = [torch.empty(rows, lin.out_features, **kw) for lin in linears]
+        self.mu = torch.empty(rows, actor.action_dim, **kw)
+        self.z = torch.empty(rows, actor.action_dim, **kw)
+        self.grad_hidden = [torch.empty(n, lin.out_features, **kw) for lin in linears]
+
+
+class CriticGrads:
+    """Gradient buffers of a TwinQCritic, reused by every update; `.grads` is in the order of
+    critic.parameters() (what FusedAdam takes)."""
+
+    def __init__(self, critic: TwinQCritic) -> None:
+        self.weights = [torch.zeros_like(w) for w in critic.weights]
+        self.biases = [torch.zeros_like(b) for b in critic.biases]
+        by_name = {f"weights.{i}": g for i, g in enumerate(self.weights)}
+        by_name.update({f"biases.{i}": g for i, g in enumerate(self.biases)})
+        self.grads = [by_name[name] for name, _ in critic.named_parameters()]
+
+
+class ActorGrads:
+    """Gradient buffers of a SquashedGaussianActor, reused by every update; `.grads` is in the
+    order of actor.parameters()."""
+
+    def __init__(self, actor: SquashedGaussianActor) -> None:
+        self.mean_weight = torch.zeros_like(actor.mean.weight)
+        self.mean_bias = torch.zeros_like(actor.mean.bias)
+        self.log_std_weight = torch.zeros_like(actor.log_std.weight)
+        self.log_std_bias = torch.zeros_like(actor.log_std.bias)
+        linears = actor.trunk_linears()
+        self.weights = [torch.zeros_like(lin.weight) for lin in linears]
+        self.biases = [torch.zeros_like(lin.bias) for lin in linears]
+        by_name = {"mean.weight": self.mean_weight, "mean.bias": self.mean_bias,
+                   "log_std.weight": self.log_std_weight, "log_std.bias": self.log_std_bias}
+        k = 0
+        for name, module in actor.trunk.named_children():
+            if isinstance(module, nn.Linear):
+                by_name[f"trunk.{name}.weight"] = self.weights[k]
+                by_name[f"trunk.{name}.bias"] = self.biases[k]
+                k += 1
+        self.grads = [by_name[name] for name, _ in actor.named_parameters()]

@@ -31,7 +31,8 @@ import numpy as np
 import torch
 
 from .config import NetworkConfig, RunConfig, SACConfig
-from .networks import SquashedGaussianActor, TwinQCritic
+from .networks import (ActorGrads, ActorWorkspace, CriticGrads, CriticWorkspace,
+                       SquashedGaussianActor, TwinQCritic)
 from .replay import ReplayBuffer, TransitionBatch
 
 log = logging.getLogger(__name__)
@@ -64,10 +65,14 @@ class FusedAdam:
             p.grad = None
 
     @torch.no_grad()
-    def step(self) -> None:
-        if any(p.grad is None for p in self.params):
-            raise ValueError("FusedAdam.step: every parameter needs a gradient")
-        grads = [p.grad for p in self.params]
+    def step(self, grads: list[torch.Tensor] | None = None) -> None:
+        """One Adam step with `grads` (one per parameter, in order), default the p.grad."""
+        if grads is None:
+            if any(p.grad is None for p in self.params):
+                raise ValueError("FusedAdam.step: every parameter needs a gradient")
+            grads = [p.grad for p in self.params]
+        elif len(grads) != len(self.params):
+            raise ValueError("FusedAdam.step: one gradient per parameter")
         beta1, beta2 = self.betas
         self.step_count += 1
         if self._fused:
@@ -153,6 +158,15 @@ class SACAgent:
         self.alpha_opt = make_adam([self.log_alpha], self.cfg.lr)
         self._critic_params = list(self.critic.parameters())
         self._target_params = list(self.critic_target.parameters())
+        # Gradient buffers of the manual backward, reused by every update (self.grads: the
+        # gradients of the last update, in the optimizers' parameter order).
+        self._critic_grads = CriticGrads(self.critic)
+        self._actor_grads = ActorGrads(self.actor)
+        self.grads = {"critic": self._critic_grads.grads, "actor": self._actor_grads.grads,
+                      "log_alpha": []}
+        # Plain SAC has no actor_extra_loss: its actor gradient needs no autograd at all.
+        self._plain_actor_loss = type(self).actor_extra_loss is SACAgent.actor_extra_loss
+        self._workspaces: dict[int, tuple[ActorWorkspace, CriticWorkspace]] = {}
         self.rng = np.random.default_rng(seed)  # replay sampling and warm-up actions
         self.buffer = self.make_buffer()
         self.env_steps = 0  # t: env steps summed over envs
@@ -227,54 +241,79 @@ class SACAgent:
         return {k: float(v) for k, v in out.items()}
 
     # ------------------------------------------------------------------ one gradient update
+    @torch.no_grad()
     def update_step(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """One update (critic, actor, temperature, Polyak) with hand-written gradients, see the
+        module docstring; self.grads holds the gradients it applied."""
         obs, action, reward = batch["obs"], batch["action"], batch["reward"]
         next_obs, terminated = batch["next_obs"], batch["terminated"]
-        alpha = self.log_alpha.detach().exp()
+        n, p = obs.shape[0], self.action_dim
+        actor, critic = self.actor, self.critic
+        alpha = self.log_alpha.exp()
+        if n not in self._workspaces:
+            self._workspaces[n] = (ActorWorkspace(actor, 2 * n, n), CriticWorkspace(critic, n))
+        actor_ws, critic_ws = self._workspaces[n]  # critic_ws: target, critic step, actor step
 
-        # Critic: soft Bellman residual of both critics (Section II-E).
-        with torch.no_grad():
-            next_action, next_log_pi, _ = self.actor.sample(next_obs)
-            q_next = self.critic_target(next_obs, next_action).min(0).values
-            y = reward + self.cfg.gamma * (1.0 - terminated) * (q_next - alpha * next_log_pi)
-        q = self.critic(obs, action)  # (2, B)
-        critic_loss = (q - y).pow(2).mean(1).sum()
-        self.critic_opt.zero_grad(set_to_none=True)
-        critic_loss.backward()
-        self.critic_opt.step()
+        # One actor forward for s' (the target) and s (the actor step): the actor does not
+        # change in between. The noise is drawn in the order of the two samples.
+        noise = torch.empty(2 * n, p, device=self.device)
+        noise[:n].normal_()
+        noise[n:].normal_()
+        mu_all, z_all, actor_acts = actor.forward_with_activations(torch.cat([next_obs, obs]),
+                                                                   actor_ws)
+        log_std, tanh_z = actor.squash_log_std(z_all)
+        u_all, log_pi_all, std, tanh_raw = actor.sample_given_noise(mu_all, log_std, noise)
 
-        # Actor: eq. (SACactor) / (SACLoss), critics frozen, plus the subclass's term.
-        for p in self._critic_params:
-            p.requires_grad_(False)
-        pi_action, log_pi, mu = self.actor.sample(obs)
-        q_pi = self.critic(obs, pi_action).min(0).values
-        sac_loss = (alpha * log_pi - q_pi).mean()
-        extra, metrics = self.actor_extra_loss(batch, mu, pi_action, log_pi, q_pi, alpha)
-        actor_loss = sac_loss if extra is None else sac_loss + extra  # eq. (TotalActorLoss)
-        self.actor_opt.zero_grad(set_to_none=True)
-        actor_loss.backward()
-        self.actor_opt.step()
-        for p in self._critic_params:
-            p.requires_grad_(True)
+        # Critic: soft Bellman residual of both critics (Section II-E), dL_Q/dq_j = 2 (q_j - y) / B.
+        q_next = self.critic_target.forward_with_activations(next_obs, u_all[:n], critic_ws)[0]
+        q_next = q_next.min(0).values
+        y = reward + self.cfg.gamma * (1.0 - terminated) * (q_next - alpha * log_pi_all[:n])
+        q, critic_acts = critic.forward_with_activations(obs, action, critic_ws)  # (2, B)
+        q_mean = q.mean()
+        residual = q - y
+        critic_loss = residual.pow(2).mean(1).sum()
+        critic.backward(critic_acts, residual.mul_(2.0 / n), self._critic_grads, ws=critic_ws)
+        self.critic_opt.step(self._critic_grads.grads)
 
-        # Temperature: L_alpha = E[-alpha (log pi + H_bar)].
-        log_pi_d = log_pi.detach()
+        # Actor: eq. (SACactor) / (SACLoss) through the updated, frozen critics, plus the
+        # subclass's term (eq. TotalActorLoss).
+        s = slice(n, 2 * n)
+        head_out = _PolicyHead(self, critic_ws, obs, noise[s], std[s], tanh_raw[s], tanh_z[s],
+                               u_all[s], log_pi_all[s])
+        mu, log_pi = mu_all[s], log_pi_all[s]
+        if self._plain_actor_loss:  # dL/d log pi = alpha / B, dL/dq_pi = -1 / B
+            sac_loss = (alpha * log_pi - head_out.q_pi).mean()
+            actor_loss, metrics = sac_loss, {}
+            g_mu, g_z = head_out.backward(None, alpha / n, -1.0 / n)
+        else:  # autograd over the loss at the head outputs only, see _PolicyHead
+            with torch.enable_grad():
+                mu_leaf = mu.detach().requires_grad_(True)
+                z_leaf = z_all[s].detach().requires_grad_(True)
+                pi_action, log_pi_g, q_pi = _PolicyHeadFunction.apply(mu_leaf, z_leaf, head_out)
+                sac_loss = (alpha * log_pi_g - q_pi).mean()
+                extra, metrics = self.actor_extra_loss(batch, mu_leaf, pi_action, log_pi_g, q_pi,
+                                                       alpha)
+                actor_loss = sac_loss if extra is None else sac_loss + extra
+                g_mu, g_z = torch.autograd.grad(actor_loss, [mu_leaf, z_leaf])
+            sac_loss, actor_loss = sac_loss.detach(), actor_loss.detach()
+        actor.params_backward([a[s] for a in actor_acts], g_mu, g_z, self._actor_grads, actor_ws)
+        self.actor_opt.step(self._actor_grads.grads)
+
+        # Temperature: L_alpha = E[-alpha (log pi + H_bar)]; with alpha = exp(log_alpha) its
+        # gradient dL_alpha/d log_alpha is L_alpha itself.
         if self.cfg.autotune_alpha:
-            alpha_loss = -(self.log_alpha.exp() * (log_pi_d + self.target_entropy)).mean()
-            self.alpha_opt.zero_grad(set_to_none=True)
-            alpha_loss.backward()
-            self.alpha_opt.step()
+            alpha_loss = -(alpha * (log_pi.mean() + self.target_entropy))
+            self.grads["log_alpha"] = [alpha_loss]
+            self.alpha_opt.step([alpha_loss])
         else:
             alpha_loss = torch.zeros((), device=self.device)
 
         # Polyak: phi_targ <- rho phi_targ + (1 - rho) phi.
-        with torch.no_grad():
-            torch._foreach_lerp_(self._target_params, self._critic_params, 1.0 - self.cfg.polyak)
+        torch._foreach_lerp_(self._target_params, self._critic_params, 1.0 - self.cfg.polyak)
         self.num_updates += 1
-        metrics.update({"loss/critic": critic_loss.detach(), "loss/actor": actor_loss.detach(),
-                        "loss/sac": sac_loss.detach(), "loss/alpha": alpha_loss.detach(),
-                        "alpha": alpha, "entropy": -log_pi_d.mean(),
-                        "q_mean": q.detach().mean()})
+        metrics.update({"loss/critic": critic_loss, "loss/actor": actor_loss,
+                        "loss/sac": sac_loss, "loss/alpha": alpha_loss,
+                        "alpha": alpha, "entropy": -log_pi.mean(), "q_mean": q_mean})
         return metrics
 
     # ------------------------------------------------------------------ checkpointing
@@ -314,6 +353,59 @@ class SACAgent:
     def train_metrics(self) -> dict[str, float]:
         """Per-step quantities worth logging besides the losses."""
         return {"buffer/size": float(len(self.buffer))}
+
+
+class _PolicyHead:
+    """The actor step from the head outputs (mu, z) on: u~, log pi (already sampled) and
+    q_pi = min_j Q_j(s, u~) through the updated critics, with the backward of all three.
+
+    backward(g_action, g_log_pi, g_q_pi) -> dL/d[mu | z] for the upstream gradients of u~,
+    log pi and q_pi: dL/dq_j = g_q_pi where critic j is the minimum (the min's subgradient,
+    as torch's), back through the critics to the action only (TwinQCritic.backward with
+    input_cols), then SquashedGaussianActor.sample_backward.
+    """
+
+    def __init__(self, agent: SACAgent, ws: CriticWorkspace, obs, noise, std, tanh_raw, tanh_z,
+                 action, log_pi):
+        self.agent, self.ws, self.noise, self.std, self.tanh_raw, self.tanh_z = \
+            agent, ws, noise, std, tanh_raw, tanh_z
+        self.action, self.log_pi = action, log_pi
+        q, self.critic_acts = agent.critic.forward_with_activations(obs, action, ws)
+        self.q_pi, self.argmin = q.min(0)
+
+    def backward(self, g_action, g_log_pi, g_q_pi) -> tuple[torch.Tensor, torch.Tensor]:
+        agent = self.agent
+        dq = torch.zeros((agent.critic.num_critics, self.argmin.shape[0]),
+                         device=self.argmin.device)
+        if isinstance(g_q_pi, torch.Tensor):
+            dq.scatter_(0, self.argmin.unsqueeze(0), g_q_pi.unsqueeze(0))
+        else:
+            dq.scatter_(0, self.argmin.unsqueeze(0), g_q_pi)
+        g_u = agent.critic.backward(self.critic_acts, dq, input_cols=slice(agent.obs_dim, None),
+                                    ws=self.ws)
+        if g_action is not None:
+            g_u = g_u + g_action
+        if isinstance(g_log_pi, torch.Tensor) and g_log_pi.dim() == 1:
+            g_log_pi = g_log_pi.unsqueeze(-1)
+        return agent.actor.sample_backward(self.noise, self.std, self.tanh_raw, self.tanh_z, g_u,
+                                           g_log_pi)
+
+
+class _PolicyHeadFunction(torch.autograd.Function):
+    """(mu, z) -> (u~, log pi, q_pi) as one autograd node whose backward is _PolicyHead's, for
+    subclasses' actor_extra_loss: autograd then only runs over the loss terms at the head
+    outputs (B x dim(U) tensors), never over the networks. The outputs were computed by the
+    _PolicyHead from these same (detached) mu and z."""
+
+    @staticmethod
+    def forward(ctx, mu, z, head: _PolicyHead):
+        ctx.head = head
+        return head.action.clone(), head.log_pi.clone(), head.q_pi.clone()
+
+    @staticmethod
+    def backward(ctx, g_action, g_log_pi, g_q_pi):
+        g_mu, g_z = ctx.head.backward(g_action, g_log_pi, g_q_pi)
+        return g_mu, g_z, None
 
 
 def _rng_state_to_plain(rng: np.random.Generator) -> dict:
