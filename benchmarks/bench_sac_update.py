@@ -87,16 +87,19 @@ def update_flops(batch=BATCH):
     actor layers (4->256->256->2 mean, ->2 log_std) forward A; one critic (6->256->256->1)
     forward C. target: A + 2C (no grad); critic step: 2C forward + 2C weight grads + 2C input
     grads of the hidden layers (none for the first layer: the batch needs no gradient); actor
-    step: A + 2C forward, 2C input grads through the frozen critics (down to the action),
-    actor weight grads A + input grads of its hidden layers."""
+    step: A + 2C forward, 2C input grads through the frozen critics down to the action (the
+    first layer's input gradient only for its ACT action columns: the update computes no
+    gradient w.r.t. the observation), actor weight grads A + input grads of its hidden
+    layers."""
     actor = [(OBS, HID), (HID, HID), (HID, 2 * ACT)]
     critic = [(OBS + ACT, HID), (HID, HID), (HID, 1)]
     f = lambda layers: sum(2 * batch * i * o for i, o in layers)  # noqa: E731
     A, C = f(actor), f(critic)
     A_in, C_in = f(actor[1:]), f(critic[1:])  # input grads skip the first layer
+    C_to_action = C_in + f([(ACT, HID)])  # ... or, down to the action, its action rows only
     target = A + 2 * C
     critic_step = 2 * C + 2 * C + 2 * C_in
-    actor_step = A + 2 * C + 2 * C + A + A_in
+    actor_step = A + 2 * C + 2 * C_to_action + A + A_in
     return target + critic_step + actor_step
 
 

@@ -44,6 +44,18 @@ def test_actor_respects_asymmetric_bounds_and_log_prob_is_exact():
     expected = ref.log_prob(actor.squash(raw)).sum(-1)
     got = actor._log_prob(raw, mu, log_std)
     torch.testing.assert_close(got, expected, atol=1e-3, rtol=1e-4)
+    # The reparameterized sample (SAC's path): same density at u~ = squash(mu + std noise).
+    noise = torch.randn(500, 2)
+    u, log_pi, std, tanh_raw = actor.sample_given_noise(mu, log_std, noise)
+    raw = mu + log_std.exp() * noise
+    torch.testing.assert_close(u, actor.squash(raw))
+    torch.testing.assert_close(std, log_std.exp())
+    torch.testing.assert_close(tanh_raw, torch.tanh(raw))
+    torch.testing.assert_close(log_pi, actor._log_prob(raw, mu, log_std), atol=1e-4, rtol=1e-5)
+    want = ref.log_prob(u).sum(-1)  # inverts u in float32: inexact (or nan) near a bound
+    ok = (tanh_raw.abs() < 0.99).all(-1)
+    assert ok.float().mean() > 0.5
+    torch.testing.assert_close(log_pi[ok], want[ok], atol=1e-3, rtol=1e-4)
 
 
 def test_twin_critic_is_two_independent_mlps():
@@ -213,6 +225,7 @@ def _assert_grads_close(got, want, what):
 
 @pytest.mark.parametrize("kind,hidden,activation", [
     ("sac", (64, 64), "relu"), ("sac", (32, 48, 40), "tanh"), ("sac", (48,), "elu"),
+    ("sac", (), "relu"),
     ("p2p_sac-immature", (64, 64), "relu"), ("p2p_sac-mature", (64, 64), "relu"),
     ("accel_sac", (64, 64), "relu"), ("accel_sac-beta0", (64, 64), "relu")])
 def test_manual_backward_matches_autograd(kind, hidden, activation):

@@ -11,7 +11,8 @@ of kernel launches and Python calls of an SAC update compared with two nn.Sequen
 stacks: the matmuls dominate there; the launch savings matter on a GPU).
 
 Manual backward (used by the SAC update, sac.py, under torch.no_grad()): both modules offer a
-forward that keeps the layer activations and a hand-written backward over them, so an update
+forward that keeps the layer activations (forward_with_activations, the same math as forward,
+optionally into preallocated workspaces) and a hand-written backward over them, so an update
 needs no autograd graph. For a layer h_out = act(h_in W + b) (actor: h_in W^T + b, nn.Linear
 layout) and an upstream gradient G = dL/dh_out:
 
@@ -24,9 +25,10 @@ layout) and an upstream gradient G = dL/dh_out:
 TwinQCritic.backward stops at the first layer either with its parameter gradients (critic step)
 or with dL/du, the gradient w.r.t. the action columns of the input only (actor step: the
 critics are frozen, their weight gradients are never formed). SquashedGaussianActor.
-sample_backward is the derivative of the reparameterized sample (see its docstring) and
-params_backward that of the trunk and the two heads, computed as one head of 2 dim(U) outputs
-(the parameters stay the separate `mean` / `log_std` nn.Linear of the checkpoint format).
+sample_jacobian / sample_backward are the derivative of the reparameterized sample and
+params_backward that of the two heads and the trunk (the heads' forward is one transposed
+product of both; the parameters stay the separate `mean` / `log_std` nn.Linear of the
+checkpoint format).
 """
 
 from __future__ import annotations
@@ -111,9 +113,10 @@ class SquashedGaussianActor(nn.Module):
 
     def squash_log_std(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """log_std head pre-activation z -> (log_std, tanh(z)): a smooth clamp into
-        [log_std_min, log_std_max]."""
+        [log_std_min, log_std_max], log_std = lo + c (tanh z + 1) with c the half range."""
         t = torch.tanh(z)
-        return self.log_std_min + self.log_std_half_range * (t + 1), t
+        c = self.log_std_half_range
+        return (t * c).add_(self.log_std_min + c), t
 
     def squash(self, raw: torch.Tensor) -> torch.Tensor:
         """Pre-activation -> action in the env bounds."""
@@ -128,15 +131,22 @@ class SquashedGaussianActor(nn.Module):
     def sample_given_noise(self, mu: torch.Tensor, log_std: torch.Tensor, noise: torch.Tensor
                            ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """u~ = scale tanh(raw) + bias with raw = mu + exp(log_std) noise. Returns (u~,
-        log pi(u~|s) of shape (B,), std, tanh(raw)); the last two are what sample_backward
-        needs."""
+        log pi(u~|s) of shape (B,), std, tanh(raw)); the last two are what sample_jacobian
+        needs.
+
+        log pi = sum_i [-noise_i^2 / 2 - log_std_i - log(2 pi) / 2 - log(1 - tanh^2 raw_i)]
+                 - sum_i log scale_i      ((raw - mu) / std is the noise itself), with
+        -log(1 - tanh^2 x) = 2 (x + softplus(-2x) - log 2) (tanh_log_det_jacobian, stable).
+        """
         std = log_std.exp()
-        raw = mu + std * noise
+        raw = torch.addcmul(mu, std, noise)
         tanh_raw = torch.tanh(raw)
-        # (raw - mu) / std is the noise itself: the Gaussian term needs no division.
-        gauss = -0.5 * noise.pow(2) - log_std - 0.5 * math.log(2 * math.pi)
-        log_prob = (gauss - tanh_log_det_jacobian(raw)).sum(-1) - torch.log(self.action_scale).sum()
-        return tanh_raw * self.action_scale + self.action_bias, log_prob, std, tanh_raw
+        per_dim = torch.add(raw, F.softplus(-2.0 * raw)).mul_(2.0)
+        per_dim.sub_(torch.addcmul(log_std, noise, noise, value=0.5))
+        const = -self.action_dim * (0.5 * math.log(2 * math.pi) + 2.0 * LOG_2)
+        log_prob = per_dim.sum(-1).add_(const).sub_(torch.log(self.action_scale).sum())
+        return torch.addcmul(self.action_bias, tanh_raw, self.action_scale), log_prob, std, \
+            tanh_raw
 
     # ------------------------------------------------------------------ manual forward/backward
     def trunk_linears(self) -> list[nn.Linear]:
@@ -152,33 +162,43 @@ class SquashedGaussianActor(nn.Module):
         for i, lin in enumerate(self.trunk_linears()):
             out = None if ws is None else ws.hidden[i]
             acts.append(act(torch.addmm(lin.bias, acts[-1], lin.weight.t(), out=out)))
-        # Two (B, 2) heads rather than one (B, 4): contiguous mu and z keep the elementwise ops
-        # of the sample vectorized (tanh of a strided view measured 10x slower).
-        mu = torch.addmm(self.mean.bias, acts[-1], self.mean.weight.t(),
-                         out=None if ws is None else ws.mu)
-        z = torch.addmm(self.log_std.bias, acts[-1], self.log_std.weight.t(),
-                        out=None if ws is None else ws.z)
-        return mu, z, acts
+        # Both heads as one transposed product [W_mu; W_z] h^T, (2 dim(U), B): a (B, h) x (h, 2)
+        # matmul measured 3x slower than this (2, h) x (h, B) one. mu and z are then copied out
+        # contiguous (elementwise ops on strided views, e.g. tanh, measured up to 10x slower).
+        p = self.action_dim
+        w = torch.cat([self.mean.weight, self.log_std.weight])
+        b = torch.cat([self.mean.bias, self.log_std.bias]).unsqueeze(1)
+        out_t = torch.addmm(b, w, acts[-1].t(), out=None if ws is None else ws.head_t)
+        if ws is None:
+            return out_t[:p].t().contiguous(), out_t[p:].t().contiguous(), acts
+        return ws.mu.copy_(out_t[:p].t()), ws.z.copy_(out_t[p:].t()), acts
 
-    def sample_backward(self, noise: torch.Tensor, std: torch.Tensor, tanh_raw: torch.Tensor,
-                        tanh_z: torch.Tensor, g_action: torch.Tensor | None,
-                        g_log_pi: torch.Tensor | float) -> tuple[torch.Tensor, torch.Tensor]:
-        """Gradient (dL/dmu, dL/dz) of a loss w.r.t. the head outputs, given its gradient
-        g_action (B, dim(U)) or None (zero) w.r.t. u~ and g_log_pi ((B, 1) or a scalar) w.r.t.
-        log pi(u~|s), the noise held fixed (reparameterization). With raw = mu + std noise,
-        log_std = lo + c (tanh z + 1), c = (log_std_max - log_std_min) / 2:
+    def sample_jacobian(self, noise: torch.Tensor, std: torch.Tensor, tanh_raw: torch.Tensor,
+                        tanh_z: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """The local derivatives of the reparameterized sample (noise held fixed), for
+        sample_backward. With raw = mu + std noise, log_std = lo + c (tanh z + 1):
 
-            d u~ / d raw       = scale (1 - tanh^2 raw)
-            d log pi / d raw   = 2 tanh raw        (of -log(1 - tanh^2 raw); the Gaussian term
-                                                    -noise^2/2 does not depend on mu, log_std)
-            d log pi / d log_std = -1 (direct) + d log pi / d raw * std noise
-            d / d mu = d / d raw,  d / d z = d / d log_std * c (1 - tanh^2 z)
+            d u~ / d raw         = scale (1 - tanh^2 raw)
+            d log pi / d raw     = 2 tanh raw       (of -log(1 - tanh^2 raw); the Gaussian term
+                                                     -noise^2/2 depends on neither mu nor std)
+            d raw / d log_std    = std noise,   d log pi / d log_std = -1 (direct)
+            d log_std / d z      = c (1 - tanh^2 z),   d raw / d mu = 1
         """
-        g_raw = (2.0 * g_log_pi) * tanh_raw
+        du_draw = (1.0 - tanh_raw * tanh_raw).mul_(self.action_scale)
+        dlogstd_dz = (1.0 - tanh_z * tanh_z).mul_(self.log_std_half_range)
+        return du_draw, 2.0 * tanh_raw, std * noise, dlogstd_dz
+
+    def sample_backward(self, jacobian: tuple[torch.Tensor, ...], g_action: torch.Tensor | None,
+                        g_log_pi: torch.Tensor | float) -> tuple[torch.Tensor, torch.Tensor]:
+        """(dL/dmu, dL/dz) of a loss with gradient g_action (B, dim(U)) or None (zero) w.r.t. u~
+        and g_log_pi ((B, 1) or a scalar) w.r.t. log pi(u~|s), by the chain rule over
+        sample_jacobian: dL/draw = g_action du~/draw + g_log_pi dlog pi/draw = dL/dmu,
+        dL/dz = (dL/draw draw/dlog_std - g_log_pi) dlog_std/dz."""
+        du_draw, dlogpi_draw, draw_dlogstd, dlogstd_dz = jacobian
+        g_raw = dlogpi_draw * g_log_pi
         if g_action is not None:
-            g_raw.addcmul_(g_action * self.action_scale, 1.0 - tanh_raw * tanh_raw)
-        g_log_std = (g_raw * std).mul_(noise).sub_(g_log_pi)
-        g_z = g_log_std.mul_(self.log_std_half_range * (1.0 - tanh_z * tanh_z))
+            g_raw.addcmul_(g_action, du_draw)
+        g_z = (g_raw * draw_dlogstd).sub_(g_log_pi).mul_(dlogstd_dz)
         return g_raw, g_z
 
     def params_backward(self, acts: list[torch.Tensor], g_mu: torch.Tensor, g_z: torch.Tensor,
@@ -268,13 +288,18 @@ class TwinQCritic(nn.Module):
         h = torch.cat([obs, action], dim=-1, out=None if ws is None else ws.input)
         h = h.expand(self.num_critics, -1, -1)
         acts = [h]
-        last = len(self.weights) - 1
-        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+        weights, biases = self.layer_params()
+        last = len(weights) - 1
+        for i, (w, b) in enumerate(zip(weights, biases)):
             h = torch.baddbmm(b, h, w, out=None if ws is None else ws.layers[i])
             if i < last:
                 h = act(h)
                 acts.append(h)
         return h.squeeze(-1), acts
+
+    def layer_params(self) -> tuple[tuple[nn.Parameter, ...], tuple[nn.Parameter, ...]]:
+        """(weights, biases) as tuples (ParameterList indexing costs ~1 us a call)."""
+        return tuple(self.weights._parameters.values()), tuple(self.biases._parameters.values())
 
     def backward(self, acts: list[torch.Tensor], dq: torch.Tensor,
                  grads: "CriticGrads | None" = None, input_cols: slice | None = None,
@@ -288,18 +313,25 @@ class TwinQCritic(nn.Module):
         gradients are written into its buffers.
         """
         act_backward = _ACTIVATION_BACKWARD_[self.activation]
-        scratch = [None] * len(self.weights) if ws is None else ws.grad_hidden
+        weights, _ = self.layer_params()
+        last = len(weights) - 1
+        scratch = [None] * last if ws is None else ws.grad_hidden
         d = dq.unsqueeze(-1)
-        for i in range(len(self.weights) - 1, -1, -1):
+        for i in range(last, -1, -1):
             if grads is not None:
                 torch.bmm(acts[i].transpose(1, 2), d, out=grads.weights[i])
                 torch.sum(d, 1, keepdim=True, out=grads.biases[i])
             if i > 0:
-                d = torch.bmm(d, self.weights[i].transpose(1, 2), out=scratch[i - 1])
+                if i == last:  # one output: d w^T is an outer product, a broadcast multiply
+                    d = torch.mul(d, weights[i].transpose(1, 2), out=scratch[i - 1])
+                else:
+                    d = torch.bmm(d, weights[i].transpose(1, 2), out=scratch[i - 1])
                 d = act_backward(d, acts[i])
-            elif input_cols is not None:
-                return torch.bmm(d, self.weights[0][:, input_cols].transpose(1, 2)).sum(0)
-        return None
+        if input_cols is None:
+            return None
+        # (W_u d^T) summed over the critics, transposed: a (cols, h) x (h, B) product measured
+        # 3x faster than the (B, h) x (h, cols) one.
+        return torch.bmm(weights[0][:, input_cols], d.transpose(1, 2)).sum(0).t()
 
 
 class CriticWorkspace:
@@ -323,6 +355,7 @@ class ActorWorkspace:
         linears = actor.trunk_linears()
         kw = {"dtype": actor.mean.weight.dtype, "device": actor.mean.weight.device}
         self.hidden = [torch.empty(rows, lin.out_features, **kw) for lin in linears]
+        self.head_t = torch.empty(2 * actor.action_dim, rows, **kw)
         self.mu = torch.empty(rows, actor.action_dim, **kw)
         self.z = torch.empty(rows, actor.action_dim, **kw)
         self.grad_hidden = [torch.empty(n, lin.out_features, **kw) for lin in linears]

@@ -12,7 +12,10 @@ arrive for a full D_P while M_t = 0 go to D_O instead of being dropped (with the
 C_P = 1e6 > T_p = 1e5 this never happens; documented choice).
 
 Storage is numpy (lazily allocated by the OS, so a 2e6 buffer costs only what is filled);
-every add and sample is vectorized over the batch of environments.
+every add and sample is vectorized over the batch of environments. All fields are float32
+columns of one (capacity, width) array (`data` holds views of it), so a mini-batch is one
+fancy-indexed gather of whole rows (sample_rows, one cache line per transition for the
+navigation task) that `split` cuts into the fields.
 """
 
 from __future__ import annotations
@@ -60,6 +63,28 @@ class TransitionBatch:
         return int(self.obs.shape[0])
 
 
+def field_layout(obs_dim: int, action_dim: int) -> dict[str, tuple[int, int | None]]:
+    """Columns of each field in a packed row: name -> (start, stop) for vector fields,
+    (column, None) for scalar ones, in FIELDS order."""
+    widths = {"obs": obs_dim, "action": action_dim, "next_obs": obs_dim,
+              "planner_action": action_dim}
+    layout, col = {}, 0
+    for name in FIELDS:
+        if name in widths:
+            layout[name] = (col, col + widths[name])
+            col += widths[name]
+        else:
+            layout[name] = (col, None)
+            col += 1
+    return layout
+
+
+def split(rows, layout: dict[str, tuple[int, int | None]]) -> dict:
+    """Packed rows (numpy array or tensor, (n, width)) -> {field: view}."""
+    return {name: rows[:, start:stop] if stop is not None else rows[:, start]
+            for name, (start, stop) in layout.items()}
+
+
 class ReplayBuffer:
     """Uniform replay buffer of fixed capacity.
 
@@ -75,16 +100,11 @@ class ReplayBuffer:
         self.write_once = bool(write_once)
         self.size = 0
         self.ptr = 0
-        self.data = {
-            "obs": np.zeros((capacity, obs_dim), np.float32),
-            "action": np.zeros((capacity, action_dim), np.float32),
-            "reward": np.zeros((capacity,), np.float32),
-            "next_obs": np.zeros((capacity, obs_dim), np.float32),
-            "terminated": np.zeros((capacity,), np.float32),
-            "truncated": np.zeros((capacity,), np.float32),
-            "planner_action": np.zeros((capacity, action_dim), np.float32),
-            "planner_valid": np.zeros((capacity,), np.float32),
-        }
+        self.layout = field_layout(obs_dim, action_dim)
+        width = max(stop if isinstance(stop, int) else col + 1
+                    for col, stop in self.layout.values())
+        self.storage = np.zeros((capacity, width), np.float32)
+        self.data = split(self.storage, self.layout)
 
     def __len__(self) -> int:
         return self.size
@@ -118,11 +138,15 @@ class ReplayBuffer:
         return rng.integers(0, self.size, size=n)
 
     def gather(self, idx: np.ndarray) -> dict[str, np.ndarray]:
-        return {name: self.data[name][idx] for name in FIELDS}
+        return split(self.storage[idx], self.layout)
+
+    def sample_rows(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """n transitions uniformly with replacement, as packed rows (split(rows, layout))."""
+        return self.storage[self.sample_indices(n, rng)]
 
     def sample(self, n: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
         """n transitions uniformly with replacement."""
-        return self.gather(self.sample_indices(n, rng))
+        return split(self.sample_rows(n, rng), self.layout)
 
     # ------------------------------------------------------------------ checkpointing
     def state_dict(self) -> dict:
@@ -130,7 +154,8 @@ class ReplayBuffer:
         part of the storage is saved."""
         return {"capacity": self.capacity, "size": self.size, "ptr": self.ptr,
                 "write_once": self.write_once,
-                "data": {k: torch.from_numpy(v[: self.size]) for k, v in self.data.items()}}
+                "data": {k: torch.from_numpy(np.ascontiguousarray(v[: self.size]))
+                         for k, v in self.data.items()}}
 
     def load_state_dict(self, state: dict) -> None:
         if int(state["capacity"]) != self.capacity or bool(state["write_once"]) != self.write_once:
@@ -179,16 +204,22 @@ class DualReplayBuffer:
         b_p = batch_size // 2
         return b_p, batch_size - b_p
 
-    def sample(self, batch_size: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
+    @property
+    def layout(self) -> dict[str, tuple[int, int | None]]:
+        return self.online_buffer.layout
+
+    def sample_rows(self, batch_size: int, rng: np.random.Generator) -> np.ndarray:
+        """eq. (MixedSampling) as packed rows: B_P from D_P first, then B_O from D_O."""
         b_p, b_o = self.split(batch_size)
         parts = []
         if b_p:
-            parts.append(self.planner_buffer.sample(b_p, rng))
+            parts.append(self.planner_buffer.sample_rows(b_p, rng))
         if b_o:
-            parts.append(self.online_buffer.sample(b_o, rng))
-        if len(parts) == 1:
-            return parts[0]
-        return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+            parts.append(self.online_buffer.sample_rows(b_o, rng))
+        return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
+        return split(self.sample_rows(batch_size, rng), self.layout)
 
     def state_dict(self) -> dict:
         return {"planner": self.planner_buffer.state_dict(),

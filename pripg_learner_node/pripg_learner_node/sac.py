@@ -16,10 +16,30 @@ ignores it. The update of one mini-batch (`update_step`) reads top to bottom:
     L_alpha = E[-alpha (log pi(u~|s) + H_bar)],  H_bar = -dim(U)
     phi_targ <- rho phi_targ + (1 - rho) phi
 
-Speed: the twin critics are one batched module (networks.TwinQCritic), the critic weights do
-not form gradients during the actor step (requires_grad off), Adam is one fused kernel per step
-without torch.optim's Python overhead (FusedAdam) and the Polyak step is one
-torch._foreach_lerp_.
+Speed: the update runs without autograd (torch.no_grad), with hand-written backward passes
+(networks.py has the per-layer rules) into preallocated gradient buffers (self.grads) and
+activation workspaces, then Adam as one fused kernel per step (FusedAdam) and the Polyak step
+as one torch._foreach_lerp_. The gradients, with B the batch size and u~ = scale tanh(raw) +
+bias, raw = mu + exp(log_std) eps (eps fixed, drawn as torch.randn in the order s', s):
+
+    critic step:  dL_Q/dq_j = 2 (q_j - y) / B, back through both critics to their parameters
+                  (no gradient w.r.t. the batch)
+    actor step:   dL_pi/d log pi = alpha / B,  dL_pi/d q_pi = -1 / B,  q_pi = min_j Q_j: the
+                  gradient goes to the critic that is the minimum (torch's min subgradient),
+                  through it (updated, frozen: no critic weight gradients) down to the action
+                  only, then through the squashed sample (SquashedGaussianActor.sample_jacobian:
+                  du~/draw = scale (1 - tanh^2 raw), dlog pi/draw = 2 tanh raw, draw/dmu = 1,
+                  draw/dlog_std = std eps, dlog pi/dlog_std = -1 direct, dlog_std/dz = c (1 -
+                  tanh^2 z) for the log_std head's pre-activation z) and the heads and trunk
+    temperature:  dL_alpha/d log_alpha = -alpha (E[log pi] + H_bar) = L_alpha itself
+
+A subclass's actor_extra_loss (P2P-SAC's anchor, Accelerated SAC's pseudo-label loss) gets
+mu, u~, log pi and q_pi as tensors of a small autograd graph: mu and z are leaves, and
+(u~, log pi, q_pi) come from one autograd.Function whose backward is the manual one above, so
+autograd only runs over the loss terms at the head outputs; its d/d(mu, z) then goes through
+the actor's manual backward. Plain SAC (no hook) skips autograd altogether. The actor forward
+for s' (target) and s (actor step) is one pass over both (the actor does not change between
+them). tests/test_sac.py checks one such update against the plain autograd update.
 """
 
 from __future__ import annotations
@@ -34,6 +54,7 @@ from .config import NetworkConfig, RunConfig, SACConfig
 from .networks import (ActorGrads, ActorWorkspace, CriticGrads, CriticWorkspace,
                        SquashedGaussianActor, TwinQCritic)
 from .replay import ReplayBuffer, TransitionBatch
+from .replay import split as split_rows
 
 log = logging.getLogger(__name__)
 
@@ -180,8 +201,9 @@ class SACAgent:
         self.buffer.add(batch)
 
     def sample_batch(self) -> dict[str, torch.Tensor]:
-        data = self.buffer.sample(self.cfg.batch_size, self.rng)
-        return {k: torch.from_numpy(v).to(self.device, non_blocking=True) for k, v in data.items()}
+        """A mini-batch as views of one packed (B, width) tensor (one gather, one transfer)."""
+        rows = torch.from_numpy(self.buffer.sample_rows(self.cfg.batch_size, self.rng))
+        return split_rows(rows.to(self.device, non_blocking=True), self.buffer.layout)
 
     def actor_extra_loss(self, batch: dict[str, torch.Tensor], mu: torch.Tensor,
                          action: torch.Tensor, log_pi: torch.Tensor, q_pi: torch.Tensor,
@@ -255,7 +277,9 @@ class SACAgent:
         actor_ws, critic_ws = self._workspaces[n]  # critic_ws: target, critic step, actor step
 
         # One actor forward for s' (the target) and s (the actor step): the actor does not
-        # change in between. The noise is drawn in the order of the two samples.
+        # change in between. The noise is drawn in the order of the two samples. Small
+        # elementwise ops are grouped between the matmuls where the data allows it (right after
+        # a large matmul each op measured ~2x slower: cold caches).
         noise = torch.empty(2 * n, p, device=self.device)
         noise[:n].normal_()
         noise[n:].normal_()
@@ -263,26 +287,31 @@ class SACAgent:
                                                                    actor_ws)
         log_std, tanh_z = actor.squash_log_std(z_all)
         u_all, log_pi_all, std, tanh_raw = actor.sample_given_noise(mu_all, log_std, noise)
+        s = slice(n, 2 * n)  # the rows of s
+        mu, log_pi = mu_all[s], log_pi_all[s]
+        jacobian = actor.sample_jacobian(noise[s], std[s], tanh_raw[s], tanh_z[s])
+        entropy = -log_pi.mean()
+        # Temperature loss (its step comes after the actor's): L_alpha = E[-alpha (log pi +
+        # H_bar)]; with alpha = exp(log_alpha) its gradient dL_alpha/d log_alpha is L_alpha.
+        alpha_loss = (entropy - self.target_entropy).mul_(alpha)
+        soft_next = log_pi_all[:n] * alpha.neg()  # -alpha log pi(u~'|s')
+        discount = (1.0 - terminated).mul_(self.cfg.gamma)
 
         # Critic: soft Bellman residual of both critics (Section II-E), dL_Q/dq_j = 2 (q_j - y) / B.
         q_next = self.critic_target.forward_with_activations(next_obs, u_all[:n], critic_ws)[0]
-        q_next = q_next.min(0).values
-        y = reward + self.cfg.gamma * (1.0 - terminated) * (q_next - alpha * log_pi_all[:n])
+        y = torch.addcmul(reward, discount, soft_next.add_(q_next.min(0).values))
         q, critic_acts = critic.forward_with_activations(obs, action, critic_ws)  # (2, B)
         q_mean = q.mean()
         residual = q - y
-        critic_loss = residual.pow(2).mean(1).sum()
+        critic_loss = residual.pow(2).sum() / n
         critic.backward(critic_acts, residual.mul_(2.0 / n), self._critic_grads, ws=critic_ws)
         self.critic_opt.step(self._critic_grads.grads)
 
         # Actor: eq. (SACactor) / (SACLoss) through the updated, frozen critics, plus the
         # subclass's term (eq. TotalActorLoss).
-        s = slice(n, 2 * n)
-        head_out = _PolicyHead(self, critic_ws, obs, noise[s], std[s], tanh_raw[s], tanh_z[s],
-                               u_all[s], log_pi_all[s])
-        mu, log_pi = mu_all[s], log_pi_all[s]
+        head_out = _PolicyHead(self, critic_ws, obs, jacobian, u_all[s], log_pi)
         if self._plain_actor_loss:  # dL/d log pi = alpha / B, dL/dq_pi = -1 / B
-            sac_loss = (alpha * log_pi - head_out.q_pi).mean()
+            sac_loss = torch.sub(alpha * log_pi, head_out.q_pi).mean()
             actor_loss, metrics = sac_loss, {}
             g_mu, g_z = head_out.backward(None, alpha / n, -1.0 / n)
         else:  # autograd over the loss at the head outputs only, see _PolicyHead
@@ -299,10 +328,8 @@ class SACAgent:
         actor.params_backward([a[s] for a in actor_acts], g_mu, g_z, self._actor_grads, actor_ws)
         self.actor_opt.step(self._actor_grads.grads)
 
-        # Temperature: L_alpha = E[-alpha (log pi + H_bar)]; with alpha = exp(log_alpha) its
-        # gradient dL_alpha/d log_alpha is L_alpha itself.
+        # Temperature step.
         if self.cfg.autotune_alpha:
-            alpha_loss = -(alpha * (log_pi.mean() + self.target_entropy))
             self.grads["log_alpha"] = [alpha_loss]
             self.alpha_opt.step([alpha_loss])
         else:
@@ -313,7 +340,7 @@ class SACAgent:
         self.num_updates += 1
         metrics.update({"loss/critic": critic_loss, "loss/actor": actor_loss,
                         "loss/sac": sac_loss, "loss/alpha": alpha_loss,
-                        "alpha": alpha, "entropy": -log_pi.mean(), "q_mean": q_mean})
+                        "alpha": alpha, "entropy": entropy, "q_mean": q_mean})
         return metrics
 
     # ------------------------------------------------------------------ checkpointing
@@ -362,13 +389,12 @@ class _PolicyHead:
     backward(g_action, g_log_pi, g_q_pi) -> dL/d[mu | z] for the upstream gradients of u~,
     log pi and q_pi: dL/dq_j = g_q_pi where critic j is the minimum (the min's subgradient,
     as torch's), back through the critics to the action only (TwinQCritic.backward with
-    input_cols), then SquashedGaussianActor.sample_backward.
+    input_cols), then SquashedGaussianActor.sample_backward over the sample's jacobian.
     """
 
-    def __init__(self, agent: SACAgent, ws: CriticWorkspace, obs, noise, std, tanh_raw, tanh_z,
-                 action, log_pi):
-        self.agent, self.ws, self.noise, self.std, self.tanh_raw, self.tanh_z = \
-            agent, ws, noise, std, tanh_raw, tanh_z
+    def __init__(self, agent: SACAgent, ws: CriticWorkspace, obs: torch.Tensor,
+                 jacobian: tuple[torch.Tensor, ...], action: torch.Tensor, log_pi: torch.Tensor):
+        self.agent, self.ws, self.jacobian = agent, ws, jacobian
         self.action, self.log_pi = action, log_pi
         q, self.critic_acts = agent.critic.forward_with_activations(obs, action, ws)
         self.q_pi, self.argmin = q.min(0)
@@ -387,8 +413,7 @@ class _PolicyHead:
             g_u = g_u + g_action
         if isinstance(g_log_pi, torch.Tensor) and g_log_pi.dim() == 1:
             g_log_pi = g_log_pi.unsqueeze(-1)
-        return agent.actor.sample_backward(self.noise, self.std, self.tanh_raw, self.tanh_z, g_u,
-                                           g_log_pi)
+        return agent.actor.sample_backward(self.jacobian, g_u, g_log_pi)
 
 
 class _PolicyHeadFunction(torch.autograd.Function):
