@@ -299,7 +299,7 @@ class SACAgent:
 
         # Critic: soft Bellman residual of both critics (Section II-E), dL_Q/dq_j = 2 (q_j - y) / B.
         q_next = self.critic_target.forward_with_activations(next_obs, u_all[:n], critic_ws)[0]
-        y = torch.addcmul(reward, discount, soft_next.add_(q_next.min(0).values))
+        y = torch.addcmul(reward, discount, soft_next.add_(q_next.amin(0)))
         q, critic_acts = critic.forward_with_activations(obs, action, critic_ws)  # (2, B)
         q_mean = q.mean()
         residual = q - y
