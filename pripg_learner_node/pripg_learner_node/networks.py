@@ -136,7 +136,8 @@ class SquashedGaussianActor(nn.Module):
 
         log pi = sum_i [-noise_i^2 / 2 - log_std_i - log(2 pi) / 2 - log(1 - tanh^2 raw_i)]
                  - sum_i log scale_i      ((raw - mu) / std is the noise itself), with
-        -log(1 - tanh^2 x) = 2 (x + softplus(-2x) - log 2) (tanh_log_det_jacobian, stable).
+        -log(1 - tanh^2 x) = 2 (x + softplus(-2x) - log 2), the stable form of
+        tanh_log_det_jacobian, regrouped to fewer elementwise ops.
         """
         std = log_std.exp()
         raw = torch.addcmul(mu, std, noise)
@@ -336,8 +337,8 @@ class TwinQCritic(nn.Module):
 
 class CriticWorkspace:
     """Preallocated forward and backward buffers of a TwinQCritic (and of its target, same
-    shapes) for batch size n. A fresh tensor of this size costs page faults and cold cache
-    lines on every update (measured ~20% of the update on the 2-core CPU); these stay put."""
+    shapes) for batch size n. Fresh tensors of these sizes come from the OS again on every
+    update (measured ~670 page faults per update, ~1 ms on the 2-core CPU); these stay put."""
 
     def __init__(self, critic: TwinQCritic, n: int) -> None:
         k = critic.num_critics
