@@ -283,11 +283,16 @@ class TwinQCritic(nn.Module):
         """(q of shape (n, B), [input, h_1, ..., h_L]): the layer inputs backward needs. With
         ws, everything is written into its buffers (valid until ws is used again)."""
         act = _FUNCTIONAL_INPLACE[self.activation]
-        # Both critics read the same input: a stride-0 expand, no copy. Every layer is then one
-        # contiguous (2, B, in) x (2, in, out) batched matmul (a first layer computed as one
+        # Both critics read the same input: a stride-0 expand (with ws: copied per critic into
+        # its buffer, the batched matmul of a contiguous input measured 20% faster). Every layer
+        # is then one (2, B, in) x (2, in, out) batched matmul (a first layer computed as one
         # (B, in) x (in, 2h) matmul needs a transposed, copied layout and measured slower).
-        h = torch.cat([obs, action], dim=-1, out=None if ws is None else ws.input)
-        h = h.expand(self.num_critics, -1, -1)
+        if ws is None:
+            h = torch.cat([obs, action], dim=-1).expand(self.num_critics, -1, -1)
+        else:
+            h = ws.input
+            torch.cat([obs, action], dim=-1, out=h[0])
+            h[1:].copy_(h[:1])
         acts = [h]
         weights, biases = self.layer_params()
         last = len(weights) - 1
@@ -320,7 +325,11 @@ class TwinQCritic(nn.Module):
         d = dq.unsqueeze(-1)
         for i in range(last, -1, -1):
             if grads is not None:
-                torch.bmm(acts[i].transpose(1, 2), d, out=grads.weights[i])
+                if i == last:  # one output: (d^T h) into the (k, 1, h) view, 3x faster than h^T d
+                    torch.bmm(d.transpose(1, 2), acts[i],
+                              out=grads.weights[i].view(d.shape[0], 1, -1))
+                else:
+                    torch.bmm(acts[i].transpose(1, 2), d, out=grads.weights[i])
                 torch.sum(d, 1, keepdim=True, out=grads.biases[i])
             if i > 0:
                 if i == last:  # one output: d w^T is an outer product, a broadcast multiply
@@ -343,7 +352,7 @@ class CriticWorkspace:
     def __init__(self, critic: TwinQCritic, n: int) -> None:
         k = critic.num_critics
         kw = {"dtype": critic.weights[0].dtype, "device": critic.weights[0].device}
-        self.input = torch.empty(n, critic.weights[0].shape[1], **kw)
+        self.input = torch.empty(k, n, critic.weights[0].shape[1], **kw)
         self.layers = [torch.empty(k, n, w.shape[2], **kw) for w in critic.weights]
         self.grad_hidden = [torch.empty(k, n, w.shape[2], **kw) for w in critic.weights[:-1]]
 
