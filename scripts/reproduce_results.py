@@ -44,7 +44,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PROTOCOLS = {
     # steps per run, seeds, evaluation episodes per run, plateau/anneal (P2P-SAC)
     "smoke": dict(steps=6_000, seeds=[0], episodes=8, plateau=3_000, anneal=1_000, eval_every=3_000),
-    # sized to a 2-core CPU: 12 runs of 150k steps, two at a time (44 min there, plus ~5 min
+    # sized to a 2-core CPU: 12 runs of 150k steps, two at a time (44-57 min there, plus ~5 min
     # for the planner benchmark); P2P-SAC still passes through all three phases of the
     # maturity schedule (T_p + T_d = 60k)
     "cpu": dict(steps=150_000, seeds=[0, 1, 2], episodes=32, plateau=40_000, anneal=20_000, eval_every=25_000),
