@@ -396,9 +396,10 @@ class Go2Sim:
         return np.array(self._body_velocity())
 
     def _body_velocity(self, qvel: list[float] | None = None) -> tuple[float, float, float]:
+        """body_velocity() as floats; qvel: the whole of data.qvel as a list, if already read."""
         d, v = self.data, self._bv
-        qvel = d.qvel[v:v + 6].tolist() if qvel is None else qvel[v:v + 6]
-        lx, ly, _, ax, ay, az = qvel
+        free = d.qvel[v:v + 6].tolist() if qvel is None else qvel[v:v + 6]
+        lx, ly, _, ax, ay, az = free
         r = d.xmat[self.trunk].tolist()
         heading = math.atan2(r[3], r[0])
         c, s = math.cos(heading), math.sin(heading)
