@@ -12,6 +12,7 @@ ARG TORCH_VERSION=2.13.0
 ARG TORCH_INDEX=https://download.pytorch.org/whl/cpu
 ENV DEBIAN_FRONTEND=noninteractive \
     RMW_IMPLEMENTATION=rmw_cyclonedds_cpp \
+    PRIPG_BUILD_DIR=/opt/pripg_build \
     PIP_BREAK_SYSTEM_PACKAGES=1 \
     PIP_NO_CACHE_DIR=1
 
@@ -33,7 +34,9 @@ COPY . /pripg
 RUN . /opt/ros/jazzy/setup.sh \
     && cd ros_ws \
     && colcon build --event-handlers console_direct- \
-    && rm -rf build log
+    && rm -rf build log \
+    && . install/setup.sh \
+    && python3 -m pripg_sim_node.go2_tick
 
 COPY docker/entrypoint.sh /entrypoint.sh
 ENTRYPOINT ["/entrypoint.sh"]

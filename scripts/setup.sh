@@ -104,7 +104,12 @@ for pkg in "${PY_PACKAGES[@]}"; do
   fi
 done
 
-# ------------------------------------------------------------------------- 6. `ros2`
+# ------------------------------------------------- 6. the compiled Go2 control tick
+# C against the mujoco wheel's headers (pripg_sim_node/go2_tick.py); ~2 s, skipped when this
+# exact build exists.
+"$PY" -m pripg_sim_node.go2_tick >/dev/null || die "building the compiled Go2 tick failed (see above)"
+
+# ------------------------------------------------------------------------- 7. `ros2`
 install -m 0755 "$ROOT/scripts/ros2" "$VENV/bin/ros2"
 sed -i "1s|.*|#!$PY|" "$VENV/bin/ros2"
 

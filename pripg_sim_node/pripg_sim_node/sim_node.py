@@ -22,7 +22,7 @@ from .task import TaskConfig
 from .vector_env import NavigationVectorEnv, make_vector_env
 
 
-PARAMETERS = ["backend", "num_envs", "seed", "randomize_obstacles", "obstacle_jitter", "t_max"]
+PARAMETERS = ["backend", "num_envs", "seed", "randomize_obstacles", "obstacle_jitter", "t_max", "tick"]
 
 
 class SimNode(Node):
@@ -35,7 +35,14 @@ class SimNode(Node):
             raise ValueError(f"--num-envs must be >= 1, got {flags.num_envs}")
         config = TaskConfig(t_max=flags.t_max, randomize_obstacles=flags.randomize_obstacles,
                             obstacle_jitter=flags.obstacle_jitter)
-        self.env: NavigationVectorEnv = make_vector_env(flags.backend, flags.num_envs, seed=flags.seed, config=config)
+        backend_kwargs = {}
+        if flags.backend == "mujoco":
+            from .go2_mujoco import Go2Config
+
+            backend_kwargs["go2"] = Go2Config(control_dt=config.control_dt, fall_height=config.fall_height,
+                                              tick=flags.tick)
+        self.env: NavigationVectorEnv = make_vector_env(flags.backend, flags.num_envs, seed=flags.seed, config=config,
+                                                        **backend_kwargs)
         seed = flags.seed
         self.step_count = 0
         self.arena_version = 0
@@ -150,6 +157,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--obstacle-jitter", dest="obstacle_jitter", type=float, default=0.15)
     parser.add_argument("--t-max", dest="t_max", type=int, default=8000,
                         help="T_max, episode time limit in steps (a truncation)")
+    parser.add_argument("--tick", choices=["auto", "compiled", "python"], default="auto",
+                        help="MuJoCo control tick: compiled C (python -m pripg_sim_node.go2_tick builds it), "
+                        "Python, or auto: compiled where it is built")
     return parser
 
 

@@ -8,7 +8,9 @@ conversion. At batch 1, timed inside the MuJoCo env loop (2-core dev machine, 20
 call took ~43 us against ~55-60 us for session.run. A numpy evaluation of the same chain was
 also tried (~30 us per call in the same loop) and dropped: timed side by side with the method
 of benchmarks/bench_sim.py (5 rounds) the env's ratio to raw physics was 0.570 against 0.560
-at N = 1 and 0.754 against 0.759 at N = 8, not worth a second inference path.
+at N = 1 and 0.754 against 0.759 at N = 8, not worth a second inference path. What did pay
+is the whole tick in C (go2_tick.py): gemm_elu_layers() below reads this chain's weights for
+it.
 
 Not thread-safe: a call writes the buffers of its batch size.
 """
@@ -95,6 +97,82 @@ def dynamic_batch_onnx(model: bytes) -> bytes:
     value_info = lambda v: _edit_message(v, {2: typ})  # noqa: E731
     graph = lambda g: _edit_message(g, {11: value_info, 12: value_info})  # noqa: E731
     return _edit_message(model, {7: graph})
+
+
+def _fields(msg: bytes) -> list[tuple[int, int, object]]:
+    """(field number, wire type, value) of every field of a protobuf message."""
+    out, i = [], 0
+    while i < len(msg):
+        key, i = _read_varint(msg, i)
+        fno, wt = key >> 3, key & 7
+        if wt == 0:
+            value, i = _read_varint(msg, i)
+        elif wt == 1:
+            value, i = msg[i:i + 8], i + 8
+        elif wt == 5:
+            value, i = msg[i:i + 4], i + 4
+        elif wt == 2:
+            n, j = _read_varint(msg, i)
+            value, i = msg[j:j + n], j + n
+        else:
+            raise ValueError("unsupported protobuf wire type in policy file")
+        out.append((fno, wt, value))
+    return out
+
+
+def gemm_elu_layers(model: bytes) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The (W (out, in), b (out,)) float32 layers of a Gemm/Elu chain ONNX model (the shipped
+    pi_ll: Gemm(transB=1, alpha=beta=1) then Elu(alpha=1) between layers), for the compiled
+    tick (go2_tick.py). Anything else is a ValueError: the compiled tick evaluates exactly this.
+
+    Wire level: ModelProto.graph(7) -> node(1) {input(1), output(2), op_type(4),
+    attribute(5) {name(1), f(2), i(3)}} and initializer(5) {dims(1), data_type(2), name(8),
+    raw_data(9)}.
+    """
+    graph = next(v for f, _, v in _fields(model) if f == 7)
+    tensors: dict[str, np.ndarray] = {}
+    nodes = []
+    for f, _, v in _fields(graph):
+        if f == 5:
+            t = _fields(v)
+            dims = [x for k, _, x in t if k == 1]
+            dtype = next((x for k, _, x in t if k == 2), None)
+            raw = next((x for k, _, x in t if k == 9), None)
+            if dtype != 1 or raw is None:  # FLOAT, stored as raw_data
+                raise ValueError("policy initializers must be float32 raw_data")
+            name = next(x for k, _, x in t if k == 8).decode()
+            tensors[name] = np.frombuffer(raw, "<f4").reshape(dims).copy()
+        elif f == 1:
+            n = _fields(v)
+            attrs = {}
+            for k, _, a in n:
+                if k == 5:
+                    af = _fields(a)
+                    aname = next(x for kk, _, x in af if kk == 1).decode()
+                    fval = next((np.frombuffer(x, "<f4")[0] for kk, _, x in af if kk == 2), None)
+                    ival = next((x for kk, _, x in af if kk == 3), None)
+                    attrs[aname] = float(fval) if fval is not None else ival
+            nodes.append((next(x for k, _, x in n if k == 4).decode(),
+                          [x.decode() for k, _, x in n if k == 1], attrs))
+    layers = []
+    for i, (op, inputs, attrs) in enumerate(nodes):
+        want = "Gemm" if i % 2 == 0 else "Elu"
+        if op != want:
+            raise ValueError(f"policy node {i} is {op}, expected {want} (a Gemm/Elu chain)")
+        if op == "Gemm":
+            if (attrs.get("transB") != 1 or attrs.get("alpha", 1.0) != 1.0
+                    or attrs.get("beta", 1.0) != 1.0 or attrs.get("transA", 0) != 0):
+                raise ValueError(f"policy Gemm {i} has attributes {attrs}")
+            w, b = tensors[inputs[1]], tensors[inputs[2]]
+            if w.ndim != 2 or b.shape != (w.shape[0],) or (
+                    layers and layers[-1][0].shape[0] != w.shape[1]):
+                raise ValueError(f"policy Gemm {i}: weight {w.shape}, bias {b.shape}")
+            layers.append((w, b))
+        elif attrs.get("alpha", 1.0) != 1.0:
+            raise ValueError(f"policy Elu {i} has alpha {attrs['alpha']}")
+    if not layers or len(nodes) % 2 == 0:
+        raise ValueError("policy must end with a Gemm layer")
+    return layers
 
 
 # ------------------------------------------------------------------------------ pi_ll

@@ -1,0 +1,292 @@
+"""The compiled control tick of the MuJoCo Go2 backend: csrc/go2_tick.c through ctypes.
+
+Go2MujocoBackend.step in Python spends about as long around the physics as in it at N = 1
+(pi_ll through ONNX Runtime, the observation, the trim, the readings: ~140 us against ~240 us
+of mj_step per tick on the 2-core development CPU). go2_tick.c does the same steps for all N
+robots in one call: the heading hold, the command slew and velocity trim, pi_ll's
+observation, pi_ll itself (its Gemm/Elu chain in float32 C), the joint targets, the physics
+substeps, the contact and fall checks. Everything but pi_ll is the same float64 arithmetic as
+the Python path; pi_ll's float32 sums run in another order than ONNX Runtime's, so actions
+agree to float32 rounding, not bit for bit (tests/test_go2_tick.py).
+
+The library is built with the C compiler against the MuJoCo headers and library of the
+installed `mujoco` wheel:
+
+    python -m pripg_sim_node.go2_tick           # build (scripts/setup.sh does this), ~2 s
+    python -m pripg_sim_node.go2_tick --check   # exit 0 if it loads
+
+into $PRIPG_BUILD_DIR (default ~/.cache/pripg_rl) under a name hashed from the source, the
+MuJoCo version and the compiler, so a stale build never loads. Go2Config.tick chooses:
+"auto" (the compiled tick where it loads, else the Python one, logged once), "compiled"
+(an error where it does not load) or "python".
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import hashlib
+import logging
+import math
+import os
+import platform
+import shlex
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from .walking_policy import gemm_elu_layers
+
+log = logging.getLogger(__name__)
+
+SOURCE = Path(__file__).resolve().parent / "csrc" / "go2_tick.c"
+NJ, OBS_DIM, MAX_LAYERS, MAX_WIDTH, MAX_SENSORS = 12, 45, 8, 1024, 32  # as in go2_tick.c
+_c_int_p = ctypes.POINTER(ctypes.c_int)
+
+
+class PolicyStruct(ctypes.Structure):
+    """go2_policy: pi_ll's layers, (in, out) transposed weights and biases, float32."""
+
+    _fields_ = [("n_layers", ctypes.c_int),
+                ("dims", ctypes.c_int * (MAX_LAYERS + 1)),
+                ("weights_t", ctypes.POINTER(ctypes.c_float) * MAX_LAYERS),
+                ("biases", ctypes.POINTER(ctypes.c_float) * MAX_LAYERS)]
+
+
+_D3 = ctypes.c_double * 3
+
+
+class RobotStruct(ctypes.Structure):
+    """go2_robot: one robot's configuration, then its controller state (Go2Sim's)."""
+
+    _fields_ = [(name, ctypes.c_int) for name in (
+        "substeps", "bq", "bv", "trunk", "track_velocity", "use_window", "n_obstacle_sensors",
+        "floor_sensor")] + [
+        ("qadr", ctypes.c_int * NJ), ("dadr", ctypes.c_int * NJ), ("act", ctypes.c_int * NJ),
+        ("obstacle_sensors", ctypes.c_int * MAX_SENSORS),
+        ("default_pose", ctypes.c_double * NJ), ("action_scale", ctypes.c_double * NJ),
+        ("vmax", _D3), ("slew", _D3), ("trim_limit", _D3), ("trim_window", _D3),
+        ("ki_dt", _D3)] + [(name, ctypes.c_double) for name in (
+            "trim_alpha", "trim_outside_gain", "ang_vel_scale", "joint_vel_scale", "yaw_gain",
+            "yaw_rate_limit", "fall_height", "min_up")] + [
+        ("command", _D3), ("measured", _D3), ("trim", _D3),
+        ("last_action", ctypes.c_double * NJ), ("yaw_ref", ctypes.c_double),
+        ("diverged", ctypes.c_int), ("collided", ctypes.c_int), ("floor_contact", ctypes.c_int)]
+
+
+# ------------------------------------------------------------------------------ build
+def build_dir() -> Path:
+    return Path(os.environ.get("PRIPG_BUILD_DIR", Path.home() / ".cache" / "pripg_rl"))
+
+
+def _mujoco_dir() -> Path:
+    return Path(mujoco.__file__).resolve().parent
+
+
+def _mujoco_library() -> Path:
+    libs = sorted(_mujoco_dir().glob("libmujoco.so*")) or sorted(_mujoco_dir().glob("libmujoco*"))
+    if not libs:
+        raise RuntimeError(f"no libmujoco in {_mujoco_dir()}")
+    return libs[-1]
+
+
+def compile_command(output: Path) -> list[str]:
+    cc = shlex.split(os.environ.get("CC", "gcc"))
+    # x86-64-v3 (AVX2 + FMA, 2013 on) rather than -march=native: a build in a Docker image
+    # must run on other machines too. fp-contract off: the float64 controller arithmetic
+    # rounds as the Python path's does (no fused multiply-adds).
+    arch = ["-march=x86-64-v3"] if platform.machine() in ("x86_64", "AMD64") else []
+    lib = _mujoco_library()
+    return [*cc, "-O3", *arch, "-ffp-contract=off", "-fno-math-errno", "-shared", "-fPIC",
+            f"-I{_mujoco_dir() / 'include'}", str(SOURCE), "-o", str(output),
+            f"-L{lib.parent}", f"-l:{lib.name}", f"-Wl,-rpath,{lib.parent}", "-lm"]
+
+
+def library_path() -> Path:
+    h = hashlib.sha256(SOURCE.read_bytes())
+    h.update(mujoco.__version__.encode())
+    h.update(" ".join(compile_command(Path("x"))).encode())
+    return build_dir() / f"go2_tick_{h.hexdigest()[:12]}.so"
+
+
+def build(verbose: bool = False) -> Path:
+    """Compile unless this exact build exists; returns its path. RuntimeError with the
+    compiler's last lines on failure."""
+    target = library_path()
+    if target.exists():
+        return target
+    target.parent.mkdir(parents=True, exist_ok=True)
+    # to a temporary name, then renamed: a killed or concurrent build never leaves half a file
+    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=target.stem + ".", suffix=".tmp")
+    os.close(fd)
+    tmp_path = Path(tmp)
+    cmd = compile_command(tmp_path)
+    if verbose:
+        print(" ".join(shlex.quote(c) for c in cmd), flush=True)
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            tail = "\n".join((proc.stderr or proc.stdout).strip().splitlines()[-15:])
+            raise RuntimeError(f"building {SOURCE.name} failed (exit {proc.returncode}):\n{tail}")
+        os.replace(tmp_path, target)
+    finally:
+        tmp_path.unlink(missing_ok=True)
+    return target
+
+
+_library: ctypes.CDLL | None = None
+_load_error: str | None = None
+
+
+def load() -> ctypes.CDLL | None:
+    """The compiled library, or None (not built or does not load; load_error() says why)."""
+    global _library, _load_error
+    if _library is not None or _load_error is not None:
+        return _library
+    path = library_path()
+    if not path.exists():
+        _load_error = f"not built ({path}); build it with: python -m pripg_sim_node.go2_tick"
+        return None
+    try:
+        lib = ctypes.CDLL(str(path))
+    except OSError as exc:
+        _load_error = f"{path} does not load: {exc}"
+        return None
+    vp = ctypes.c_void_p
+    lib.go2_step.argtypes = [ctypes.c_int, vp, vp, vp, ctypes.POINTER(PolicyStruct), vp, vp, vp,
+                             vp]
+    lib.go2_step.restype = None
+    lib.go2_policy_eval.argtypes = [ctypes.POINTER(PolicyStruct), vp, vp]
+    lib.go2_policy_eval.restype = None
+    lib.go2_observation.argtypes = [vp, vp, vp, vp]
+    lib.go2_observation.restype = None
+    lib.go2_yaw_hold.argtypes = [vp, vp]
+    lib.go2_yaw_hold.restype = ctypes.c_double
+    _library = lib
+    return lib
+
+
+def load_error() -> str | None:
+    return _load_error
+
+
+# ------------------------------------------------------------------------ the tick
+class CompiledPolicy:
+    """pi_ll's Gemm/Elu chain as float32 arrays for the C evaluation (kept alive here)."""
+
+    def __init__(self, onnx_path: str | Path) -> None:
+        layers = gemm_elu_layers(Path(onnx_path).read_bytes())
+        if len(layers) > MAX_LAYERS:
+            raise ValueError(f"pi_ll has {len(layers)} layers, the compiled tick takes "
+                             f"{MAX_LAYERS}")
+        self._arrays = [(np.ascontiguousarray(w.T, np.float32), np.ascontiguousarray(b, np.float32))
+                        for w, b in layers]
+        s = PolicyStruct()
+        s.n_layers = len(layers)
+        s.dims[0] = layers[0][0].shape[1]
+        fp = ctypes.POINTER(ctypes.c_float)
+        for k, (wt, b) in enumerate(self._arrays):
+            s.dims[k + 1] = wt.shape[1]
+            s.weights_t[k] = wt.ctypes.data_as(fp)
+            s.biases[k] = b.ctypes.data_as(fp)
+        self.struct = s
+        self.obs_dim, self.action_dim = int(s.dims[0]), int(s.dims[len(layers)])
+        widths = [int(s.dims[k]) for k in range(len(layers) + 1)]
+        if (self.obs_dim, self.action_dim) != (OBS_DIM, NJ) or max(widths) > MAX_WIDTH:
+            raise ValueError(f"pi_ll layer widths {widths}: the compiled tick takes {OBS_DIM} "
+                             f"inputs, {NJ} outputs and at most {MAX_WIDTH} units a layer")
+
+    def __call__(self, obs: np.ndarray, lib: ctypes.CDLL) -> np.ndarray:
+        """pi_ll on (N, obs_dim) observations (clipped to +-100 first, as WalkingPolicy)."""
+        x = np.clip(np.asarray(obs, np.float32), -100.0, 100.0)
+        out = np.empty((len(x), self.action_dim), np.float32)
+        for i in range(len(x)):
+            lib.go2_policy_eval(ctypes.byref(self.struct), x[i].ctypes.data,
+                                out[i].ctypes.data)
+        return out.astype(np.float64)
+
+
+class CompiledTick:
+    """go2_step over the robots of a Go2MujocoBackend: one C call per control tick.
+
+    Each Go2Sim gets its RobotStruct (sim.attach_robot), which then holds its controller state;
+    step(u_body) returns (positions (N, 2), collided (N,), fallen (N,)).
+    """
+
+    def __init__(self, lib: ctypes.CDLL, model: mujoco.MjModel, sims: list, policy_path,
+                 task) -> None:
+        self.lib, self.model = lib, model
+        self.policy = CompiledPolicy(policy_path)
+        self.robots = [sim.attach_robot(_robot_struct(sim, task)) for sim in sims]
+        n = len(sims)
+        self._datas = (ctypes.c_void_p * n)(*[sim.data._address for sim in sims])
+        self._robot_ptrs = (ctypes.c_void_p * n)(*[ctypes.addressof(r) for r in self.robots])
+        self._n = n
+        self._u = np.zeros((n, 2))
+        self.pos = np.zeros((n, 2))
+        self.hit = np.zeros(n, dtype=bool)
+        self.fell = np.zeros(n, dtype=bool)
+        self._args = (n, model._address, ctypes.addressof(self._datas),
+                      ctypes.addressof(self._robot_ptrs), ctypes.byref(self.policy.struct),
+                      self._u.ctypes.data, self.pos.ctypes.data, self.hit.ctypes.data,
+                      self.fell.ctypes.data)
+
+    def step(self, u_body: np.ndarray) -> None:
+        self._u[:] = u_body
+        a = self._args
+        self.lib.go2_step(a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8])
+
+
+def _robot_struct(sim, task) -> RobotStruct:
+    """A Go2Sim's configuration as a RobotStruct (its state is written by Go2Sim.reset)."""
+    from .go2_mujoco import ACTION_SCALE, ANG_VEL_SCALE, DEFAULT_POSE, JOINT_VEL_SCALE
+
+    cfg = sim.config
+    r = RobotStruct()
+    r.substeps, r.bq, r.bv, r.trunk = sim._substeps, sim._bq, sim._bv, sim.trunk
+    r.track_velocity = int(cfg.track_velocity)
+    r.use_window = int(cfg.trim_window is not None)
+    sensors = np.arange(sim.model.nsensor)[sim._obstacle_sensors].tolist() \
+        if isinstance(sim._obstacle_sensors, slice) else sim._obstacle_sensors.tolist()
+    if len(sensors) > MAX_SENSORS:
+        raise ValueError(f"{len(sensors)} obstacle sensors, the compiled tick takes {MAX_SENSORS}")
+    r.n_obstacle_sensors = len(sensors)
+    for i, adr in enumerate(sensors):
+        r.obstacle_sensors[i] = int(adr)
+    r.floor_sensor = sim._floor_sensor
+    for j in range(NJ):
+        r.qadr[j], r.dadr[j], r.act[j] = int(sim._qadr[j]), int(sim._dadr[j]), int(sim._act[j])
+        r.default_pose[j], r.action_scale[j] = float(DEFAULT_POSE[j]), float(ACTION_SCALE[j])
+    for i in range(3):
+        r.vmax[i], r.slew[i] = sim._vmax[i], sim._slew[i]
+        r.trim_limit[i], r.ki_dt[i] = sim._trim_limit[i], sim._ki_dt[i]
+        r.trim_window[i] = 0.0 if sim._trim_window is None else sim._trim_window[i]
+    r.trim_alpha, r.trim_outside_gain = sim._trim_alpha, float(cfg.trim_outside_gain)
+    r.ang_vel_scale, r.joint_vel_scale = ANG_VEL_SCALE, JOINT_VEL_SCALE
+    r.yaw_gain, r.yaw_rate_limit = float(task.yaw_hold_gain), float(task.yaw_rate_limit)
+    r.fall_height = float(cfg.fall_height)
+    r.min_up = -2.0 if cfg.max_tilt is None else math.cos(cfg.max_tilt)
+    return r
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--check", action="store_true", help="only check that the build loads")
+    p.add_argument("--verbose", action="store_true")
+    args = p.parse_args()
+    if not args.check:
+        try:
+            print(f"built {build(args.verbose)}")
+        except (RuntimeError, OSError) as exc:
+            sys.exit(f"error: {exc}")
+    if load() is None:
+        sys.exit(f"error: the compiled Go2 tick: {load_error()}")
+    print(f"loads: {library_path()}")
+
+
+if __name__ == "__main__":
+    main()
