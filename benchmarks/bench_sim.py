@@ -17,6 +17,9 @@ Prints one JSON object. Definitions:
   - --long: falls in 300 s of random commands (a new uniform command in [-0.5, 0.5]^2 every 2 s).
   - --fit: the kinematic model's fit (tau of the velocity step response; heading drift) and
     the 0.3 s position prediction error of the kinematic model in use against MuJoCo.
+  - tick: "mujoco", tracking and falls use the compiled tick (go2_tick.py, an error if it is
+    not built); "mujoco_python_tick" and the "_python_tick" entries are the Python tick
+    (Go2Config(tick="python")), measured in the same run.
   All MuJoCo numbers use Go2Config() defaults (dt 0.005, position actuators, velocity trim
   with anti-windup, yaw hold gain 1.5).
 """
@@ -37,6 +40,8 @@ sys.path.insert(0, os.path.join(ROOT, "pripg_sim_node"))
 
 import mujoco  # noqa: E402
 
+from pripg_sim_node import go2_tick  # noqa: E402
+from pripg_sim_node.go2_assets import find_go2_assets  # noqa: E402
 from pripg_sim_node.go2_mujoco import Go2Config, Go2Sim  # noqa: E402
 from pripg_sim_node.kinematic import KINEMATIC_FIT, fit_first_order_tau  # noqa: E402
 from pripg_sim_node.task import TaskConfig  # noqa: E402
@@ -112,13 +117,13 @@ def _time_backend_ticks(backend) -> list[float]:
 
 
 def mujoco_env_rate(num_envs: int, rounds: int = 5, chunks: int = 10,
-                    chunk_calls: int = 150) -> dict:
+                    chunk_calls: int = 150, tick: str = "compiled") -> dict:
     """Env steps/s of make_vector_env("mujoco") against the raw mj_step rate (RawPhysics). The
     machine is shared and noisy, so the two are interleaved: each round alternates, `chunks`
     times, chunk_calls env.step calls with the same number of robot ticks of raw physics; a
     round's ratio is its env physics rate over its raw rate. Medians over rounds are reported,
-    the ratio as the median of the per-round ratios."""
-    env = make_vector_env("mujoco", num_envs=num_envs, seed=0)
+    the ratio as the median of the per-round ratios. tick: Go2Config.tick."""
+    env = make_vector_env("mujoco", num_envs=num_envs, seed=0, go2=Go2Config(tick=tick))
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     act = rng.uniform(-0.3, 0.3, (num_envs, 2)).astype(np.float32)
@@ -144,7 +149,7 @@ def mujoco_env_rate(num_envs: int, rounds: int = 5, chunks: int = 10,
     ratios = [e * sub / r for e, r in zip(env_rates, raw_rates)]
     tick_ratios = [t * sub / r for t, r in zip(tick_rates, raw_rates)]
     steps, raw_med = float(np.median(env_rates)), float(np.median(raw_rates))
-    return {"num_envs": num_envs,
+    return {"num_envs": num_envs, "tick": tick,
             "backend_ticks_per_s": round(float(np.median(tick_rates)), 1),
             "backend_ratio_to_physics_limit": round(float(np.median(tick_ratios)), 3),
             "backend_goal_0.7_met": float(np.median(tick_ratios)) >= 0.7,
@@ -175,12 +180,27 @@ def kinematic_rate(num_envs: int = 1024, seconds: float = 2.0) -> dict:
 
 
 def _hold(sim: Go2Sim, vx: float, vy: float) -> np.ndarray:
+    """(vx, vy, wz) with wz from the heading hold, for Go2Sim.tick (the Python tick)."""
     wz = TaskConfig().yaw_hold(sim.yaw(), sim.yaw_ref)
     return np.array([vx, vy, float(wz)])
 
 
-def tracking(speeds=(0.1, 0.2, 0.3, 0.4, 0.5, 0.7)) -> list[dict]:
+def _walker(tick: str):
+    """(a Go2Sim on a bare floor, step(vx, vy): one tick of the body-frame command under the
+    heading hold), by the Python tick (Go2Sim.tick) or the compiled one (go2_tick)."""
     sim = Go2Sim(None, Go2Config())
+    task = TaskConfig()
+    if tick == "python":
+        return sim, lambda vx, vy: sim.tick(_hold(sim, vx, vy))
+    lib = go2_tick.load()
+    if lib is None:
+        raise SystemExit(f"error: the compiled Go2 tick: {go2_tick.load_error()}")
+    compiled = go2_tick.CompiledTick(lib, sim.model, [sim], find_go2_assets().policy, task)
+    return sim, lambda vx, vy: compiled.step(np.array([[vx, vy]]))
+
+
+def tracking(speeds=(0.1, 0.2, 0.3, 0.4, 0.5, 0.7), tick: str = "compiled") -> list[dict]:
+    sim, step = _walker(tick)
     out = []
     for s in speeds:
         for name, d in (("vx", (1, 0)), ("-vx", (-1, 0)), ("vy", (0, 1)), ("-vy", (0, -1)),
@@ -189,7 +209,7 @@ def tracking(speeds=(0.1, 0.2, 0.3, 0.4, 0.5, 0.7)) -> list[dict]:
             sim.reset(0.0, 0.0, np.pi / 2)
             vs = []
             for k in range(400):
-                sim.tick(_hold(sim, *cmd))
+                step(*cmd)
                 if k >= 250:
                     vs.append(sim.body_velocity()[:2])
             err = float(np.linalg.norm(np.mean(vs, 0) - cmd))
@@ -198,8 +218,8 @@ def tracking(speeds=(0.1, 0.2, 0.3, 0.4, 0.5, 0.7)) -> list[dict]:
     return out
 
 
-def falls_random(seconds: float = 300.0, seed: int = 0) -> dict:
-    sim = Go2Sim(None, Go2Config())
+def falls_random(seconds: float = 300.0, seed: int = 0, tick: str = "compiled") -> dict:
+    sim, step = _walker(tick)
     rng = np.random.default_rng(seed)
     sim.reset(0.0, 0.0, np.pi / 2)
     falls, ticks = 0, int(seconds / 0.02)
@@ -208,12 +228,12 @@ def falls_random(seconds: float = 300.0, seed: int = 0) -> dict:
     for k in range(ticks):
         if k % 100 == 0:
             cmd = rng.uniform(-0.5, 0.5, 2)
-        sim.tick(_hold(sim, *cmd))
+        step(*cmd)
         yaw_err.append(sim.yaw() - sim.yaw_ref)
         if sim.fallen():
             falls += 1
             sim.reset(0.0, 0.0, np.pi / 2)
-    return {"seconds": seconds, "falls": falls,
+    return {"tick": tick, "seconds": seconds, "falls": falls,
             "max_abs_yaw_error_deg": round(float(np.degrees(np.max(np.abs(yaw_err)))), 2)}
 
 
@@ -305,16 +325,22 @@ def main() -> None:
     args = ap.parse_args()
     res: dict = {}
     res["mujoco"] = [mujoco_env_rate(1), mujoco_env_rate(8)]
+    # the Python tick (Go2Config(tick="python")) in the same run, for the ratio between them
+    res["mujoco_python_tick"] = [mujoco_env_rate(1, tick="python"),
+                                 mujoco_env_rate(8, tick="python")]
     res["kinematic"] = kinematic_rate(1024)
     res["kinematic"]["goal_1e6_met"] = res["kinematic"]["env_steps_per_s"] >= 1e6
     if args.rates_only:
         print(json.dumps(res, indent=1))
         return
-    tr = tracking()
-    res["tracking"] = tr
-    res["tracking_max_error_up_to_0.5"] = max(r["error_m_s"] for r in tr if r["speed"] <= 0.5)
-    if args.long:
-        res["falls_300s"] = falls_random(300.0)
+    for tick in ("compiled", "python"):
+        tr = tracking(tick=tick)
+        key = "" if tick == "compiled" else "_python_tick"
+        res["tracking" + key] = tr
+        res["tracking_max_error_up_to_0.5" + key] = max(r["error_m_s"] for r in tr
+                                                        if r["speed"] <= 0.5)
+        if args.long:
+            res["falls_300s" + key] = falls_random(300.0, tick=tick)
     if args.fit:
         res["kinematic_fit"] = kinematic_fit()
     text = json.dumps(res, indent=1)

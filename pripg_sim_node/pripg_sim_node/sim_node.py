@@ -52,8 +52,11 @@ class SimNode(Node):
         self.arena_pub = self.create_publisher(ArenaGeometry, ros_io.PRIVILEGED_ARENA, ros_io.LATCHED_QOS)
         self.create_subscription(ActionBatch, ros_io.ACTION, self.on_action, ros_io.BATCH_QOS)
         self._reset(seed)
+        tick = ""
+        if flags.backend == "mujoco":
+            tick = " (compiled tick)" if self.env.backend.compiled is not None else " (Python tick)"
         self.get_logger().info(
-            f"{self.env.num_envs} envs on the {type(self.env.backend).__name__} backend; waiting for "
+            f"{self.env.num_envs} envs on the {type(self.env.backend).__name__} backend{tick}; waiting for "
             f"{self.resolve_topic_name(ros_io.ACTION)}"
         )
 
