@@ -45,7 +45,6 @@ log = logging.getLogger(__name__)
 
 SOURCE = Path(__file__).resolve().parent / "csrc" / "go2_tick.c"
 NJ, OBS_DIM, MAX_LAYERS, MAX_WIDTH, MAX_SENSORS = 12, 45, 8, 1024, 32  # as in go2_tick.c
-_c_int_p = ctypes.POINTER(ctypes.c_int)
 
 
 class PolicyStruct(ctypes.Structure):
@@ -237,8 +236,7 @@ class CompiledTick:
 
     def step(self, u_body: np.ndarray) -> None:
         self._u[:] = u_body
-        a = self._args
-        self.lib.go2_step(a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8])
+        self.lib.go2_step(*self._args)
 
 
 def _robot_struct(sim, task) -> RobotStruct:

@@ -45,31 +45,38 @@ def _varint(n: int) -> bytes:
             return bytes(out)
 
 
-def _edit_message(msg: bytes, handlers: dict) -> bytes:
-    """Copy a protobuf message, passing the length-delimited fields in handlers through them."""
-    out = bytearray()
+def _iter_fields(msg: bytes):
+    """(field number, wire type, value, start, end) of every field of a protobuf message, with
+    msg[start:end] the whole field (key included)."""
     i = 0
     while i < len(msg):
         start = i
         key, i = _read_varint(msg, i)
         fno, wt = key >> 3, key & 7
         if wt == 0:
-            _, i = _read_varint(msg, i)
+            value, i = _read_varint(msg, i)
         elif wt == 1:
-            i += 8
+            value, i = msg[i:i + 8], i + 8
         elif wt == 5:
-            i += 4
+            value, i = msg[i:i + 4], i + 4
         elif wt == 2:
             n, j = _read_varint(msg, i)
-            payload, i = msg[j:j + n], j + n
-            h = handlers.get(fno)
-            if h is not None:
-                new = h(payload)
-                out += _varint(key) + _varint(len(new)) + new
-                continue
+            value, i = msg[j:j + n], j + n
         else:
             raise ValueError("unsupported protobuf wire type in policy file")
-        out += msg[start:i]
+        yield fno, wt, value, start, i
+
+
+def _edit_message(msg: bytes, handlers: dict) -> bytes:
+    """Copy a protobuf message, passing the length-delimited fields in handlers through them."""
+    out = bytearray()
+    for fno, wt, value, start, end in _iter_fields(msg):
+        h = handlers.get(fno) if wt == 2 else None
+        if h is None:
+            out += msg[start:end]
+        else:
+            new = h(value)
+            out += _varint(fno << 3 | 2) + _varint(len(new)) + new
     return bytes(out)
 
 
@@ -101,23 +108,7 @@ def dynamic_batch_onnx(model: bytes) -> bytes:
 
 def _fields(msg: bytes) -> list[tuple[int, int, object]]:
     """(field number, wire type, value) of every field of a protobuf message."""
-    out, i = [], 0
-    while i < len(msg):
-        key, i = _read_varint(msg, i)
-        fno, wt = key >> 3, key & 7
-        if wt == 0:
-            value, i = _read_varint(msg, i)
-        elif wt == 1:
-            value, i = msg[i:i + 8], i + 8
-        elif wt == 5:
-            value, i = msg[i:i + 4], i + 4
-        elif wt == 2:
-            n, j = _read_varint(msg, i)
-            value, i = msg[j:j + n], j + n
-        else:
-            raise ValueError("unsupported protobuf wire type in policy file")
-        out.append((fno, wt, value))
-    return out
+    return [f[:3] for f in _iter_fields(msg)]
 
 
 def gemm_elu_layers(model: bytes) -> list[tuple[np.ndarray, np.ndarray]]:
