@@ -12,6 +12,11 @@ sgemm rate measured in this run on the update's own matmul shapes; ratio = ours 
 
     .venv/bin/pip install -r benchmarks/requirements.txt   # Stable-Baselines3, pinned
     .venv/bin/python benchmarks/bench_sac_update.py [--threads 1] [--updates 200] [--rounds 5]
+    .venv/bin/python benchmarks/bench_sac_update.py --profile   # where our update's time goes
+
+--profile runs torch.profiler over --updates of our update instead and reports, per update,
+the time in matmul ops (mm, addmm, bmm, baddbmm; their GFLOP/s against the sgemm rate of this
+run) and in everything else, with the largest other ops.
 """
 
 from __future__ import annotations
@@ -120,6 +125,40 @@ def sgemm_rate(threads):
     return total_flops / total_time
 
 
+GEMM_OPS = ("aten::mm", "aten::addmm", "aten::bmm", "aten::baddbmm")
+
+
+def profile_update(run, updates: int, threads: int) -> dict:
+    """Per-update op time from torch.profiler: matmuls against the rest."""
+    from torch.profiler import ProfilerActivity, profile
+
+    run(20)
+    t = time.perf_counter()
+    run(updates)
+    wall_ms = (time.perf_counter() - t) / updates * 1e3  # unprofiled
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        run(updates)
+    ops = {e.key: (e.self_cpu_time_total, e.count) for e in prof.key_averages()}
+    per = lambda us: round(us / updates / 1e3, 3)  # noqa: E731  (ms per update)
+    gemm_us = sum(ops.get(k, (0, 0))[0] for k in GEMM_OPS)
+    total_us = sum(t for t, _ in ops.values())
+    others = sorted(((t, k, c) for k, (t, c) in ops.items() if k not in GEMM_OPS), reverse=True)
+    rate = statistics.median(sgemm_rate(threads) for _ in range(3))
+    return {
+        "benchmark": "sac_update_profile", "threads": threads, "updates": updates,
+        "wall_ms_per_update_unprofiled": round(wall_ms, 3),
+        "op_time_ms_per_update": per(total_us),
+        "matmul_ms_per_update": per(gemm_us),
+        "matmul_gflops_in_update": round(update_flops() / (gemm_us / updates * 1e-6) / 1e9, 1),
+        "sgemm_gflops": round(rate / 1e9, 1),
+        "matmul_ms_at_sgemm_rate": round(update_flops() / rate * 1e3, 3),
+        "other_ops_ms_per_update": per(total_us - gemm_us),
+        "other_op_calls_per_update": round(sum(c for _, _, c in others) / updates, 1),
+        "largest_other_ops_ms_per_update": {k: per(t) for t, k, _ in others[:12]},
+        "note": "profiler time: each op call is inflated by the profiler's own ~1-2 us",
+    }
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--threads", type=int, default=1)
@@ -127,8 +166,13 @@ def main() -> None:
     p.add_argument("--rounds", type=int, default=5)
     p.add_argument("--device", default="cpu")
     p.add_argument("--no-sb3", action="store_true")
+    p.add_argument("--profile", action="store_true", help="profile our update instead (JSON)")
     args = p.parse_args()
     torch.set_num_threads(args.threads)
+    if args.profile:
+        print(json.dumps(profile_update(make_ours(args.device), args.updates, args.threads),
+                         indent=2))
+        return
     runners = {"ours": make_ours(args.device)}
     if not args.no_sb3:
         runners["sb3"] = make_sb3(args.device)

@@ -157,8 +157,8 @@ class RosClient:
 
     def spin_for(self, seconds: float) -> None:
         deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.02)
+        while (left := deadline - time.monotonic()) > 0:
+            self.executor.spin_once(timeout_sec=min(0.02, left))
 
     def collect(self, msg_type: Any, topic: str, qos: Any = 10) -> list:
         """Subscribe and return the (growing) list of received messages."""

@@ -60,11 +60,12 @@ class Rig:
     def stream(self, seconds: float, x, y=0.0, rate: float = 50.0) -> float:
         """Publish poses for `seconds`; x, y may be callables of the pose count self.k.
         Returns the time of the last pose."""
-        t_last, end = 0.0, time.monotonic() + seconds
-        while time.monotonic() < end:
+        t_last, start, k = 0.0, time.monotonic(), 0
+        while time.monotonic() < start + seconds:
             t_last = self.publish(x(self.k) if callable(x) else x, y(self.k) if callable(y) else y)
             self.k += 1
-            self.ros.spin_for(1.0 / rate)
+            k += 1
+            self.ros.spin_for(start + k / rate - time.monotonic())  # paced: a steady rate
         return t_last
 
     def wait_ready(self, proc, timeout: float = 25.0) -> None:

@@ -12,14 +12,18 @@ import pytest
 
 from test_deploy_graph import Rig, deploy, is_move, is_stop, policy  # noqa: F401 (fixture)
 
-@pytest.mark.parametrize("trigger", ["timer", "pose"])
+@pytest.mark.parametrize("trigger", ["auto", "timer", "pose"])
 def test_stale_pose_stops_within_one_cycle_and_stays_stopped_until_fresh_poses(processes, ros, policy,
                                                                                trigger):
     rig = Rig(ros)
-    proc = deploy(processes, policy, "--pose-timeout", "0.1", "--trigger", trigger)
+    proc = deploy(processes, policy, "--pose-timeout", "0.1", "--trigger", trigger,
+                  "--status-period", "0.2")
     rig.wait_ready(proc)
     rig.moves_until_running()
-    t_last = rig.stream(0.5, 0.0)
+    t_last = rig.stream(1.0, 0.0)
+    # auto follows the 50 Hz stream (a multiple of the 50 Hz control rate) once it has measured it
+    assert rig.status[-1]["trigger"] == ("timer" if trigger == "timer" else "pose"), rig.status[-1]
+    assert rig.status[-1]["pose_rate_hz"] == pytest.approx(50.0, rel=0.1)
     ros.spin_for(1.2)  # no poses: stale
     after = [(t, m) for t, m in rig.commands if t > t_last]
     stops = [t for t, m in after if is_stop(m)]

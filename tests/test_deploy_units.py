@@ -15,6 +15,7 @@ from pripg_deploy_node.demo_policy import goal_seeking_actor, write_demo_policy
 from pripg_deploy_node.policy import PolicyLoadError, PolicySpec, load_deploy_policy
 from pripg_deploy_node.pose_input import PlanarPose, PoseConfig, observation, planar_pose
 from pripg_deploy_node.safety import Decision, SafetyConfig, SafetyMonitor
+from pripg_deploy_node.trigger import CycleTrigger, TriggerConfig
 from pripg_learner_node.checkpoint import save_policy
 from pripg_learner_node.networks import SquashedGaussianActor
 
@@ -234,6 +235,83 @@ def test_geofence_and_goal_latch():
         SafetyConfig(geofence=(1, -1, 0, 1))
     with pytest.raises(ValueError):
         SafetyConfig(pose_timeout=0)
+
+
+# ------------------------------------------------------------------------------ trigger
+def _run_trigger(mode, pose_hz, seconds=3.0, rate=50.0, jitter=0.0, pause=(math.inf, math.inf),
+                 seed=0):
+    """Simulate the node's two event sources (the 1/rate timer at phase 0.0071 s, poses at
+    pose_hz with uniform arrival jitter, none in [pause[0], pause[1])) through a CycleTrigger:
+    the cycle times, and on which source each ran."""
+    rng = np.random.default_rng(seed)
+    trig = CycleTrigger(TriggerConfig(mode=mode, rate=rate))
+    events = [(0.0071 + k / rate, "timer") for k in range(int(seconds * rate))]
+    events += [(k / pose_hz + rng.uniform(0, jitter), "pose") for k in range(int(seconds * pose_hz))
+               if not pause[0] <= k / pose_hz < pause[1]]
+    cycles = []
+    for t, source in sorted(events):
+        if (trig.on_pose(t) if source == "pose" else trig.on_timer(t)):
+            trig.cycle(t)
+            cycles.append((t, source))
+    return trig, cycles
+
+
+@pytest.mark.parametrize("pose_hz", [50.0, 100.0, 200.0])
+def test_auto_trigger_follows_a_stream_that_is_a_multiple_of_the_rate(pose_hz):
+    trig, cycles = _run_trigger("auto", pose_hz, jitter=0.002)
+    assert trig.current == "pose" and trig.pose_rate() == pytest.approx(pose_hz, rel=0.01)
+    late = [(t, s) for t, s in cycles if t > 1.0]
+    assert all(s == "pose" for _, s in late)  # every cycle at a pose arrival, no wait
+    intervals = np.diff([t for t, _ in late])
+    assert np.all(np.abs(intervals - 0.02) <= 0.0021)  # 50 Hz, jitter = the stream's own
+    first = [s for t, s in cycles if t < 24 / pose_hz]
+    assert first and set(first) == {"timer"}  # until 25 poses tell the rate, the timer runs
+
+
+@pytest.mark.parametrize("pose_hz", [120.0, 240.0, 30.0])
+def test_auto_trigger_stays_on_the_timer_for_other_mocap_rates(pose_hz):
+    trig, cycles = _run_trigger("auto", pose_hz)
+    assert trig.current == "timer" and all(s == "timer" for _, s in cycles)
+    assert np.allclose(np.diff([t for t, _ in cycles]), 0.02)
+    # explicit pose trigger on 120 Hz: every second pose or so, i.e. 60 Hz, as documented
+    _, pose_cycles = _run_trigger("pose", 120.0)
+    assert len(pose_cycles) / 3.0 == pytest.approx(60.0, abs=1.5)
+
+
+def test_trigger_hysteresis_and_a_stopped_stream_return_to_the_timer():
+    trig = CycleTrigger(TriggerConfig(mode="auto", rate=50.0))
+    for k in range(60):
+        trig.on_pose(k * 0.01)  # 100 Hz
+    assert trig.following
+    for k in range(60, 120):  # 103 Hz: 3 % off, inside leave_tol, outside follow_tol
+        trig.on_pose(0.6 + (k - 60) / 103.0)
+    assert trig.following
+    # a 90 ms stall of the node, after which the 3 poses its sensor-data queue kept come in a
+    # burst (6 were dropped), does not stop the following
+    for k in range(3):
+        trig.on_pose(0.6 + 60 / 103.0 + 0.09 + 1e-4 * k)
+    assert trig.following and trig.pose_rate() == pytest.approx(103.0, rel=0.02)
+    fresh = CycleTrigger(TriggerConfig(mode="auto", rate=50.0))
+    for k in range(60):
+        fresh.on_pose(k / 103.0)
+    assert not fresh.following
+    # the stream stops: the timer takes over within the gap, and still runs every cycle
+    trig2, cycles = _run_trigger("auto", 100.0, seconds=3.0, pause=(2.0, math.inf))
+    assert trig2.current == "timer"
+    after = [t for t, s in cycles if t > 2.0]
+    assert after and after[0] < 2.0 + 0.1 + 0.02 + 1e-9
+    assert np.allclose(np.diff(after), 0.02)
+    # ... and the cycles follow the stream again once it is back, in both modes
+    for mode in ("auto", "pose"):
+        trig3, cycles = _run_trigger(mode, 100.0, seconds=4.0, pause=(1.0, 2.0))
+        assert trig3.current == "pose"
+        assert {s for t, s in cycles if 1.2 < t < 2.0} == {"timer"}
+        assert {s for t, s in cycles if t > 2.6} == {"pose"}
+    # explicit modes never switch
+    assert _run_trigger("pose", 120.0, pause=(1.0, math.inf))[0].current == "pose"
+    assert _run_trigger("timer", 100.0)[0].current == "timer"
+    with pytest.raises(ValueError):
+        CycleTrigger(TriggerConfig(mode="fast"))
 
 
 # ------------------------------------------------------------------------------ command

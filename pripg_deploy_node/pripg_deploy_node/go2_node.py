@@ -3,8 +3,9 @@
 OptiTrack PoseStamped (sensor-data QoS) -> s_t (eq. sObs) -> deterministic policy action ->
 command shaping -> sport Move on /api/sport/request (or Twist on cmd_vel) every 20 ms, with the
 stops of safety.py. The logic lives in the ROS-free modules policy, pose_input, safety, command.
-Latency: with the default timer trigger a pose waits up to one cycle for its command; with
-`--trigger pose` and a mocap rate that is a multiple of 50 Hz the cycle follows the pose at once;
+Latency: on the timer a pose waits up to one pose interval plus the cycle phase for its
+command; following the pose stream (`--trigger auto`, the default, does so when the mocap rate
+is a multiple of the control rate; trigger.py) the cycle runs on the pose's arrival at once;
 `--realtime-priority N` (SCHED_FIFO) removes most scheduling jitter on a busy computer
 (benchmarks/bench_deploy.py measures all of these).
 
@@ -38,6 +39,8 @@ from .command import SPORT_REQUEST_TOPIC, CommandConfig, CommandShaper, fill_spo
 from .policy import PolicyLoadError, load_deploy_policy
 from .pose_input import PoseConfig, observation, planar_pose, stamp_seconds
 from .safety import Decision, SafetyConfig, SafetyMonitor
+from .trigger import MODES as TRIGGER_MODES
+from .trigger import CycleTrigger, TriggerConfig
 
 EXIT_CODES = {Decision.GOAL: 0, Decision.GEOFENCE: 3}
 PARAMS = {  # ROS parameter name -> (argparse flag default, help)
@@ -48,9 +51,11 @@ PARAMS = {  # ROS parameter name -> (argparse flag default, help)
     "output": ("sport", "sport (unitree_api Request) | twist (geometry_msgs/Twist)"),
     "command_topic": ("", "default /api/sport/request (sport) or cmd_vel (twist)"),
     "dry_run": (False, "compute and report commands, send nothing"),
-    "trigger": ("timer", "timer: a cycle every 1/rate s on the latest pose; pose: a cycle on the "
-                         "arrival of a pose once 1/rate - half a pose interval has passed (50 or "
-                         "100 Hz mocap: 50 Hz, 120 Hz: 60 Hz), the timer still catches stale poses"),
+    "trigger": ("auto", "timer: a cycle every 1/rate s on the latest pose; pose: a cycle on the "
+                        "arrival of a pose once 1/rate - half a pose interval has passed (50 or "
+                        "100 Hz mocap: 50 Hz, 120 Hz: 60 Hz); auto: pose while the mocap rate is "
+                        "a multiple of the rate (within 2 percent), else timer. The timer always "
+                        "catches stale poses"),
     "up_axis": ("z", "mocap up axis: z | y (Motive default)"),
     "pose_timeout": (0.1, "stop when the last good pose is older (s)"),
     "max_jump": (0.25, "reject a pose farther than this (+ 1 m/s * min(dt, 0.5 s)) from the last (m)"),
@@ -65,12 +70,12 @@ PARAMS = {  # ROS parameter name -> (argparse flag default, help)
     "stop_ack_timeout": (3.5, "wait this long for the final StopMove to be acknowledged (s)"),
     "executor": ("single", "single (SingleThreadedExecutor) | events (rclpy EventsExecutor)"),
     "realtime_priority": (0, "SCHED_FIFO priority of the node's threads (command line only; "
-                             "needs CAP_SYS_NICE), 0 = normal scheduling"),
+                             "needs CAP_SYS_NICE or an rtprio limit), 0 = normal scheduling"),
     "trace": (False, "publish [id >> 32, id & 0xffffffff, pose stamp, pose arrival, tick, publish] (wall s)"),
 }
 
 
-CHOICES = {"output": ["sport", "twist"], "trigger": ["timer", "pose"], "up_axis": ["z", "y"],
+CHOICES = {"output": ["sport", "twist"], "trigger": list(TRIGGER_MODES), "up_axis": ["z", "y"],
            "executor": ["single", "events"]}
 
 
@@ -139,8 +144,10 @@ class Go2DeployNode(Node):
             raise ValueError("no policy file given (--policy PATH or -p policy:=PATH)")
         self.policy = load_deploy_policy(cfg["policy"])  # PolicyLoadError before any publisher
         if cfg["output"] not in ("sport", "twist") or not cfg["rate"] > 0 or \
-                cfg["executor"] not in ("single", "events") or cfg["trigger"] not in ("timer", "pose"):
-            raise ValueError("need output sport|twist, rate > 0, executor single|events, trigger timer|pose")
+                cfg["executor"] not in ("single", "events") or cfg["trigger"] not in TRIGGER_MODES:
+            raise ValueError("need output sport|twist, rate > 0, executor single|events, "
+                             "trigger auto|timer|pose")
+        self.trigger = CycleTrigger(TriggerConfig(mode=cfg["trigger"], rate=cfg["rate"]))
         goal = tuple(float(v) for v in cfg["goal"])
         self.goal = goal
         self.pose_cfg = PoseConfig(up_axis=cfg["up_axis"])
@@ -177,12 +184,10 @@ class Go2DeployNode(Node):
         self.exit_code: int | None = None
         self.decision = Decision.WAIT
         self.last_cmd = "none"
-        self.last_tick = -math.inf
         self.last_stop = -math.inf
         self.ticks = self.sent = 0
         self.status_ticks, self.status_t = 0, time.monotonic()
-        self.pose_dt = self.period
-        self.last_arrival = None
+        self.following = self.trigger.following
         self.pose_wall = self.tick_wall = 0.0
         self.get_logger().info(f"policy {cfg['policy']} ({self.policy.meta.get('algo')}, "
                                f"{self.policy.meta.get('env_steps')} steps), goal {goal}, "
@@ -197,10 +202,10 @@ class Go2DeployNode(Node):
         if reason is not None:
             self.get_logger().warning(f"pose rejected ({reason}): {pose}", throttle_duration_sec=1.0)
             return
-        if self.last_arrival is not None:
-            self.pose_dt += 0.1 * (min(now - self.last_arrival, 0.1) - self.pose_dt)
-        self.last_arrival, self.pose_wall = now, time.time()
-        if self.cfg["trigger"] == "pose" and now - self.last_tick >= self.period - 0.5 * self.pose_dt:
+        self.pose_wall = time.time()
+        run = self.trigger.on_pose(now)
+        self.log_trigger()
+        if run:
             self.tick(now)
 
     def on_response(self, msg) -> None:
@@ -208,13 +213,24 @@ class Go2DeployNode(Node):
 
     def on_timer(self) -> None:
         now = time.monotonic()
-        if self.cfg["trigger"] != "pose" or now - self.last_tick > 1.5 * self.period:
+        run = self.trigger.on_timer(now)
+        self.log_trigger()
+        if run:
             self.tick(now)
+
+    def log_trigger(self) -> None:
+        if self.trigger.following is not self.following:
+            self.following = self.trigger.following
+            rate = self.trigger.pose_rate()
+            stream = "no pose stream" if rate is None else f"pose stream {rate:.1f} Hz"
+            self.get_logger().info(f"cycles {'follow the poses' if self.following else 'on the timer'}"
+                                   f" ({stream}, control {self.cfg['rate']:g} Hz)")
 
     def tick(self, now: float) -> None:
         if self.exit_code is not None:
             return
-        self.last_tick, self.tick_wall = now, time.time()
+        self.trigger.cycle(now)
+        self.tick_wall = time.time()
         self.ticks += 1
         d = self.safety.decide(now)
         if d is not self.decision:
@@ -254,7 +270,10 @@ class Go2DeployNode(Node):
         rate = (self.ticks - self.status_ticks) / max(now - self.status_t, 1e-9)
         self.status_ticks, self.status_t = self.ticks, now
         age = self.safety.age(now)
+        pose_rate = self.trigger.pose_rate()
         status = {"state": self.decision.value, "loop_rate_hz": round(rate, 2),
+                  "trigger": self.trigger.current,
+                  "pose_rate_hz": None if pose_rate is None else round(pose_rate, 1),
                   "pose_age_ms": round(1e3 * age, 1) if math.isfinite(age) else None,
                   "last_command": self.last_cmd, "commands_sent": self.sent,
                   "pose": None if self.safety.pose is None else
@@ -289,7 +308,8 @@ def main(argv: list[str] | None = None) -> int:
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.realtime_priority))
         except (OSError, AttributeError) as exc:
-            print(f"go2: warning: SCHED_FIFO {args.realtime_priority} not set: {exc}", file=sys.stderr)
+            print(f"go2: warning: SCHED_FIFO {args.realtime_priority} not set ({exc}); normal "
+                  "scheduling (grant CAP_SYS_NICE or an rtprio limit)", file=sys.stderr)
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = recorder = None
     try:
