@@ -68,10 +68,10 @@ class CycleTrigger:
         median = statistics.median(intervals)
         return 1.0 / median if median > 0 else None
 
-    def multiple(self) -> int | None:
-        """k where the mocap rate is within follow_tol (leave_tol while following) of k x the
-        control rate, else None."""
-        rate = self.pose_rate()
+    def multiple(self, rate: float | None = None) -> int | None:
+        """k where the mocap rate (default: pose_rate()) is within follow_tol (leave_tol while
+        following) of k x the control rate, else None."""
+        rate = self.pose_rate() if rate is None else rate
         if rate is None:
             return None
         k = round(rate / self.cfg.rate)
@@ -86,16 +86,16 @@ class CycleTrigger:
             self.arrivals.clear()
         self.arrivals.append(now)
         was_following = self.following
+        rate = self.pose_rate()  # once per pose: it is on the way to the command
         if self.cfg.mode == "auto":
             self.following = (len(self.arrivals) >= self.cfg.min_arrivals
-                              and self.multiple() is not None)
+                              and self.multiple(rate) is not None)
         if not self.following:
             return False
         if restart or not was_following:
             # the stream (re)starts driving: the timer holds off for 1.5 periods, in which a
             # pose arrives 1/rate - half a pose interval after the timer's last cycle
             self.last_pose_cycle = now
-        rate = self.pose_rate()
         interval = self.period if rate is None else min(1.0 / rate, self.period)
         if now - self.last_cycle < self.period - 0.5 * interval:
             return False
