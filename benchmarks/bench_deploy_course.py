@@ -9,11 +9,16 @@ robot within the goal radius (+5 cm of coasting), never in contact with a cylind
 never fallen. Prints one JSON line per spawn, then a JSON summary.
 
     .venv/bin/python benchmarks/bench_deploy_course.py --policy runs/<run>/checkpoints/policy_best.pt [--spawns 6]
+        [--pose-rate 120]
+
+--pose-rate is the stand-in's pose rate: 120 Hz (Motive's default) keeps the deploy node on its
+50 Hz timer, 100 Hz makes its default `--trigger auto` follow the poses.
 """
 
 from __future__ import annotations
 
 import argparse
+import collections
 import json
 import math
 import sys
@@ -29,26 +34,32 @@ sys.path.insert(0, str(ROOT / "tests"))  # the test harness: isolated domain, pr
 from ros_harness import ProcessManager, RosClient, isolate_ros_environment, reserve_domain_id  # noqa: E402
 
 
-def run_spawn(policy: str, x: float, y: float, log_dir: Path, timeout: float) -> dict:
+def run_spawn(policy: str, x: float, y: float, log_dir: Path, timeout: float,
+              pose_rate: float) -> dict:
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import String
 
     processes, ros = ProcessManager(log_dir), RosClient()
     try:
         states = ros.collect(String, "/go2_standin/state", QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE))
-        processes.ros2_run("pripg_sim_node", "go2_standin", "--backend", "mujoco", "--x", f"{x}", "--y", f"{y}")
+        processes.ros2_run("pripg_sim_node", "go2_standin", "--backend", "mujoco", "--x", f"{x}", "--y", f"{y}",
+                           "--pose-rate", f"{pose_rate}")
         ros.spin_until(lambda: bool(states), 40.0, "the stand-in")
         t0 = time.monotonic()
-        deploy = processes.ros2_run("pripg_deploy_node", "go2", "--policy", policy)
+        deploy = processes.ros2_run("pripg_deploy_node", "go2", "--policy", policy, "--status-period", "0.5")
+        status = ros.collect(String, "/pripg/deploy/status", QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
         while deploy.alive() and time.monotonic() - t0 < timeout:
             ros.spin_for(0.1)
         ros.spin_for(0.5)
+        running = [json.loads(m.data) for m in status]
+        triggers = collections.Counter(s["trigger"] for s in running if s["state"] == "run")
         trace = [json.loads(m.data) for m in states]
         final = trace[-1]
         return {"spawn": [round(x, 3), round(y, 3)], "exit_code": deploy.popen.poll(),
                 "wall_s": round(time.monotonic() - t0, 2), "final": [round(final["x"], 3), round(final["y"], 3)],
                 "goal_distance": round(math.hypot(final["x"], final["y"] - 2.8), 3),
-                "collided": any(t["collided"] for t in trace), "fallen": any(t["fallen"] for t in trace)}
+                "collided": any(t["collided"] for t in trace), "fallen": any(t["fallen"] for t in trace),
+                "status_while_running": dict(triggers)}  # 2 Hz samples: what drove the cycles
     finally:
         processes.stop_all()
         ros.close()
@@ -60,6 +71,7 @@ def main() -> None:
     parser.add_argument("--spawns", type=int, default=6)
     parser.add_argument("--seed", type=int, default=7)
     parser.add_argument("--timeout", type=float, default=90.0, help="seconds per spawn")
+    parser.add_argument("--pose-rate", type=float, default=120.0, help="the stand-in's pose rate (Hz)")
     args = parser.parse_args()
     isolate_ros_environment(reserve_domain_id())
     from pripg_sim_node.arena import Arena
@@ -70,11 +82,13 @@ def main() -> None:
         for i, (x, y) in enumerate(arena.sample_spawns(np.random.default_rng(args.seed), args.spawns)):
             log_dir = Path(tmp) / f"spawn{i}"
             log_dir.mkdir()
-            results.append(run_spawn(args.policy, float(x), float(y), log_dir, args.timeout))
+            results.append(run_spawn(args.policy, float(x), float(y), log_dir, args.timeout,
+                                     args.pose_rate))
             print(json.dumps(results[-1]), flush=True)
     reached = [r for r in results if r["exit_code"] == 0 and r["goal_distance"] < arena.goal_radius + 0.05
                and not r["collided"] and not r["fallen"]]
-    print(json.dumps({"benchmark": "deploy_course", "policy": args.policy, "spawns": len(results),
+    print(json.dumps({"benchmark": "deploy_course", "policy": args.policy, "pose_rate_hz": args.pose_rate,
+                      "spawns": len(results),
                       "reached_goal_without_collision": len(reached),
                       "mean_wall_s": float(np.mean([r["wall_s"] for r in reached])) if reached else None}))
 

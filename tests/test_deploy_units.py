@@ -287,10 +287,17 @@ def test_trigger_hysteresis_and_a_stopped_stream_return_to_the_timer():
         trig.on_pose(0.6 + (k - 60) / 103.0)
     assert trig.following
     # a 90 ms stall of the node, after which the 3 poses its sensor-data queue kept come in a
-    # burst (6 were dropped), does not stop the following
+    # burst (6 were dropped), does not stop the following (a plain mean rate would)
     for k in range(3):
         trig.on_pose(0.6 + 60 / 103.0 + 0.09 + 1e-4 * k)
     assert trig.following and trig.pose_rate() == pytest.approx(103.0, rel=0.02)
+    # a stream whose intervals alternate 7 / 13 ms (a publisher sharing its thread) is 100 Hz
+    uneven = CycleTrigger(TriggerConfig(mode="auto", rate=50.0))
+    t = 0.0
+    for k in range(60):
+        t += 0.007 if k % 2 else 0.013
+        uneven.on_pose(t)
+    assert uneven.following and uneven.pose_rate() == pytest.approx(100.0, rel=0.01)
     fresh = CycleTrigger(TriggerConfig(mode="auto", rate=50.0))
     for k in range(60):
         fresh.on_pose(k / 103.0)

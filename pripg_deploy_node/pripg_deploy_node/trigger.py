@@ -22,7 +22,6 @@ ROS-free; go2_node.py feeds it arrival times (time.monotonic()).
 from __future__ import annotations
 
 import math
-import statistics
 from collections import deque
 from dataclasses import dataclass
 
@@ -53,9 +52,11 @@ class CycleTrigger:
         self.last_cycle = self.last_pose_cycle = -math.inf
 
     def pose_rate(self) -> float | None:
-        """Arrival rate of the accepted poses in the window (Hz): 1 / the median interval, so
-        that a stall of this process (a late callback, then a burst of queued poses) does not
-        move it; None with < 5 arrivals."""
+        """Arrival rate of the accepted poses in the window (Hz): 1 / the mean of the middle 60 %
+        of the intervals. Trimming keeps a stall of this process (one long interval, then a
+        burst of queued poses) and dropped poses out of it; the mean keeps a stream whose
+        intervals alternate (a publisher that shares its thread, 7 and 13 ms) at its true rate.
+        None with < 5 arrivals."""
         a = self.arrivals
         if len(a) < 5:
             return None
@@ -65,8 +66,11 @@ class CycleTrigger:
         for t in it:
             intervals.append(t - prev)
             prev = t
-        median = statistics.median(intervals)
-        return 1.0 / median if median > 0 else None
+        intervals.sort()
+        k = len(intervals) // 5
+        middle = intervals[k:len(intervals) - k]
+        mean = sum(middle) / len(middle)
+        return 1.0 / mean if mean > 0 else None
 
     def multiple(self, rate: float | None = None) -> int | None:
         """k where the mocap rate (default: pose_rate()) is within follow_tol (leave_tol while
