@@ -17,16 +17,16 @@ used (end to end; includes, in timer mode, the wait for the next 20 ms cycle: th
 wait, reported separately as sample_wait = cycle start - pose arrival); cycle_to_command =
 receipt - cycle start (the node's own work: observation, policy, shaping, publish, transport);
 compute = publish - cycle start; jitter = |interval between consecutive command receipts -
-20 ms| (cross-process: it includes the listener's own wake-up), loop_jitter = the same for the
-node's publish times (the control loop's own jitter), node_cycle_jitter for its cycle starts; pose_stream_jitter = the same
-for the publish stamps of the poses the commands used (the stream's own timing, which a cycle
-that follows the poses inherits), node_added_jitter = |command interval - interval of their
-poses' stamps|; node_trigger = what drove the node's cycles at the end (its status topic).
+20 ms| (cross-process: it includes the listener's own wake-up); loop_jitter = the same for the
+node's publish times (the control loop's own jitter), node_cycle_jitter for its cycle starts;
+pose_stream_jitter = the same for the publish stamps of the poses the commands used (the
+stream's own timing, which a cycle that follows the poses inherits); node_added_jitter =
+|command interval - interval of their poses' stamps|; node_trigger = what drove the node's
+cycles at the end (its status topic), node_trigger_switches = its log lines of each switch.
 
     python benchmarks/bench_deploy.py [--duration 15] [--cases auto@100 auto@120 ...]
         [--transport default|udp] [--executors single events] [--node-realtime-priority N]
-        [--realtime-priority 0]
-        [--policy P.pt]
+        [--realtime-priority 0] [--policy P.pt]
 """
 
 from __future__ import annotations

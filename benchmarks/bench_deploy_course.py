@@ -51,8 +51,8 @@ def run_spawn(policy: str, x: float, y: float, log_dir: Path, timeout: float,
         while deploy.alive() and time.monotonic() - t0 < timeout:
             ros.spin_for(0.1)
         ros.spin_for(0.5)
-        running = [json.loads(m.data) for m in status]
-        triggers = collections.Counter(s["trigger"] for s in running if s["state"] == "run")
+        statuses = [json.loads(m.data) for m in status]
+        triggers = collections.Counter(s["trigger"] for s in statuses if s["state"] == "run")
         trace = [json.loads(m.data) for m in states]
         final = trace[-1]
         return {"spawn": [round(x, 3), round(y, 3)], "exit_code": deploy.popen.poll(),

@@ -144,14 +144,15 @@ def profile_update(run, updates: int, threads: int) -> dict:
     total_us = sum(t for t, _ in ops.values())
     others = sorted(((t, k, c) for k, (t, c) in ops.items() if k not in GEMM_OPS), reverse=True)
     rate = statistics.median(sgemm_rate(threads) for _ in range(3))
+    flops = update_flops()
     return {
         "benchmark": "sac_update_profile", "threads": threads, "updates": updates,
         "wall_ms_per_update_unprofiled": round(wall_ms, 3),
         "op_time_ms_per_update": per(total_us),
         "matmul_ms_per_update": per(gemm_us),
-        "matmul_gflops_in_update": round(update_flops() / (gemm_us / updates * 1e-6) / 1e9, 1),
+        "matmul_gflops_in_update": round(flops / (gemm_us / updates * 1e-6) / 1e9, 1),
         "sgemm_gflops": round(rate / 1e9, 1),
-        "matmul_ms_at_sgemm_rate": round(update_flops() / rate * 1e3, 3),
+        "matmul_ms_at_sgemm_rate": round(flops / rate * 1e3, 3),
         "other_ops_ms_per_update": per(total_us - gemm_us),
         "other_op_calls_per_update": round(sum(c for _, _, c in others) / updates, 1),
         "largest_other_ops_ms_per_update": {k: per(t) for t, k, _ in others[:12]},

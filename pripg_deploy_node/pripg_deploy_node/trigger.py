@@ -57,25 +57,18 @@ class CycleTrigger:
         burst of queued poses) and dropped poses out of it; the mean keeps a stream whose
         intervals alternate (a publisher that shares its thread, 7 and 13 ms) at its true rate.
         None with < 5 arrivals."""
-        a = self.arrivals
-        if len(a) < 5:
+        if len(self.arrivals) < 5:
             return None
-        it = iter(a)
-        prev = next(it)
-        intervals = []
-        for t in it:
-            intervals.append(t - prev)
-            prev = t
-        intervals.sort()
+        t = list(self.arrivals)
+        intervals = sorted(b - a for a, b in zip(t, t[1:]))
         k = len(intervals) // 5
         middle = intervals[k:len(intervals) - k]
         mean = sum(middle) / len(middle)
         return 1.0 / mean if mean > 0 else None
 
-    def multiple(self, rate: float | None = None) -> int | None:
-        """k where the mocap rate (default: pose_rate()) is within follow_tol (leave_tol while
+    def multiple(self, rate: float | None) -> int | None:
+        """k where the mocap rate `rate` (pose_rate()) is within follow_tol (leave_tol while
         following) of k x the control rate, else None."""
-        rate = self.pose_rate() if rate is None else rate
         if rate is None:
             return None
         k = round(rate / self.cfg.rate)
