@@ -14,6 +14,10 @@ sgemm rate measured in this run on the update's own matmul shapes; ratio = ours 
     .venv/bin/python benchmarks/bench_sac_update.py [--threads 1] [--updates 200] [--rounds 5]
     .venv/bin/python benchmarks/bench_sac_update.py --profile   # where our update's time goes
 
+"ours" is agent.update() with the default SACConfig.update_kernel ("auto": the compiled update
+of sac_kernel.py on a CPU); the Python update (update_kernel "python") is timed alongside
+unless --no-python. --kernel python profiles or times the Python one as "ours".
+
 --profile runs torch.profiler over --updates of our update instead and reports, per update,
 the time in matmul ops (mm, addmm, bmm, baddbmm; their GFLOP/s against the sgemm rate of this
 run) and in everything else, with the largest other ops.
@@ -51,13 +55,17 @@ def random_batch(rng, n):
         planner_action=np.zeros((n, ACT), np.float32), planner_valid=np.zeros(n, bool))
 
 
-def make_ours(device):
+def make_ours(device, kernel="auto"):
+    """Our agent.update() with SACConfig.update_kernel = kernel; returns (run, the kernel that
+    runs: "compiled" or "python")."""
     cfg = RunConfig(algo="sac", device=device)
     cfg.sac.learning_starts = 0
     cfg.sac.buffer_capacity = FILL
+    cfg.sac.update_kernel = kernel
     agent = SACAgent(OBS, ACT, [-0.7] * ACT, [0.7] * ACT, cfg, device, seed=0)
     agent.observe(random_batch(np.random.default_rng(0), FILL))
-    return lambda n: [agent.update() for _ in range(n)]
+    used = "python" if agent.update_kernel() is None else "compiled"
+    return (lambda n: [agent.update() for _ in range(n)]), used
 
 
 def make_sb3(device):
@@ -166,15 +174,22 @@ def main() -> None:
     p.add_argument("--updates", type=int, default=200)
     p.add_argument("--rounds", type=int, default=5)
     p.add_argument("--device", default="cpu")
+    p.add_argument("--kernel", choices=["auto", "compiled", "python"], default="auto",
+                   help="SACConfig.update_kernel of 'ours' (default auto: compiled on a CPU)")
     p.add_argument("--no-sb3", action="store_true")
+    p.add_argument("--no-python", action="store_true",
+                   help="do not also time our Python update (update_kernel python)")
     p.add_argument("--profile", action="store_true", help="profile our update instead (JSON)")
     args = p.parse_args()
     torch.set_num_threads(args.threads)
+    ours, kernel = make_ours(args.device, args.kernel)
     if args.profile:
-        print(json.dumps(profile_update(make_ours(args.device), args.updates, args.threads),
-                         indent=2))
+        out = profile_update(ours, args.updates, args.threads)
+        print(json.dumps({**out, "kernel": kernel}, indent=2))
         return
-    runners = {"ours": make_ours(args.device)}
+    runners = {"ours": ours}
+    if not args.no_python and kernel != "python":
+        runners["python"] = make_ours(args.device, "python")[0]
     if not args.no_sb3:
         runners["sb3"] = make_sb3(args.device)
     for run in runners.values():
@@ -195,6 +210,7 @@ def main() -> None:
         "benchmark": "sac_update", "device": args.device, "threads": args.threads,
         "batch": BATCH, "hidden": [HID, HID], "updates_per_round": args.updates,
         "rounds": args.rounds,
+        "ours_kernel": kernel,
         "ours_updates_per_s": round(med["ours"], 1),
         "ours_all_rounds": [round(x, 1) for x in rates["ours"]],
         "update_gflop": round(flops / 1e9, 3),
@@ -208,6 +224,11 @@ def main() -> None:
     out["ours_over_matmul_bound_per_round_median"] = round(statistics.median(
         o / (g / flops) for o, g in zip(rates["ours"], gemm)), 3)
     out["ours_best_round_over_matmul_bound"] = round(max(rates["ours"]) / (max(gemm) / flops), 3)
+    if "python" in med:
+        out.update({"python_kernel_updates_per_s": round(med["python"], 1),
+                    "python_kernel_over_matmul_bound": round(med["python"] / limit, 3),
+                    "ours_over_python_kernel_per_round_median": round(statistics.median(
+                        o / b for o, b in zip(rates["ours"], rates["python"])), 2)})
     if "sb3" in med:
         out.update({"sb3_updates_per_s": round(med["sb3"], 1),
                     "sb3_all_rounds": [round(x, 1) for x in rates["sb3"]],

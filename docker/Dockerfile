@@ -36,7 +36,8 @@ RUN . /opt/ros/jazzy/setup.sh \
     && colcon build --event-handlers console_direct- \
     && rm -rf build log \
     && . install/setup.sh \
-    && python3 -m pripg_sim_node.go2_tick
+    && python3 -m pripg_sim_node.go2_tick \
+    && python3 -m pripg_learner_node.sac_kernel
 
 COPY docker/entrypoint.sh /entrypoint.sh
 ENTRYPOINT ["/entrypoint.sh"]

@@ -109,6 +109,11 @@ done
 # exact build exists.
 "$PY" -m pripg_sim_node.go2_tick >/dev/null || die "building the compiled Go2 tick failed (see above)"
 
+# ------------------------------------------------- 6b. the compiled SAC update
+# C calling the sgemm that torch uses (pripg_learner_node/sac_kernel.py); ~1 s, skipped when
+# this exact build exists.
+"$PY" -m pripg_learner_node.sac_kernel >/dev/null || die "building the compiled SAC update failed (see above)"
+
 # ------------------------------------------------------------------------- 7. `ros2`
 install -m 0755 "$ROOT/scripts/ros2" "$VENV/bin/ros2"
 sed -i "1s|.*|#!$PY|" "$VENV/bin/ros2"

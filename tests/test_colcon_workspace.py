@@ -44,6 +44,10 @@ def test_colcon_build_then_ros2_run(tmp_path):
     for pkg in PY_PACKAGES:
         assert (install / pkg / "share/ament_index/resource_index/packages" / pkg).is_file()
         assert (install / pkg / "share" / pkg / "package.xml").is_file()
+    for pkg, source in (("pripg_sim_node", "go2_tick.c"), ("pripg_learner_node", "sac_update.c")):
+        # the compiled helpers build from the installed source (c_library.py)
+        assert list((install / pkg).glob(f"lib/python3*/site-packages/{pkg}/csrc/{source}")), \
+            f"{pkg}: csrc/{source} is not installed"
     script = (f"source {install}/setup.bash && cd {tmp_path} && "
               "for e in $(ros2 pkg executables | grep -E '^pripg_(sim|planner|learner|deploy)_node ' | tr ' ' ':'); do "
               "ros2 run ${e%%:*} ${e##*:} --help >/dev/null || { echo FAILED $e; exit 1; }; echo OK $e; done")

@@ -84,18 +84,25 @@ def random_batch(rng, n=256, terminated=False):
                            np.zeros((n, 2), np.float32), np.zeros(n, bool))
 
 
-def test_update_polyak_temperature_and_frozen_critic_in_actor_step():
+@pytest.mark.parametrize("kernel", ["python", "compiled"])
+def test_update_polyak_temperature_and_frozen_critic_in_actor_step(kernel):
     torch.manual_seed(0)
-    agent = SACAgent(4, 2, [-1, -1], [1, 1], small_config(), "cpu", seed=0)
+    cfg = small_config()
+    cfg.sac.update_kernel = kernel
+    agent = SACAgent(4, 2, [-1, -1], [1, 1], cfg, "cpu", seed=0)
     assert agent.target_entropy == -2.0  # -dim(U)
     agent.observe(random_batch(np.random.default_rng(0)))
+    with torch.no_grad():  # targets away from the critics: the Polyak step is then large
+        for t in agent.critic_target.parameters():
+            t.add_(0.1 * torch.randn_like(t))
     target_before = [p.clone() for p in agent.critic_target.parameters()]
     alpha_before = agent.alpha
     m = agent.update()
     rho = agent.cfg.polyak
     for t0, t1, p in zip(target_before, agent.critic_target.parameters(),
                          agent.critic.parameters()):
-        torch.testing.assert_close(t1, rho * t0 + (1 - rho) * p.detach())
+        torch.testing.assert_close(t1 - t0, (1 - rho) * (p.detach() - t0), rtol=1e-3,
+                                   atol=1e-7)
     assert agent.alpha != alpha_before
     assert all(p.requires_grad for p in agent.critic.parameters())
     assert not any(p.requires_grad for p in agent.critic_target.parameters())
@@ -188,11 +195,12 @@ def reference_update(agent, batch):
             "loss/critic": critic_loss.detach(), "loss/actor": actor_loss.detach()}
 
 
-def _agent_for(kind, hidden=(64, 64), activation="relu"):
+def _agent_for(kind, hidden=(64, 64), activation="relu", kernel="python"):
     from pripg_learner_node.accel_sac import AccelSACAgent
     from pripg_learner_node.p2p_sac import P2PSACAgent
     algo = kind.split("-")[0]
     cfg = RunConfig(algo=algo)
+    cfg.sac.update_kernel = kernel
     cfg.network.hidden_sizes, cfg.network.activation = hidden, activation
     cfg.sac.batch_size, cfg.sac.learning_starts, cfg.sac.buffer_capacity = 128, 0, 2000
     low, high = [-1.0, 0.0], [3.0, 0.5]  # asymmetric: scale and bias matter
@@ -223,18 +231,21 @@ def _assert_grads_close(got, want, what):
                                    msg=lambda m: f"{what}[{i}]: {m}")
 
 
+@pytest.mark.parametrize("kernel", ["python", "compiled"])
 @pytest.mark.parametrize("kind,hidden,activation", [
     ("sac", (64, 64), "relu"), ("sac", (32, 48, 40), "tanh"), ("sac", (48,), "elu"),
     ("sac", (), "relu"),
     ("p2p_sac-immature", (64, 64), "relu"), ("p2p_sac-mature", (64, 64), "relu"),
     ("accel_sac", (64, 64), "relu"), ("accel_sac-beta0", (64, 64), "relu")])
-def test_manual_backward_matches_autograd(kind, hidden, activation):
-    """One hand-written update == the plain autograd update: same start (after a few updates,
-    so Adam's moments are not trivial), batch and noise; gradients of critic, actor and
-    log_alpha, the losses and every parameter afterwards."""
+def test_manual_backward_matches_autograd(kind, hidden, activation, kernel):
+    """One hand-written update (the Python one of sac.py, or the compiled one of
+    sac_kernel.py) == the plain autograd update: same start (after a few updates, so Adam's
+    moments are not trivial), batch and noise; gradients of critic, actor and log_alpha, the
+    losses and every parameter afterwards."""
     import copy
     torch.manual_seed(0)
-    agent = _agent_for(kind, hidden, activation)
+    agent = _agent_for(kind, hidden, activation, kernel)
+    assert (agent.update_kernel() is not None) == (kernel == "compiled")
     if kind.startswith("p2p_sac"):
         assert agent.maturity == (1 if kind.endswith("-mature") else 0)
     for _ in range(3):
@@ -249,7 +260,8 @@ def test_manual_backward_matches_autograd(kind, hidden, activation):
     for what in ("critic", "actor", "log_alpha"):
         _assert_grads_close(agent.grads[what], want[what], what)
     for what in ("loss/critic", "loss/actor"):
-        torch.testing.assert_close(metrics[what], want[what], rtol=1e-5, atol=1e-6)
+        torch.testing.assert_close(torch.as_tensor(metrics[what]), want[what], rtol=1e-5,
+                                   atol=1e-6)
     if kind.startswith("p2p_sac"):
         assert float(metrics["loss/anchor"]) > 0
     for module in ("actor", "critic", "critic_target"):

@@ -55,6 +55,9 @@ class SACConfig:
             then the learner's own actions are uniform random (the planner's are used as usual).
         gradient_steps: gradient updates per vector step once learning has started (the
             Stable-Baselines3 convention train_freq = 1 step, gradient_steps = 1).
+        update_kernel: "auto" (the compiled CPU update of sac_kernel.py where it applies,
+            else the Python one), "compiled" (an error where it does not apply) or "python".
+            Same math either way (tests/test_sac.py); the compiled one is the faster on a CPU.
     """
 
     lr: float = 3e-4
@@ -67,6 +70,7 @@ class SACConfig:
     buffer_capacity: int = 2_000_000
     learning_starts: int = 5_000
     gradient_steps: int = 1
+    update_kernel: str = "auto"
 
 
 @dataclass
@@ -227,6 +231,9 @@ def validate(cfg: RunConfig) -> None:
         raise ValueError("sac.polyak and sac.gamma must be in [0, 1]")
     if s.lr <= 0 or s.init_alpha <= 0:
         raise ValueError("sac.lr and sac.init_alpha must be > 0")
+    if s.update_kernel not in ("auto", "compiled", "python"):
+        raise ValueError(f"sac.update_kernel must be auto, compiled or python, got "
+                         f"{s.update_kernel!r}")
     p = cfg.p2p
     if cfg.algo == "p2p_sac" and not 0 < p.planner_capacity < s.buffer_capacity:
         raise ValueError(f"need 0 < C_P < C, got C_P={p.planner_capacity}, C={s.buffer_capacity}")

@@ -50,6 +50,7 @@ import math
 import numpy as np
 import torch
 
+from . import sac_kernel
 from .config import NetworkConfig, RunConfig, SACConfig
 from .networks import (ActorGrads, ActorWorkspace, CriticGrads, CriticWorkspace,
                        SquashedGaussianActor, TwinQCritic)
@@ -188,6 +189,8 @@ class SACAgent:
         # Plain SAC has no actor_extra_loss: its actor gradient needs no autograd at all.
         self._plain_actor_loss = type(self).actor_extra_loss is SACAgent.actor_extra_loss
         self._workspaces: dict[int, tuple[ActorWorkspace, CriticWorkspace]] = {}
+        self._kernel: sac_kernel.CompiledSACUpdate | None = None  # see update_kernel()
+        self._kernel_off = self.cfg.update_kernel == "python"
         self.rng = np.random.default_rng(seed)  # replay sampling and warm-up actions
         self.buffer = self.make_buffer()
         self.env_steps = 0  # t: env steps summed over envs
@@ -263,10 +266,33 @@ class SACAgent:
         return {k: float(v) for k, v in out.items()}
 
     # ------------------------------------------------------------------ one gradient update
+    def update_kernel(self) -> sac_kernel.CompiledSACUpdate | None:
+        """The compiled update bound to this agent, or None for the Python one
+        (SACConfig.update_kernel; "auto" logs once why the compiled one does not apply)."""
+        kernel = self._kernel
+        if kernel is not None and kernel.bound(self):
+            return kernel
+        if self._kernel_off:
+            return None
+        reason = sac_kernel.unsupported_reason(self)
+        if reason is not None:
+            if self.cfg.update_kernel == "compiled":
+                raise RuntimeError(f"sac.update_kernel is 'compiled' but: {reason}")
+            log.info("SAC update: the Python one (the compiled update does not apply: %s)",
+                     reason)
+            self._kernel_off = True
+            return None
+        self._kernel = sac_kernel.CompiledSACUpdate(self)
+        return self._kernel
+
     @torch.no_grad()
-    def update_step(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    def update_step(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor | float]:
         """One update (critic, actor, temperature, Polyak) with hand-written gradients, see the
-        module docstring; self.grads holds the gradients it applied."""
+        module docstring; self.grads holds the gradients it applied. Compiled where
+        update_kernel() applies (_compiled_update_step), else the Python update below."""
+        kernel = self.update_kernel()
+        if kernel is not None:
+            return self._compiled_update_step(kernel, batch)
         obs, action, reward = batch["obs"], batch["action"], batch["reward"]
         next_obs, terminated = batch["next_obs"], batch["terminated"]
         n, p = obs.shape[0], self.action_dim
@@ -341,6 +367,38 @@ class SACAgent:
         metrics.update({"loss/critic": critic_loss, "loss/actor": actor_loss,
                         "loss/sac": sac_loss, "loss/alpha": alpha_loss,
                         "alpha": alpha, "entropy": entropy, "q_mean": q_mean})
+        return metrics
+
+    def _compiled_update_step(self, kernel: sac_kernel.CompiledSACUpdate,
+                              batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor | float]:
+        """update_step through sac_update.c: the same update, the same noise draws. With a
+        subclass's actor_extra_loss, autograd runs over the loss at the four head outputs of
+        the actor step (mu, u~, log pi, q_pi as leaves) and its gradients go back to C."""
+        n = batch["obs"].shape[0]
+        noise = torch.empty(2 * n, self.action_dim)
+        noise[:n].normal_()
+        noise[n:].normal_()
+        if self._plain_actor_loss:
+            kernel.update(batch, noise)
+            metrics: dict = kernel.metrics()
+            metrics["loss/actor"] = metrics["loss/sac"]
+        else:
+            alpha = self.log_alpha.detach().exp()
+            heads = kernel.forward(batch, noise)
+            with torch.enable_grad():
+                leaves = [heads[k].detach().requires_grad_(True)
+                          for k in ("mu", "action", "log_pi", "q_pi")]
+                mu, pi_action, log_pi, q_pi = leaves
+                sac_loss = (alpha * log_pi - q_pi).mean()
+                extra, metrics = self.actor_extra_loss(batch, mu, pi_action, log_pi, q_pi, alpha)
+                actor_loss = sac_loss if extra is None else sac_loss + extra
+                grads = torch.autograd.grad(actor_loss, leaves, allow_unused=True)
+            kernel.backward(*grads)
+            metrics.update(kernel.metrics())
+            metrics["loss/actor"] = actor_loss.detach()
+        if self.cfg.autotune_alpha:
+            self.grads["log_alpha"] = [kernel.alpha_grad]
+        self.num_updates += 1
         return metrics
 
     # ------------------------------------------------------------------ checkpointing

@@ -23,22 +23,15 @@ MuJoCo version and the compiler, so a stale build never loads. Go2Config.tick ch
 
 from __future__ import annotations
 
-import argparse
 import ctypes
-import hashlib
 import logging
 import math
-import os
-import platform
-import shlex
-import subprocess
-import sys
-import tempfile
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
+from .c_library import CLibrary, arch_flags
 from .walking_policy import gemm_elu_layers
 
 log = logging.getLogger(__name__)
@@ -78,10 +71,6 @@ class RobotStruct(ctypes.Structure):
 
 
 # ------------------------------------------------------------------------------ build
-def build_dir() -> Path:
-    return Path(os.environ.get("PRIPG_BUILD_DIR", Path.home() / ".cache" / "pripg_rl"))
-
-
 def _mujoco_dir() -> Path:
     return Path(mujoco.__file__).resolve().parent
 
@@ -93,68 +82,16 @@ def _mujoco_library() -> Path:
     return libs[-1]
 
 
-def compile_command(output: Path) -> list[str]:
-    cc = shlex.split(os.environ.get("CC", "gcc"))
-    # x86-64-v3 (AVX2 + FMA, 2013 on) rather than -march=native: a build in a Docker image
-    # must run on other machines too. fp-contract off: the float64 controller arithmetic
-    # rounds as the Python path's does (no fused multiply-adds).
-    arch = ["-march=x86-64-v3"] if platform.machine() in ("x86_64", "AMD64") else []
+def _flags(output: Path) -> list[str]:
+    # fp-contract off: the float64 controller arithmetic rounds as the Python path's does (no
+    # fused multiply-adds).
     lib = _mujoco_library()
-    return [*cc, "-O3", *arch, "-ffp-contract=off", "-fno-math-errno", "-shared", "-fPIC",
+    return ["-O3", *arch_flags(), "-ffp-contract=off", "-fno-math-errno", "-shared", "-fPIC",
             f"-I{_mujoco_dir() / 'include'}", str(SOURCE), "-o", str(output),
             f"-L{lib.parent}", f"-l:{lib.name}", f"-Wl,-rpath,{lib.parent}", "-lm"]
 
 
-def library_path() -> Path:
-    h = hashlib.sha256(SOURCE.read_bytes())
-    h.update(mujoco.__version__.encode())
-    h.update(" ".join(compile_command(Path("x"))).encode())
-    return build_dir() / f"go2_tick_{h.hexdigest()[:12]}.so"
-
-
-def build(verbose: bool = False) -> Path:
-    """Compile unless this exact build exists; returns its path. RuntimeError with the
-    compiler's last lines on failure."""
-    target = library_path()
-    if target.exists():
-        return target
-    target.parent.mkdir(parents=True, exist_ok=True)
-    # to a temporary name, then renamed: a killed or concurrent build never leaves half a file
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=target.stem + ".", suffix=".tmp")
-    os.close(fd)
-    tmp_path = Path(tmp)
-    cmd = compile_command(tmp_path)
-    if verbose:
-        print(" ".join(shlex.quote(c) for c in cmd), flush=True)
-    try:
-        proc = subprocess.run(cmd, capture_output=True, text=True)
-        if proc.returncode != 0:
-            tail = "\n".join((proc.stderr or proc.stdout).strip().splitlines()[-15:])
-            raise RuntimeError(f"building {SOURCE.name} failed (exit {proc.returncode}):\n{tail}")
-        os.replace(tmp_path, target)
-    finally:
-        tmp_path.unlink(missing_ok=True)
-    return target
-
-
-_library: ctypes.CDLL | None = None
-_load_error: str | None = None
-
-
-def load() -> ctypes.CDLL | None:
-    """The compiled library, or None (not built or does not load; load_error() says why)."""
-    global _library, _load_error
-    if _library is not None or _load_error is not None:
-        return _library
-    path = library_path()
-    if not path.exists():
-        _load_error = f"not built ({path}); build it with: python -m pripg_sim_node.go2_tick"
-        return None
-    try:
-        lib = ctypes.CDLL(str(path))
-    except OSError as exc:
-        _load_error = f"{path} does not load: {exc}"
-        return None
+def _configure(lib: ctypes.CDLL) -> None:
     vp = ctypes.c_void_p
     lib.go2_step.argtypes = [ctypes.c_int, vp, vp, vp, ctypes.POINTER(PolicyStruct), vp, vp, vp,
                              vp]
@@ -165,12 +102,11 @@ def load() -> ctypes.CDLL | None:
     lib.go2_observation.restype = None
     lib.go2_yaw_hold.argtypes = [vp, vp]
     lib.go2_yaw_hold.restype = ctypes.c_double
-    _library = lib
-    return lib
 
 
-def load_error() -> str | None:
-    return _load_error
+LIBRARY = CLibrary("go2_tick", SOURCE, _flags, f"mujoco {mujoco.__version__}", _configure,
+                   "python -m pripg_sim_node.go2_tick")
+build, load, load_error, library_path = LIBRARY.build, LIBRARY.load, LIBRARY.load_error, LIBRARY.path
 
 
 # ------------------------------------------------------------------------ the tick
@@ -272,18 +208,7 @@ def _robot_struct(sim, task) -> RobotStruct:
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--check", action="store_true", help="only check that the build loads")
-    p.add_argument("--verbose", action="store_true")
-    args = p.parse_args()
-    if not args.check:
-        try:
-            print(f"built {build(args.verbose)}")
-        except (RuntimeError, OSError) as exc:
-            sys.exit(f"error: {exc}")
-    if load() is None:
-        sys.exit(f"error: the compiled Go2 tick: {load_error()}")
-    print(f"loads: {library_path()}")
+    LIBRARY.main(__doc__.splitlines()[0])
 
 
 if __name__ == "__main__":

@@ -1,0 +1,544 @@
+/* The SAC update of sac.py (SACAgent.update_step) as compiled code: sac_kernel.py binds it.
+ *
+ * The same math as the Python update with hand-written backward (sac.py's module docstring
+ * and networks.py's per-layer rules), in two phases:
+ *
+ *   sac_forward:  actor forward over [s'; s] and the reparameterized samples u~', u~ (noise
+ *                 from the caller), the soft Bellman target y, the critic step (forward,
+ *                 backward, Adam) and the actor step's forward through the updated critics:
+ *                 q_pi = min_j Q_j(s, u~) and which critic is the minimum.
+ *   sac_backward: the actor step's backward from the upstream gradients of u~, log pi, q_pi
+ *                 and mu (plain SAC: dL/dlog pi = alpha / B, dL/dq_pi = -1 / B), the actor's
+ *                 Adam step, the temperature step and the Polyak step.
+ *
+ * Between the two, sac.py runs a subclass's actor_extra_loss (P2P-SAC's anchor) with autograd
+ * over the head outputs written to the caller's tensors. Plain SAC calls sac_update (both).
+ *
+ * The matmuls go to the BLAS sgemm that torch itself uses (MKL's sgemm_ in libtorch_cpu,
+ * passed in by the caller); everything else is fused loops over the matmul outputs: bias +
+ * activation in one pass, activation derivative + bias gradient in one pass, one Adam pass
+ * per tensor. The saving over the Python update is the ~530 separate kernel calls and the
+ * Python between them, not arithmetic. All arithmetic is float32; sums run in another order
+ * than torch's, so results agree to float32 rounding (tests/test_sac.py).
+ *
+ * Layouts are those of the torch tensors (no copies): actor trunk and heads nn.Linear (out,
+ * in) weights; critic weights (k, in, out), biases (k, 1, out); a mini-batch as rows of
+ * `stride` floats (the packed replay rows). Row-major throughout.
+ */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define MAX_HIDDEN 8
+#define MAX_CRITICS 4
+
+enum { ACT_RELU = 0, ACT_TANH = 1, ACT_ELU = 2 };
+
+/* Fortran BLAS sgemm (column-major), as exported by libtorch_cpu. */
+typedef void (*sgemm_fn)(const char *, const char *, const int *, const int *, const int *,
+                         const float *, const float *, const int *, const float *, const int *,
+                         const float *, float *, const int *);
+
+typedef struct {
+    float *p, *g, *m, *v; /* parameter, its gradient, Adam's exp_avg and exp_avg_sq */
+    long numel;
+} sac_param;
+
+typedef struct {
+    double lr, beta1, beta2, eps;
+    float *step; /* FusedAdam.step_count (a float32 0-d tensor), incremented here */
+} sac_adam;
+
+typedef struct {
+    int obs_dim, act_dim, n_hidden, activation, n_critics;
+    int hidden[MAX_HIDDEN];
+    /* actor: trunk layers (hidden[i], in), heads (act_dim, last) */
+    sac_param actor_w[MAX_HIDDEN], actor_b[MAX_HIDDEN];
+    sac_param mean_w, mean_b, log_std_w, log_std_b;
+    /* critics: n_hidden + 1 layers of (k, in, out) and (k, 1, out); targets alike */
+    sac_param critic_w[MAX_HIDDEN + 1], critic_b[MAX_HIDDEN + 1];
+    float *target_w[MAX_HIDDEN + 1], *target_b[MAX_HIDDEN + 1];
+    sac_param log_alpha; /* one element */
+    const float *action_scale, *action_bias;
+    float log_std_min, log_std_max;
+    sgemm_fn sgemm;
+} sac_model;
+
+typedef struct {
+    int n, stride; /* rows; floats between consecutive rows of the batch views */
+    const float *obs, *action, *reward, *next_obs, *terminated;
+    const float *noise; /* (2n, p): rows [0, n) for s', [n, 2n) for s */
+    float gamma, polyak, target_entropy;
+    int autotune_alpha;
+    sac_adam actor_adam, critic_adam, alpha_adam;
+    /* sac_backward's upstream gradients: arrays (may be NULL) or, for log pi and q_pi when
+     * the array is NULL, the scalar */
+    const float *g_action, *g_log_pi, *g_q_pi, *g_mu;
+    float g_log_pi_scalar, g_q_pi_scalar;
+    /* sac_forward's head outputs for the actor step (may be NULL): mu, u~ (n, p), log pi,
+     * q_pi (n) of the rows of s */
+    float *out_mu, *out_action, *out_log_pi, *out_q_pi;
+    float *alpha_grad; /* one float: dL_alpha / dlog_alpha (0 without autotune) */
+    /* results: critic loss, SAC actor loss, alpha loss, alpha, entropy, mean Q */
+    float critic_loss, sac_loss, alpha_loss, alpha, entropy, q_mean;
+} sac_call;
+
+typedef struct {
+    int n, hmax;
+    float *x2;                              /* (2n, obs) actor input [s'; s] */
+    float *a[MAX_HIDDEN];                   /* (2n, hidden[i]) actor activations */
+    float *head_t;                          /* (2p, 2n) heads' pre-activations, transposed */
+    float *u2, *log_pi2;                    /* (2n, p), (2n) samples and log pi */
+    float *mu_s;                            /* (n, p) mu of the rows of s */
+    float *du_draw, *dlogpi_draw, *draw_dlogstd, *dlogstd_dz; /* (n, p) sample jacobian */
+    float *xc;                              /* (n, obs + p) critic input */
+    float *c[MAX_CRITICS][MAX_HIDDEN];      /* (n, hidden[i]) critic activations */
+    float *q, *y, *dq;                      /* (k, n), (n), (n) */
+    int *argmin;                            /* (n) */
+    float *d0, *d1;                         /* (n, hmax) backward scratch */
+    float *g_u, *g_raw, *g_z;               /* (n, p) */
+} sac_workspace;
+
+/* ------------------------------------------------------------------------- helpers */
+/* Row-major C (M x N, ldc) = alpha op(A) op(B) + beta C with op(A) M x K: the column-major
+ * sgemm of C^T = op(B)^T op(A)^T, i.e. the operands swapped. */
+static void gemm(const sac_model *md, int ta, int tb, int M, int N, int K, float alpha,
+                 const float *A, int lda, const float *B, int ldb, float beta, float *C,
+                 int ldc) {
+    const char ca = tb ? 'T' : 'N', cb = ta ? 'T' : 'N';
+    if (M <= 0 || N <= 0) return;
+    if (K <= 0) { /* sgemm does not scale C for K = 0 on every BLAS */
+        for (int r = 0; r < M; r++)
+            for (int c = 0; c < N; c++) C[(long)r * ldc + c] *= beta;
+        return;
+    }
+    md->sgemm(&ca, &cb, &N, &M, &K, &alpha, B, &ldb, A, &lda, &beta, C, &ldc);
+}
+
+static float softplus(float x) { return x > 20.0f ? x : log1pf(expf(x)); } /* torch's threshold */
+
+/* h = act(h + b), row-wise over (rows, cols) */
+static void bias_act(float *h, const float *b, int rows, int cols, int act) {
+    for (int r = 0; r < rows; r++) {
+        float *row = h + (long)r * cols;
+        if (act == ACT_RELU) {
+            for (int c = 0; c < cols; c++) { float v = row[c] + b[c]; row[c] = v > 0.0f ? v : 0.0f; }
+        } else if (act == ACT_TANH) {
+            for (int c = 0; c < cols; c++) row[c] = tanhf(row[c] + b[c]);
+        } else {
+            for (int c = 0; c < cols; c++) { float v = row[c] + b[c]; row[c] = v > 0.0f ? v : expm1f(v); }
+        }
+    }
+}
+
+/* d *= act'(.) from the activation's output h (networks.py's rules), and, with gb, the bias
+ * gradient gb = sum over rows of the result. */
+static void act_backward(float *d, const float *h, int rows, int cols, int act, float *gb) {
+    if (gb) memset(gb, 0, sizeof(float) * cols);
+    for (int r = 0; r < rows; r++) {
+        float *dr = d + (long)r * cols;
+        const float *hr = h + (long)r * cols;
+        if (act == ACT_RELU) {
+            for (int c = 0; c < cols; c++) dr[c] = hr[c] > 0.0f ? dr[c] : 0.0f;
+        } else if (act == ACT_TANH) {
+            for (int c = 0; c < cols; c++) dr[c] *= 1.0f - hr[c] * hr[c];
+        } else {
+            for (int c = 0; c < cols; c++) dr[c] *= hr[c] > 0.0f ? 1.0f : hr[c] + 1.0f;
+        }
+        if (gb)
+            for (int c = 0; c < cols; c++) gb[c] += dr[c];
+    }
+}
+
+static void col_sum(const float *x, int rows, int cols, float *out) {
+    memset(out, 0, sizeof(float) * cols);
+    for (int r = 0; r < rows; r++)
+        for (int c = 0; c < cols; c++) out[c] += x[(long)r * cols + c];
+}
+
+/* Adam (torch's formula: exp_avg lerp, bias corrections in double) over params */
+static void adam_step(sac_param *const *params, int count, const sac_adam *opt) {
+    *opt->step += 1.0f;
+    const double t = *opt->step;
+    const double bc1 = 1.0 - pow(opt->beta1, t), bc2 = 1.0 - pow(opt->beta2, t);
+    const float step_size = (float)(opt->lr / bc1), bc2_sqrt = (float)sqrt(bc2);
+    const float w1 = (float)(1.0 - opt->beta1), b2 = (float)opt->beta2;
+    const float w2 = (float)(1.0 - opt->beta2), eps = (float)opt->eps;
+    for (int k = 0; k < count; k++) {
+        const sac_param *q = params[k];
+        float *p = q->p, *m = q->m, *v = q->v;
+        const float *g = q->g;
+        for (long i = 0; i < q->numel; i++) {
+            const float gi = g[i];
+            const float mi = m[i] + w1 * (gi - m[i]);
+            const float vi = b2 * v[i] + w2 * gi * gi;
+            m[i] = mi;
+            v[i] = vi;
+            p[i] -= step_size * mi / (sqrtf(vi) / bc2_sqrt + eps);
+        }
+    }
+}
+
+/* x[r] = [a[r] (cols_a), b[r] (cols_b)] for rows of strided views a, b */
+static void concat_rows(float *x, const float *a, int sa, int cols_a, const float *b, int sb,
+                        int cols_b, int rows) {
+    for (int r = 0; r < rows; r++) {
+        memcpy(x + (long)r * (cols_a + cols_b), a + (long)r * sa, sizeof(float) * cols_a);
+        memcpy(x + (long)r * (cols_a + cols_b) + cols_a, b + (long)r * sb, sizeof(float) * cols_b);
+    }
+}
+
+/* ------------------------------------------------------------------------- critic */
+static int critic_in(const sac_model *md, int i) {
+    return i == 0 ? md->obs_dim + md->act_dim : md->hidden[i - 1];
+}
+
+/* Q_j on ws->xc (n rows) with weights W[i] + j in*out, b[i] + j out: q (n), activations in
+ * ws->c[j] (networks.py TwinQCritic.forward_with_activations). */
+static void critic_forward(const sac_model *md, sac_workspace *ws, float *const *W,
+                           float *const *B, int j, float *q) {
+    const int n = ws->n, L = md->n_hidden;
+    const float *in = ws->xc;
+    for (int i = 0; i < L; i++) {
+        const int fi = critic_in(md, i), fo = md->hidden[i];
+        gemm(md, 0, 0, n, fo, fi, 1.0f, in, fi, W[i] + (long)j * fi * fo, fo, 0.0f, ws->c[j][i], fo);
+        bias_act(ws->c[j][i], B[i] + (long)j * fo, n, fo, md->activation);
+        in = ws->c[j][i];
+    }
+    const int fi = critic_in(md, L);
+    const float *w = W[L] + (long)j * fi, b = B[L][j];
+    for (int r = 0; r < n; r++) {
+        const float *h = in + (long)r * fi;
+        float s = 0.0f;
+        for (int c = 0; c < fi; c++) s += h[c] * w[c];
+        q[r] = s + b;
+    }
+}
+
+/* Backprop dq = dL/dQ_j (n) through critic j (activations of critic_forward): with params,
+ * its weight and bias gradients into the g of critic_w/critic_b; with g_u, dL/du (the action
+ * columns of the input) added to g_u (n, p) (networks.py TwinQCritic.backward). */
+static void critic_backward(const sac_model *md, sac_workspace *ws, int j, const float *dq,
+                            int params, float *g_u) {
+    const int n = ws->n, L = md->n_hidden, p = md->act_dim, od = md->obs_dim;
+    const int act = md->activation;
+    const int fL = critic_in(md, L);
+    const float *inL = L ? ws->c[j][L - 1] : ws->xc;
+    const float *wL = md->critic_w[L].p + (long)j * fL;
+    if (params) { /* output layer: dW = h^T dq, db = sum dq */
+        float *gw = md->critic_w[L].g + (long)j * fL, gb = 0.0f;
+        memset(gw, 0, sizeof(float) * fL);
+        for (int r = 0; r < n; r++) {
+            const float *h = inL + (long)r * fL;
+            for (int c = 0; c < fL; c++) gw[c] += h[c] * dq[r];
+            gb += dq[r];
+        }
+        md->critic_b[L].g[j] = gb;
+    }
+    if (L == 0) { /* the output layer reads the input directly */
+        if (g_u)
+            for (int r = 0; r < n; r++)
+                for (int a = 0; a < p; a++) g_u[r * p + a] += dq[r] * wL[od + a];
+        return;
+    }
+    float *d = ws->d0, *dn = ws->d1;
+    for (int r = 0; r < n; r++) /* D = dq w^T (an outer product) */
+        for (int c = 0; c < fL; c++) d[(long)r * fL + c] = dq[r] * wL[c];
+    act_backward(d, inL, n, fL, act, params ? md->critic_b[L - 1].g + (long)j * fL : NULL);
+    for (int i = L - 1; i >= 0; i--) {
+        const int fi = critic_in(md, i), fo = md->hidden[i];
+        const float *in = i ? ws->c[j][i - 1] : ws->xc;
+        const float *w = md->critic_w[i].p + (long)j * fi * fo;
+        if (params)
+            gemm(md, 1, 0, fi, fo, n, 1.0f, in, fi, d, fo, 0.0f,
+                 md->critic_w[i].g + (long)j * fi * fo, fo);
+        if (i > 0) { /* D_prev = D W^T, times act' */
+            gemm(md, 0, 1, n, fi, fo, 1.0f, d, fo, w, fo, 0.0f, dn, fi);
+            act_backward(dn, in, n, fi, act, params ? md->critic_b[i - 1].g + (long)j * fi : NULL);
+            float *t = d; d = dn; dn = t;
+        } else if (g_u) { /* dL/du += D W_u^T, W_u the action rows of the first layer */
+            gemm(md, 0, 1, n, p, fo, 1.0f, d, fo, w + (long)od * fo, fo, 1.0f, g_u, p);
+        }
+    }
+}
+
+/* ------------------------------------------------------------------------- actor */
+/* pi_theta over ws->x2 (R = 2n rows) and the samples (networks.py SquashedGaussianActor.
+ * forward_with_activations, squash_log_std, sample_given_noise, sample_jacobian). */
+static void actor_forward_sample(const sac_model *md, sac_workspace *ws, const float *noise) {
+    const int n = ws->n, R = 2 * n, p = md->act_dim, L = md->n_hidden;
+    const float *in = ws->x2;
+    int fi = md->obs_dim;
+    for (int i = 0; i < L; i++) {
+        const int fo = md->hidden[i];
+        gemm(md, 0, 1, R, fo, fi, 1.0f, in, fi, md->actor_w[i].p, fi, 0.0f, ws->a[i], fo);
+        bias_act(ws->a[i], md->actor_b[i].p, R, fo, md->activation);
+        in = ws->a[i];
+        fi = fo;
+    }
+    /* heads as (p, h) x (h, R) products, transposed (see networks.py) */
+    gemm(md, 0, 1, p, R, fi, 1.0f, md->mean_w.p, fi, in, fi, 0.0f, ws->head_t, R);
+    gemm(md, 0, 1, p, R, fi, 1.0f, md->log_std_w.p, fi, in, fi, 0.0f, ws->head_t + (long)p * R, R);
+    const float c = 0.5f * (md->log_std_max - md->log_std_min), lo = md->log_std_min;
+    float log_scale = 0.0f;
+    for (int a = 0; a < p; a++) log_scale += logf(md->action_scale[a]);
+    const float cst = -p * (0.5f * logf(2.0f * (float)M_PI) + 2.0f * logf(2.0f)) - log_scale;
+    for (int r = 0; r < R; r++) {
+        float lp = 0.0f;
+        for (int a = 0; a < p; a++) {
+            const float mu = ws->head_t[(long)a * R + r] + md->mean_b.p[a];
+            const float z = ws->head_t[(long)(p + a) * R + r] + md->log_std_b.p[a];
+            const float tz = tanhf(z), log_std = lo + c * (tz + 1.0f), std = expf(log_std);
+            const float eps = noise[(long)r * p + a], raw = mu + std * eps, tr = tanhf(raw);
+            /* log pi per dimension: -log(1 - tanh^2 raw) - eps^2 / 2 - log_std (+ constants) */
+            lp += 2.0f * (raw + softplus(-2.0f * raw)) - (log_std + 0.5f * eps * eps);
+            ws->u2[(long)r * p + a] = md->action_bias[a] + tr * md->action_scale[a];
+            if (r >= n) {
+                const long k = (long)(r - n) * p + a;
+                ws->mu_s[k] = mu;
+                ws->du_draw[k] = (1.0f - tr * tr) * md->action_scale[a];
+                ws->dlogpi_draw[k] = 2.0f * tr;
+                ws->draw_dlogstd[k] = std * eps;
+                ws->dlogstd_dz[k] = (1.0f - tz * tz) * c;
+            }
+        }
+        ws->log_pi2[r] = lp + cst;
+    }
+}
+
+/* Backprop (g_mu, g_z) (n, p) of the rows of s through heads and trunk into the actor's g
+ * (networks.py SquashedGaussianActor.params_backward). */
+static void actor_backward(const sac_model *md, sac_workspace *ws, const float *g_mu,
+                           const float *g_z) {
+    const int n = ws->n, p = md->act_dim, L = md->n_hidden, od = md->obs_dim;
+    const int act = md->activation;
+    const float *xs = ws->x2 + (long)n * od;
+    const int fL = L ? md->hidden[L - 1] : od;
+    const float *top = L ? ws->a[L - 1] + (long)n * fL : xs;
+    gemm(md, 1, 0, p, fL, n, 1.0f, g_mu, p, top, fL, 0.0f, md->mean_w.g, fL);
+    gemm(md, 1, 0, p, fL, n, 1.0f, g_z, p, top, fL, 0.0f, md->log_std_w.g, fL);
+    col_sum(g_mu, n, p, md->mean_b.g);
+    col_sum(g_z, n, p, md->log_std_b.g);
+    if (L == 0) return;
+    float *d = ws->d0, *dn = ws->d1;
+    gemm(md, 0, 0, n, fL, p, 1.0f, g_mu, p, md->mean_w.p, fL, 0.0f, d, fL);
+    gemm(md, 0, 0, n, fL, p, 1.0f, g_z, p, md->log_std_w.p, fL, 1.0f, d, fL);
+    act_backward(d, top, n, fL, act, md->actor_b[L - 1].g);
+    for (int i = L - 1; i >= 0; i--) {
+        const int fo = md->hidden[i], fi = i ? md->hidden[i - 1] : od;
+        const float *in = i ? ws->a[i - 1] + (long)n * fi : xs;
+        gemm(md, 1, 0, fo, fi, n, 1.0f, d, fo, in, fi, 0.0f, md->actor_w[i].g, fi);
+        if (i > 0) {
+            gemm(md, 0, 0, n, fi, fo, 1.0f, d, fo, md->actor_w[i].p, fi, 0.0f, dn, fi);
+            act_backward(dn, in, n, fi, act, md->actor_b[i - 1].g);
+            float *t = d; d = dn; dn = t;
+        }
+    }
+}
+
+/* ------------------------------------------------------------------------- workspace */
+static void *alloc(long floats) {
+    void *ptr = NULL;
+    if (floats < 1) floats = 1;
+    if (posix_memalign(&ptr, 64, sizeof(float) * (size_t)floats) != 0) return NULL;
+    memset(ptr, 0, sizeof(float) * (size_t)floats);
+    return ptr;
+}
+
+void sac_workspace_free(sac_workspace *ws) {
+    if (!ws) return;
+    float **all[] = {&ws->x2, &ws->head_t, &ws->u2, &ws->log_pi2, &ws->mu_s, &ws->du_draw,
+                     &ws->dlogpi_draw, &ws->draw_dlogstd, &ws->dlogstd_dz, &ws->xc, &ws->q,
+                     &ws->y, &ws->dq, &ws->d0, &ws->d1, &ws->g_u, &ws->g_raw, &ws->g_z};
+    for (size_t k = 0; k < sizeof(all) / sizeof(all[0]); k++) free(*all[k]);
+    for (int i = 0; i < MAX_HIDDEN; i++) {
+        free(ws->a[i]);
+        for (int j = 0; j < MAX_CRITICS; j++) free(ws->c[j][i]);
+    }
+    free(ws->argmin);
+    free(ws);
+}
+
+/* Buffers for batches of n rows; NULL on a model this code does not take or out of memory. */
+sac_workspace *sac_workspace_new(const sac_model *md, int n) {
+    if (n < 1 || md->n_hidden < 0 || md->n_hidden > MAX_HIDDEN || md->n_critics < 1 ||
+        md->n_critics > MAX_CRITICS || md->act_dim < 1 || md->obs_dim < 1 || !md->sgemm)
+        return NULL;
+    sac_workspace *ws = calloc(1, sizeof(sac_workspace));
+    if (!ws) return NULL;
+    const int p = md->act_dim, k = md->n_critics, R = 2 * n;
+    int hmax = 1;
+    for (int i = 0; i < md->n_hidden; i++) hmax = md->hidden[i] > hmax ? md->hidden[i] : hmax;
+    ws->n = n;
+    ws->hmax = hmax;
+    int ok = (ws->x2 = alloc((long)R * md->obs_dim)) && (ws->head_t = alloc(2L * p * R)) &&
+             (ws->u2 = alloc((long)R * p)) && (ws->log_pi2 = alloc(R)) &&
+             (ws->mu_s = alloc((long)n * p)) && (ws->du_draw = alloc((long)n * p)) &&
+             (ws->dlogpi_draw = alloc((long)n * p)) && (ws->draw_dlogstd = alloc((long)n * p)) &&
+             (ws->dlogstd_dz = alloc((long)n * p)) &&
+             (ws->xc = alloc((long)n * (md->obs_dim + p))) && (ws->q = alloc((long)k * n)) &&
+             (ws->y = alloc(n)) && (ws->dq = alloc(n)) && (ws->d0 = alloc((long)n * hmax)) &&
+             (ws->d1 = alloc((long)n * hmax)) && (ws->g_u = alloc((long)n * p)) &&
+             (ws->g_raw = alloc((long)n * p)) && (ws->g_z = alloc((long)n * p)) &&
+             (ws->argmin = calloc((size_t)n, sizeof(int)));
+    for (int i = 0; ok && i < md->n_hidden; i++) {
+        ok = (ws->a[i] = alloc((long)R * md->hidden[i])) != NULL;
+        for (int j = 0; ok && j < k; j++) ok = (ws->c[j][i] = alloc((long)n * md->hidden[i])) != NULL;
+    }
+    if (!ok) {
+        sac_workspace_free(ws);
+        return NULL;
+    }
+    return ws;
+}
+
+/* ------------------------------------------------------------------------- the update */
+int sac_forward(const sac_model *md, sac_workspace *ws, sac_call *call) {
+    const int n = ws->n, p = md->act_dim, k = md->n_critics, od = md->obs_dim, st = call->stride;
+    if (call->n != n) return -1;
+    const float alpha = expf(md->log_alpha.p[0]);
+    call->alpha = alpha;
+
+    /* actor forward over [s'; s] and both samples */
+    for (int r = 0; r < n; r++) {
+        memcpy(ws->x2 + (long)r * od, call->next_obs + (long)r * st, sizeof(float) * od);
+        memcpy(ws->x2 + (long)(n + r) * od, call->obs + (long)r * st, sizeof(float) * od);
+    }
+    actor_forward_sample(md, ws, call->noise);
+    const float *log_pi_s = ws->log_pi2 + n, *u_s = ws->u2 + (long)n * p;
+    double sum_lp = 0.0;
+    for (int r = 0; r < n; r++) sum_lp += log_pi_s[r];
+    call->entropy = (float)(-sum_lp / n);
+    /* L_alpha = E[-alpha (log pi + H_bar)]; it is also its gradient w.r.t. log_alpha */
+    call->alpha_loss = alpha * (call->entropy - call->target_entropy);
+
+    /* y = r + gamma (1 - d) (min_j Q_targ_j(s', u~') - alpha log pi(u~'|s')) */
+    concat_rows(ws->xc, call->next_obs, st, od, ws->u2, p, p, n);
+    for (int j = 0; j < k; j++)
+        critic_forward(md, ws, md->target_w, md->target_b, j, ws->q + (long)j * n);
+    for (int r = 0; r < n; r++) {
+        float qmin = ws->q[r];
+        for (int j = 1; j < k; j++) qmin = fminf(qmin, ws->q[(long)j * n + r]);
+        const float discount = (1.0f - call->terminated[(long)r * st]) * call->gamma;
+        ws->y[r] = call->reward[(long)r * st] + discount * (qmin - alpha * ws->log_pi2[r]);
+    }
+
+    /* critic step: L_Q = sum_j E[(Q_j(s, u) - y)^2], dL_Q/dq_j = 2 (q_j - y) / B */
+    concat_rows(ws->xc, call->obs, st, od, call->action, st, p, n);
+    float *wp[MAX_HIDDEN + 1], *bp[MAX_HIDDEN + 1];
+    for (int i = 0; i <= md->n_hidden; i++) {
+        wp[i] = md->critic_w[i].p;
+        bp[i] = md->critic_b[i].p;
+    }
+    double loss = 0.0, qsum = 0.0;
+    for (int j = 0; j < k; j++) {
+        float *q = ws->q + (long)j * n;
+        critic_forward(md, ws, wp, bp, j, q);
+        for (int r = 0; r < n; r++) {
+            const float res = q[r] - ws->y[r];
+            loss += (double)res * res;
+            qsum += q[r];
+            ws->dq[r] = res * (2.0f / n);
+        }
+        critic_backward(md, ws, j, ws->dq, 1, NULL);
+    }
+    call->critic_loss = (float)(loss / n);
+    call->q_mean = (float)(qsum / ((double)k * n));
+    sac_param *cps[2 * (MAX_HIDDEN + 1)] = {0};
+    int ncp = 0;
+    for (int i = 0; i <= md->n_hidden; i++) {
+        cps[ncp++] = (sac_param *)&md->critic_w[i];
+        cps[ncp++] = (sac_param *)&md->critic_b[i];
+    }
+    adam_step(cps, ncp, &call->critic_adam);
+
+    /* actor step forward: q_pi = min_j Q_j(s, u~) through the updated critics */
+    concat_rows(ws->xc, call->obs, st, od, u_s, p, p, n);
+    for (int j = 0; j < k; j++) critic_forward(md, ws, wp, bp, j, ws->q + (long)j * n);
+    double sac = 0.0;
+    for (int r = 0; r < n; r++) {
+        int jmin = 0;
+        float qmin = ws->q[r];
+        for (int j = 1; j < k; j++)
+            if (ws->q[(long)j * n + r] < qmin) { qmin = ws->q[(long)j * n + r]; jmin = j; }
+        ws->argmin[r] = jmin;
+        ws->y[r] = qmin; /* y is free now: it holds q_pi */
+        sac += (double)alpha * log_pi_s[r] - qmin;
+    }
+    call->sac_loss = (float)(sac / n);
+    if (call->out_mu) memcpy(call->out_mu, ws->mu_s, sizeof(float) * n * p);
+    if (call->out_action) memcpy(call->out_action, u_s, sizeof(float) * n * p);
+    if (call->out_log_pi) memcpy(call->out_log_pi, log_pi_s, sizeof(float) * n);
+    if (call->out_q_pi) memcpy(call->out_q_pi, ws->y, sizeof(float) * n);
+    return 0;
+}
+
+int sac_backward(const sac_model *md, sac_workspace *ws, sac_call *call) {
+    const int n = ws->n, p = md->act_dim, k = md->n_critics;
+    if (call->n != n) return -1;
+    /* dL/du~: the upstream gradient plus dL/dq_pi through the critic that is the minimum */
+    if (call->g_action) memcpy(ws->g_u, call->g_action, sizeof(float) * n * p);
+    else memset(ws->g_u, 0, sizeof(float) * n * p);
+    for (int j = 0; j < k; j++) {
+        int any = 0;
+        for (int r = 0; r < n; r++) {
+            const float g = call->g_q_pi ? call->g_q_pi[r] : call->g_q_pi_scalar;
+            ws->dq[r] = ws->argmin[r] == j ? g : 0.0f;
+            any |= ws->argmin[r] == j;
+        }
+        if (any) critic_backward(md, ws, j, ws->dq, 0, ws->g_u);
+    }
+    /* through the squashed sample: dL/draw = g_u du~/draw + g_log_pi dlog pi/draw = dL/dmu
+     * (+ the upstream dL/dmu), dL/dz = (dL/draw draw/dlog_std - g_log_pi) dlog_std/dz */
+    for (int r = 0; r < n; r++) {
+        const float glp = call->g_log_pi ? call->g_log_pi[r] : call->g_log_pi_scalar;
+        for (int a = 0; a < p; a++) {
+            const long i = (long)r * p + a;
+            const float g_raw = ws->dlogpi_draw[i] * glp + ws->g_u[i] * ws->du_draw[i];
+            ws->g_z[i] = (g_raw * ws->draw_dlogstd[i] - glp) * ws->dlogstd_dz[i];
+            ws->g_raw[i] = call->g_mu ? g_raw + call->g_mu[i] : g_raw;
+        }
+    }
+    actor_backward(md, ws, ws->g_raw, ws->g_z);
+    sac_param *aps[2 * MAX_HIDDEN + 4] = {0};
+    int nap = 0;
+    for (int i = 0; i < md->n_hidden; i++) {
+        aps[nap++] = (sac_param *)&md->actor_w[i];
+        aps[nap++] = (sac_param *)&md->actor_b[i];
+    }
+    aps[nap++] = (sac_param *)&md->mean_w;
+    aps[nap++] = (sac_param *)&md->mean_b;
+    aps[nap++] = (sac_param *)&md->log_std_w;
+    aps[nap++] = (sac_param *)&md->log_std_b;
+    adam_step(aps, nap, &call->actor_adam);
+
+    /* temperature step */
+    if (call->autotune_alpha) {
+        md->log_alpha.g[0] = call->alpha_loss;
+        sac_param *la = (sac_param *)&md->log_alpha;
+        adam_step(&la, 1, &call->alpha_adam);
+    } else {
+        call->alpha_loss = 0.0f;
+    }
+    if (call->alpha_grad) *call->alpha_grad = call->alpha_loss;
+
+    /* Polyak: phi_targ <- rho phi_targ + (1 - rho) phi (torch.lerp's form for weights < 0.5) */
+    const float w = 1.0f - call->polyak;
+    for (int i = 0; i <= md->n_hidden; i++) {
+        const sac_param *cw = &md->critic_w[i], *cb = &md->critic_b[i];
+        float *tw = md->target_w[i], *tb = md->target_b[i];
+        for (long e = 0; e < cw->numel; e++) tw[e] += w * (cw->p[e] - tw[e]);
+        for (long e = 0; e < cb->numel; e++) tb[e] += w * (cb->p[e] - tb[e]);
+    }
+    return 0;
+}
+
+/* Plain SAC: L_pi = E[alpha log pi - q_pi], dL/dlog pi = alpha / B, dL/dq_pi = -1 / B. */
+int sac_update(const sac_model *md, sac_workspace *ws, sac_call *call) {
+    int rc = sac_forward(md, ws, call);
+    if (rc) return rc;
+    call->g_action = call->g_log_pi = call->g_q_pi = call->g_mu = NULL;
+    call->g_log_pi_scalar = call->alpha / ws->n;
+    call->g_q_pi_scalar = -1.0f / ws->n;
+    return sac_backward(md, ws, call);
+}

@@ -1,0 +1,300 @@
+"""The compiled SAC update on the CPU: csrc/sac_update.c through ctypes.
+
+The Python update of sac.py (hand-written backward, no autograd) spends ~40 % of its time
+outside the matmuls on this 2-core CPU: ~530 small ATen calls (bias, activation, masks, sums,
+copies, Adam, Polyak) and the Python between them, each a few microseconds
+(benchmarks/bench_sac_update.py --profile). sac_update.c runs the same update, the same
+matmuls through the same MKL sgemm that torch calls (the `sgemm_` that libtorch_cpu exports),
+and everything else as fused loops over the matmul outputs, in one or two calls per update.
+
+It writes into the agent's own tensors (parameters, gradient buffers, Adam moments and step
+counters, target critics), so checkpoints, resume and the optimizers' state are those of the
+Python path and either path can continue the other's run. The noise of the two samples is
+drawn by torch as in the Python path, so a seeded run draws the same noise. Results agree with
+the Python path to float32 rounding (its sums run in another order): tests/test_sac.py runs the
+same check against plain autograd for both.
+
+    python -m pripg_learner_node.sac_kernel           # build (scripts/setup.sh does this), ~1 s
+    python -m pripg_learner_node.sac_kernel --check   # exit 0 if it loads
+
+SACConfig.update_kernel chooses: "auto" (the compiled update where it applies: CPU, float32,
+at most 8 hidden layers and 4 critics, and the library loads; else the Python one, logged
+once), "compiled" (an error where it does not apply) or "python".
+"""
+
+from __future__ import annotations
+
+import ctypes
+from pathlib import Path
+
+import torch
+
+from pripg_sim_node.c_library import CLibrary, arch_flags
+
+SOURCE = Path(__file__).resolve().parent / "csrc" / "sac_update.c"
+MAX_HIDDEN, MAX_CRITICS = 8, 4  # as in sac_update.c
+ACTIVATIONS = {"relu": 0, "tanh": 1, "elu": 2}
+KERNELS = ("auto", "compiled", "python")
+
+_vp, _f, _i = ctypes.c_void_p, ctypes.c_float, ctypes.c_int
+
+
+class ParamStruct(ctypes.Structure):
+    _fields_ = [("p", _vp), ("g", _vp), ("m", _vp), ("v", _vp), ("numel", ctypes.c_long)]
+
+
+class AdamStruct(ctypes.Structure):
+    _fields_ = [("lr", ctypes.c_double), ("beta1", ctypes.c_double),
+                ("beta2", ctypes.c_double), ("eps", ctypes.c_double), ("step", _vp)]
+
+
+class ModelStruct(ctypes.Structure):
+    _fields_ = [("obs_dim", _i), ("act_dim", _i), ("n_hidden", _i), ("activation", _i),
+                ("n_critics", _i), ("hidden", _i * MAX_HIDDEN),
+                ("actor_w", ParamStruct * MAX_HIDDEN), ("actor_b", ParamStruct * MAX_HIDDEN),
+                ("mean_w", ParamStruct), ("mean_b", ParamStruct),
+                ("log_std_w", ParamStruct), ("log_std_b", ParamStruct),
+                ("critic_w", ParamStruct * (MAX_HIDDEN + 1)),
+                ("critic_b", ParamStruct * (MAX_HIDDEN + 1)),
+                ("target_w", _vp * (MAX_HIDDEN + 1)), ("target_b", _vp * (MAX_HIDDEN + 1)),
+                ("log_alpha", ParamStruct), ("action_scale", _vp), ("action_bias", _vp),
+                ("log_std_min", _f), ("log_std_max", _f), ("sgemm", _vp)]
+
+
+class CallStruct(ctypes.Structure):
+    _fields_ = [("n", _i), ("stride", _i),
+                ("obs", _vp), ("action", _vp), ("reward", _vp), ("next_obs", _vp),
+                ("terminated", _vp), ("noise", _vp),
+                ("gamma", _f), ("polyak", _f), ("target_entropy", _f), ("autotune_alpha", _i),
+                ("actor_adam", AdamStruct), ("critic_adam", AdamStruct),
+                ("alpha_adam", AdamStruct),
+                ("g_action", _vp), ("g_log_pi", _vp), ("g_q_pi", _vp), ("g_mu", _vp),
+                ("g_log_pi_scalar", _f), ("g_q_pi_scalar", _f),
+                ("out_mu", _vp), ("out_action", _vp), ("out_log_pi", _vp), ("out_q_pi", _vp),
+                ("alpha_grad", _vp),
+                ("critic_loss", _f), ("sac_loss", _f), ("alpha_loss", _f), ("alpha", _f),
+                ("entropy", _f), ("q_mean", _f)]
+
+
+def _flags(output: Path) -> list[str]:
+    # FMA contraction allowed (the default): float32 sums here round as they like anyway.
+    return ["-O3", *arch_flags(), "-fno-math-errno", "-shared", "-fPIC", str(SOURCE), "-o",
+            str(output), "-lm"]
+
+
+def _configure(lib: ctypes.CDLL) -> None:
+    lib.sac_workspace_new.argtypes = [ctypes.POINTER(ModelStruct), _i]
+    lib.sac_workspace_new.restype = _vp
+    lib.sac_workspace_free.argtypes = [_vp]
+    lib.sac_workspace_free.restype = None
+    for name in ("sac_forward", "sac_backward", "sac_update"):
+        fn = getattr(lib, name)
+        fn.argtypes = [ctypes.POINTER(ModelStruct), _vp, ctypes.POINTER(CallStruct)]
+        fn.restype = _i
+
+
+LIBRARY = CLibrary("sac_update", SOURCE, _flags, "", _configure,
+                   "python -m pripg_learner_node.sac_kernel")
+build, load, load_error = LIBRARY.build, LIBRARY.load, LIBRARY.load_error
+
+
+def sgemm_address() -> int | None:
+    """The address of the BLAS sgemm_ that torch's CPU matmuls use (MKL in the x86 wheels),
+    or None where libtorch_cpu does not export one."""
+    path = Path(torch.__file__).resolve().parent / "lib" / "libtorch_cpu.so"
+    try:
+        fn = ctypes.CDLL(str(path)).sgemm_
+    except (OSError, AttributeError):
+        return None
+    return ctypes.cast(fn, _vp).value
+
+
+def unsupported_reason(agent) -> str | None:
+    """Why the compiled update cannot run this agent's update, or None if it can."""
+    if agent.device.type != "cpu":
+        return f"device is {agent.device.type} (the compiled update is for the CPU)"
+    if agent.actor.activation not in ACTIVATIONS:
+        return f"activation {agent.actor.activation!r}"
+    if any(p.dtype != torch.float32 for p in agent.actor.parameters()):
+        return "parameters are not float32"
+    if len(agent.actor.trunk_linears()) > MAX_HIDDEN or agent.critic.num_critics > MAX_CRITICS:
+        return f"more than {MAX_HIDDEN} hidden layers or {MAX_CRITICS} critics"
+    if load() is None:
+        return load_error()
+    if sgemm_address() is None:
+        return "libtorch_cpu exports no sgemm_"
+    return None
+
+
+def _ptr(t: torch.Tensor | None) -> int | None:
+    return None if t is None else t.data_ptr()
+
+
+class CompiledSACUpdate:
+    """sac_update.c bound to one SACAgent's tensors.
+
+    bound() says whether every bound tensor still sits where it did (a parameter replaced,
+    e.g. by load_state_dict(assign=True), or a deep copy of the agent: then bind again).
+    """
+
+    def __init__(self, agent) -> None:
+        lib = load()
+        if lib is None:
+            raise RuntimeError(f"the compiled SAC update: {load_error()}")
+        self.lib, self.agent = lib, agent
+        actor, critic = agent.actor, agent.critic
+        self._tensors: list[torch.Tensor] = []
+        m = ModelStruct()
+        linears = actor.trunk_linears()
+        m.obs_dim, m.act_dim = agent.obs_dim, agent.action_dim
+        m.n_hidden, m.activation = len(linears), ACTIVATIONS[actor.activation]
+        m.n_critics = critic.num_critics
+        for i, lin in enumerate(linears):
+            m.hidden[i] = lin.out_features
+        aopt, copt, lopt = agent.actor_opt, agent.critic_opt, agent.alpha_opt
+        actor_state = dict(zip(aopt.params, zip(agent._actor_grads.grads, aopt.exp_avg,
+                                                 aopt.exp_avg_sq)))
+        critic_state = dict(zip(copt.params, zip(agent._critic_grads.grads, copt.exp_avg,
+                                                  copt.exp_avg_sq)))
+
+        def param(dst: ParamStruct, p: torch.Tensor, state) -> None:
+            g, mo, v = state[p]
+            for t in (p, g, mo, v):
+                if not t.is_contiguous():
+                    raise ValueError("the compiled SAC update needs contiguous tensors")
+            dst.p, dst.g, dst.m, dst.v = (self._keep(t) for t in (p, g, mo, v))
+            dst.numel = p.numel()
+
+        for i, lin in enumerate(linears):
+            param(m.actor_w[i], lin.weight, actor_state)
+            param(m.actor_b[i], lin.bias, actor_state)
+        param(m.mean_w, actor.mean.weight, actor_state)
+        param(m.mean_b, actor.mean.bias, actor_state)
+        param(m.log_std_w, actor.log_std.weight, actor_state)
+        param(m.log_std_b, actor.log_std.bias, actor_state)
+        weights, biases = critic.layer_params()
+        t_weights, t_biases = agent.critic_target.layer_params()
+        for i in range(len(weights)):
+            param(m.critic_w[i], weights[i], critic_state)
+            param(m.critic_b[i], biases[i], critic_state)
+            m.target_w[i], m.target_b[i] = self._keep(t_weights[i]), self._keep(t_biases[i])
+        # log_alpha's gradient buffer is also the tensor that self.grads reports
+        self.alpha_grad = torch.zeros((), dtype=torch.float32)
+        param(m.log_alpha, agent.log_alpha,
+              {agent.log_alpha: (self.alpha_grad, lopt.exp_avg[0], lopt.exp_avg_sq[0])})
+        m.action_scale = self._keep(actor.action_scale)
+        m.action_bias = self._keep(actor.action_bias)
+        m.log_std_min, m.log_std_max = actor.log_std_min, actor.log_std_max
+        m.sgemm = sgemm_address()
+        self.model = m
+        self.call = CallStruct()
+        for opt, adam in ((aopt, self.call.actor_adam), (copt, self.call.critic_adam),
+                          (lopt, self.call.alpha_adam)):
+            adam.step = self._keep(opt.step_count)
+        self._ptrs = [t.data_ptr() for t in self._tensors]
+        self._workspaces: dict[int, tuple[int, dict[str, torch.Tensor]]] = {}
+
+    def _keep(self, t: torch.Tensor) -> int:
+        self._tensors.append(t)
+        return t.data_ptr()
+
+    def bound(self, agent) -> bool:
+        return agent is self.agent and all(
+            t.data_ptr() == p for t, p in zip(self._tensors, self._ptrs))
+
+    def _workspace(self, n: int) -> tuple[int, dict[str, torch.Tensor]]:
+        if n not in self._workspaces:
+            ws = self.lib.sac_workspace_new(ctypes.byref(self.model), n)
+            if not ws:
+                raise MemoryError(f"the compiled SAC update: no workspace for batch {n}")
+            p = self.agent.action_dim
+            heads = {"mu": torch.empty(n, p), "action": torch.empty(n, p),
+                     "log_pi": torch.empty(n), "q_pi": torch.empty(n)}
+            self._workspaces[n] = (ws, heads)
+        return self._workspaces[n]
+
+    def _prepare(self, batch: dict[str, torch.Tensor], noise: torch.Tensor) -> int:
+        agent, c = self.agent, self.call
+        obs = batch["obs"]
+        n = obs.shape[0]
+        fields = [batch[k] for k in ("obs", "action", "reward", "next_obs", "terminated")]
+        stride = obs.stride(0)
+        for t in fields:
+            if t.dtype != torch.float32 or t.device.type != "cpu" or t.stride(0) != stride or (
+                    t.dim() == 2 and t.stride(1) != 1):
+                raise ValueError("the compiled SAC update needs the packed float32 CPU rows "
+                                 "of SACAgent.sample_batch")
+        c.n, c.stride = n, stride
+        c.obs, c.action, c.reward, c.next_obs, c.terminated = (t.data_ptr() for t in fields)
+        c.noise = noise.data_ptr()
+        cfg = agent.cfg
+        c.gamma, c.polyak, c.target_entropy = cfg.gamma, cfg.polyak, agent.target_entropy
+        c.autotune_alpha = int(cfg.autotune_alpha)
+        for opt, adam in ((agent.actor_opt, c.actor_adam), (agent.critic_opt, c.critic_adam),
+                          (agent.alpha_opt, c.alpha_adam)):
+            adam.lr, adam.eps = opt.lr, opt.eps
+            adam.beta1, adam.beta2 = opt.betas
+        c.alpha_grad = self.alpha_grad.data_ptr()
+        return n
+
+    def _run(self, fn, ws: int) -> None:
+        if fn(ctypes.byref(self.model), ws, ctypes.byref(self.call)) != 0:
+            raise RuntimeError("the compiled SAC update: batch size does not match its workspace")
+
+    def update(self, batch: dict[str, torch.Tensor], noise: torch.Tensor) -> None:
+        """The whole plain-SAC update (sac_update.c sac_update); results in self.call."""
+        n = self._prepare(batch, noise)
+        ws, _ = self._workspace(n)
+        c = self.call
+        c.out_mu = c.out_action = c.out_log_pi = c.out_q_pi = None
+        c.g_action = c.g_log_pi = c.g_q_pi = c.g_mu = None
+        self._run(self.lib.sac_update, ws)
+
+    def forward(self, batch: dict[str, torch.Tensor], noise: torch.Tensor
+                ) -> dict[str, torch.Tensor]:
+        """sac_forward: up to and including the actor step's critic forward. Returns the
+        actor step's head outputs of the rows of s (mu, action u~, log_pi, q_pi): tensors
+        that the next call overwrites."""
+        n = self._prepare(batch, noise)
+        ws, heads = self._workspace(n)
+        c = self.call
+        c.out_mu, c.out_action = heads["mu"].data_ptr(), heads["action"].data_ptr()
+        c.out_log_pi, c.out_q_pi = heads["log_pi"].data_ptr(), heads["q_pi"].data_ptr()
+        self._run(self.lib.sac_forward, ws)
+        return heads
+
+    def backward(self, g_mu: torch.Tensor | None, g_action: torch.Tensor | None,
+                 g_log_pi: torch.Tensor, g_q_pi: torch.Tensor) -> None:
+        """sac_backward after forward: the actor's backward from the gradients of the actor
+        loss w.r.t. the four head outputs (None: zero), the actor, temperature and Polyak
+        steps."""
+        c = self.call
+        grads = [None if g is None else g.detach().to(torch.float32).contiguous()
+                 for g in (g_mu, g_action, g_log_pi, g_q_pi)]
+        for g, zero in ((2, "g_log_pi_scalar"), (3, "g_q_pi_scalar")):
+            if grads[g] is None:
+                setattr(c, zero, 0.0)
+        c.g_mu, c.g_action, c.g_log_pi, c.g_q_pi = (_ptr(g) for g in grads)
+        self._grads_alive = grads  # until the call returns
+        ws, _ = self._workspace(c.n)
+        self._run(self.lib.sac_backward, ws)
+
+    def metrics(self) -> dict[str, float]:
+        c = self.call
+        return {"loss/critic": c.critic_loss, "loss/sac": c.sac_loss, "loss/alpha": c.alpha_loss,
+                "alpha": c.alpha, "entropy": c.entropy, "q_mean": c.q_mean}
+
+    def __deepcopy__(self, memo):  # a copied agent binds its own tensors (see bound)
+        return None
+
+    def __del__(self) -> None:
+        for ws, _ in getattr(self, "_workspaces", {}).values():
+            self.lib.sac_workspace_free(ws)
+
+
+def main() -> None:
+    LIBRARY.main(__doc__.splitlines()[0])
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,127 @@
+"""The compiled SAC update (sac_kernel.py, csrc/sac_update.c): choice, binding, equivalence over
+many updates. One update of every algorithm against autograd: test_sac.py."""
+
+import copy
+import logging
+
+import numpy as np
+import pytest
+import torch
+
+from pripg_learner_node import sac_kernel
+from pripg_learner_node.config import RunConfig, validate
+from pripg_learner_node.p2p_sac import P2PSACAgent
+from pripg_learner_node.sac import SACAgent
+
+from test_sac import random_batch, small_config
+
+torch.set_num_threads(1)
+
+
+def _agent(kernel, cls=SACAgent, algo="sac", seed=0):
+    cfg = small_config() if algo == "sac" else RunConfig(algo=algo)
+    cfg.sac.update_kernel = kernel
+    if algo != "sac":
+        cfg.network.hidden_sizes, cfg.sac.batch_size = (32, 32), 64
+        cfg.sac.learning_starts, cfg.sac.buffer_capacity = 0, 2000
+        cfg.p2p.planner_capacity = 1000
+        cfg.p2p.schedule.plateau_steps = 300  # immature for the first 2 batches, then mature
+    torch.manual_seed(seed)
+    agent = cls(4, 2, [-1.0, 0.0], [3.0, 0.5], cfg, "cpu", seed=seed)
+    return agent
+
+
+def _feed(agent, rng, steps=4):
+    for _ in range(steps):
+        b = random_batch(rng, 128)
+        b.action = rng.uniform([-1.0, 0.0], [3.0, 0.5], (128, 2)).astype(np.float32)
+        b.planner_action = rng.uniform([-1.0, 0.0], [3.0, 0.5], (128, 2)).astype(np.float32)
+        b.planner_valid = rng.random(128) < 0.7
+        agent.observe(b)
+
+
+@pytest.mark.parametrize("algo", ["sac", "p2p_sac"])
+def test_compiled_and_python_updates_train_alike(algo):
+    """60 updates from the same seed: both paths draw the same noise and batches, so they
+    agree to float32 rounding (1e-7 relative here after 60 updates), P2P-SAC across its
+    maturity switch."""
+    cls = P2PSACAgent if algo == "p2p_sac" else SACAgent
+    agents = {k: _agent(k, cls, algo) for k in ("python", "compiled")}
+    assert agents["python"].update_kernel() is None
+    assert agents["compiled"].update_kernel() is not None
+    metrics = {}
+    for k, agent in agents.items():
+        rng = np.random.default_rng(1)
+        torch.manual_seed(1)
+        metrics[k] = []
+        for step in range(6):
+            _feed(agent, rng, 1)
+            for _ in range(10):
+                metrics[k].append(agent.update())
+        if algo == "p2p_sac":
+            assert agent.maturity == 1
+    for key in ("loss/critic", "loss/actor", "alpha", "entropy"):
+        got = np.array([m[key] for m in metrics["compiled"]])
+        want = np.array([m[key] for m in metrics["python"]])
+        np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-6, err_msg=key)
+    for (name, p), q in zip(agents["compiled"].actor.named_parameters(),
+                            agents["python"].actor.parameters()):
+        torch.testing.assert_close(p, q, rtol=1e-4, atol=1e-6, msg=f"actor.{name}")
+    assert agents["compiled"].actor_opt.step_count == agents["python"].actor_opt.step_count == 60
+
+
+def test_a_deep_copy_trains_its_own_tensors():
+    """The binding holds raw pointers: a copied agent must bind its own, never write into the
+    original's parameters."""
+    agent = _agent("compiled")
+    _feed(agent, np.random.default_rng(0))
+    agent.update()
+    before = {k: v.clone() for k, v in agent.actor.state_dict().items()}
+    twin = copy.deepcopy(agent)
+    twin.update()
+    twin.update()
+    for k, v in agent.actor.state_dict().items():
+        torch.testing.assert_close(v, before[k], rtol=0, atol=0)
+    assert any(not torch.equal(v, before[k]) for k, v in twin.actor.state_dict().items())
+    assert twin.update_kernel() is not agent.update_kernel()
+
+
+def test_a_replaced_parameter_rebinds():
+    agent = _agent("compiled")
+    _feed(agent, np.random.default_rng(0))
+    first = agent.update_kernel()
+    agent.update()
+    agent.actor.mean.weight.data = agent.actor.mean.weight.data.clone()  # new storage
+    assert not first.bound(agent)
+    agent.update()
+    assert agent.update_kernel() is not first
+
+
+def test_batch_sizes_get_their_own_workspace():
+    agent = _agent("compiled")
+    _feed(agent, np.random.default_rng(0))
+    for n in (64, 17, 64):
+        agent.cfg.batch_size = n
+        m = agent.update()
+        assert np.isfinite(m["loss/critic"])
+    assert sorted(agent.update_kernel()._workspaces) == [17, 64]
+
+
+def test_choice_of_the_update(monkeypatch, caplog):
+    cfg = RunConfig(algo="sac")
+    cfg.sac.update_kernel = "fast"
+    with pytest.raises(ValueError, match="update_kernel"):
+        validate(cfg)
+    # the library missing: "auto" falls back to Python once, with a log line; "compiled" fails
+    monkeypatch.setattr(sac_kernel, "load", lambda: None)
+    monkeypatch.setattr(sac_kernel, "load_error", lambda: "not built (test)")
+    auto = _agent("auto")
+    _feed(auto, np.random.default_rng(0))
+    with caplog.at_level(logging.INFO, logger="pripg_learner_node.sac"):
+        m1, m2 = auto.update(), auto.update()
+    assert auto.update_kernel() is None and np.isfinite(m2["loss/critic"])
+    assert sum("not built (test)" in r.getMessage() for r in caplog.records) == 1
+    strict = _agent("compiled")
+    _feed(strict, np.random.default_rng(0))
+    with pytest.raises(RuntimeError, match="not built"):
+        strict.update()
