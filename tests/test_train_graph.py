@@ -1,6 +1,6 @@
 """Graph tests of `ros2 run pripg_learner_node train`: against separately started nodes in two
 namespaces (and never on a privileged topic), with the planner killed mid-run, bringing up
-its own nodes and stopping them, and Ctrl-C + resume."""
+its own nodes and stopping them, and Ctrl-C + resume (on the other SAC update)."""
 
 from __future__ import annotations
 
@@ -94,16 +94,21 @@ def test_ctrl_c_saves_a_checkpoint_that_resumes(processes, tmp_path):
     run = tmp_path / "run"
     train = processes.ros2_run("pripg_learner_node", "train", *TRAIN, "--steps", "100000", "--out", str(run))
     deadline = time.monotonic() + 60
-    while not (run / "train.csv").exists() and time.monotonic() < deadline:
+    csv = run / "train.csv"
+    # three rows (3k steps): past learning_starts (2k), so gradient updates have run
+    while not (csv.exists() and len(csv.read_text().splitlines()) >= 4) and time.monotonic() < deadline:
         assert train.alive(), train.output()[-3000:]
         time.sleep(0.2)
     train.stop(signal.SIGINT, timeout=60)
     assert train.popen.returncode == 0, train.output()[-3000:]
     summary = _summary(train)
     assert summary["interrupted"] and (run / "checkpoints/last.pt").exists()
+    assert "SAC update: the compiled one" in train.output()
     steps = summary["env_steps"]
+    # the Python update continues the compiled one's run (same tensors, same state)
     resumed = processes.ros2_run("pripg_learner_node", "train", "--resume", str(run), "--steps", str(steps + 300),
-                                 "--no-progress", "--discovery-timeout", "5")
+                                 "--no-progress", "--discovery-timeout", "5", "--update-kernel", "python")
     assert _wait_exit(resumed, 120) == 0, resumed.output()[-3000:]
     again = _summary(resumed)
     assert not again["interrupted"] and again["env_steps"] >= steps + 300
+    assert "SAC update: the compiled one" not in resumed.output()

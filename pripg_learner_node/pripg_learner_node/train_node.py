@@ -38,7 +38,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="ros2 run pripg_learner_node train",
         description="Train P2P-SAC (paper Algorithm 1) or a baseline on the Go2 arena. Defaults: "
         "the CPU protocol (P2P-SAC, MuJoCo Go2, 8 envs, 300k env steps: plateau T_p = 80k, annealing "
-        "T_d = 20k, then maturity; about 30 min on 2 cores); --paper gives the paper's budget (1M, T_p = 1e5, T_d = 0).",
+        "T_d = 20k, then maturity; about 13 min on the 2-core development CPU); --paper gives the paper's budget (1M, T_p = 1e5, T_d = 0).",
     )
     p.add_argument("--algo", choices=ALGORITHMS, default="p2p_sac")
     p.add_argument("--backend", choices=["mujoco", "kinematic"], default="mujoco")
@@ -55,6 +55,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--eval-episodes", type=int, default=None)
     p.add_argument("--torch-threads", type=int, default=1,
                    help="torch threads (default 1: the sim and planner nodes need the other core; 0: torch's default)")
+    p.add_argument("--update-kernel", choices=["auto", "compiled", "python"], default=None,
+                   help="the SAC update: compiled C on a CPU, or the Python one (default auto: "
+                   "compiled where it applies; either can continue the other's run)")
     p.add_argument("--in-process", action="store_true", help="no ROS: env and planner in this process")
     p.add_argument("--no-planner", action="store_true", help="do not use or start a planner (h = 0)")
     p.add_argument("--sim-namespaces", nargs="+", default=[""], metavar="NS",
@@ -214,6 +217,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             config.run_dir = flags.resume
         else:
             config = run_config(flags)
+        if flags.update_kernel is not None:
+            config.sac.update_kernel = flags.update_kernel
         if flags.in_process:
             runner = _in_process(config, flags)
             result = runner.train(resume=bool(flags.resume))
