@@ -69,7 +69,7 @@ def tiny_config(tmp_path, algo="p2p_sac", total=400, **kw):
                     progress=False, tensorboard=False, seed=7)
     cfg.network.hidden_sizes = (32, 32)
     cfg.sac.batch_size = 32
-    cfg.sac.learning_starts = 100
+    cfg.sac.learning_starts = 50  # updates by the first log row (100)
     cfg.sac.buffer_capacity = 2000
     cfg.p2p.planner_capacity = 1000
     cfg.p2p.schedule.plateau_steps = 150
@@ -215,3 +215,46 @@ def test_project_env_and_reap_planner(tmp_path):
     for key in ("success_rate", "crash_rate", "path_optimality", "runtime_s", "average_velocity"):
         assert key in ev
     assert 0.0 <= float(ev["success_rate"]) + float(ev["crash_rate"]) <= 100.0
+
+
+class _AsyncRecorder:
+    """StatefulPendulum with RosVectorEnv's step_async / step_wait, logging the calls."""
+
+    def __init__(self, log):
+        self.env, self.log = StatefulPendulum(), log
+        self._action = None
+
+    def __getattr__(self, name):
+        return getattr(self.env, name)
+
+    def step(self, action):
+        self.log.append("step")
+        return self.env.step(action)
+
+    def step_async(self, action):
+        self.log.append("step_async")
+        self._action = action
+
+    def step_wait(self):
+        self.log.append("step_wait")
+        return self.env.step(self._action)
+
+
+@pytest.mark.parametrize("algo", ["p2p_sac", "ppo"])
+def test_off_policy_update_runs_while_the_env_steps(tmp_path, algo):
+    """SAC family: step_async, update (from the buffer before this step), step_wait, observe;
+    PPO: step, observe, update (its rollout must hold the step first)."""
+    log = []
+    runner = Runner(tiny_config(tmp_path, algo, total=200), _AsyncRecorder(log),
+                    planner_fn=synthetic_planner)
+    agent = runner.agent
+    for name in ("update", "observe"):
+        method = getattr(agent, name)
+        setattr(agent, name, lambda *a, _m=method, _n=name: (log.append(_n), _m(*a))[1])
+    runner.train()
+    steps = [log[i:i + 4] for i in range(0, len(log), 4)] if algo == "p2p_sac" else \
+        [log[i:i + 3] for i in range(0, len(log), 3)]
+    want = ["step_async", "update", "step_wait", "observe"] if algo == "p2p_sac" else \
+        ["step", "observe", "update"]
+    assert len(steps) == 100 and all(s == want for s in steps), steps[:3]
+    assert agent.num_updates > 0

@@ -20,6 +20,8 @@ from .sac import make_adam, resolve_device
 
 class PPOAgent:
     algo = "ppo"
+    # update() needs this step's transition in the rollout first (Runner.step)
+    update_reads_replay_only = False
 
     def __init__(self, obs_dim: int, action_dim: int, action_low, action_high,
                  config: RunConfig | None = None, device: str | torch.device = "cpu",

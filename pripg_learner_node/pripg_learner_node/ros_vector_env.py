@@ -64,6 +64,7 @@ class RosVectorEnv(VectorEnv):
         self.single_action_space = gym.spaces.Box(-action_limit, action_limit, (2,), np.float32)
         self.num_envs = 0
         self.plan_timeouts = 0
+        self._stepping = False  # between step_async and step_wait
 
     # ---------------------------------------------------------------------------- spin
     def _spin_until(self, done, what: str, timeout: float | None = None) -> bool:
@@ -89,6 +90,7 @@ class RosVectorEnv(VectorEnv):
 
     # ----------------------------------------------------------------------------- API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        self._stepping = False
         got: dict[int, Any] = {}
         for attempt in range(max(1, int(self.timeout / 0.5))):
             for k, sim in enumerate(self.sims):
@@ -125,9 +127,17 @@ class RosVectorEnv(VectorEnv):
             self.action_space = gym.vector.utils.batch_space(self.single_action_space, b)
 
     def step(self, actions: np.ndarray):
+        self.step_async(actions)
+        return self.step_wait()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        """Publish the action batches; step_wait() collects the answers. In between the caller
+        may compute (the Runner runs an off-policy update while the sims step)."""
         actions = np.asarray(actions, np.float32)
         if actions.shape != (self.num_envs, 2):
             raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {actions.shape}")
+        if self._stepping:
+            raise RuntimeError("step_async() twice without step_wait()")
         start = 0
         for sim in self.sims:
             msg = self._action_cls(step=sim.step, num_envs=sim.num_envs, action_dim=2)
@@ -135,6 +145,13 @@ class RosVectorEnv(VectorEnv):
             msg.action = ros_io.f32(actions[start:start + sim.num_envs])
             sim.publisher.publish(msg)
             start += sim.num_envs
+        self._stepping = True
+
+    def step_wait(self):
+        """The answers to the last step_async(): (obs, reward, terminated, truncated, info)."""
+        if not self._stepping:
+            raise RuntimeError("step_wait() without step_async()")
+        self._stepping = False
         got: dict[int, Any] = {}
         ok = self._spin_until(
             lambda: all(k in got or self._peek(s, s.step + 1, got, k) for k, s in enumerate(self.sims)), "step")

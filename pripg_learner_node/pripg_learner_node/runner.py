@@ -7,8 +7,14 @@ vector step of B envs, batched end to end (no per-env Python loop in the hot pat
 
     u_dagger, h = planner_fn(env)                     # or zeros / False without a planner
     u = agent.act(s, u_dagger, h)                      # eq. (BehaviorSubstitution) inside
-    s', r, terminated, truncated, info = env.step(u)
-    agent.observe((s, u, r, s'_final, terminated, truncated, u_dagger, h)); agent.update()
+    agent.update()                                     # SAC family: while the env steps
+    s', r, terminated, truncated, info = env.step(u)   # (env.step_async / step_wait)
+    agent.observe((s, u, r, s'_final, terminated, truncated, u_dagger, h))
+                                                       # PPO: update() here, after observe
+
+The SAC family's update samples the replay buffer as it stands before this step's transition
+(one vector step of B transitions out of thousands), so that through ROS it overlaps the sim
+nodes' step on the other core instead of waiting for it.
 
 Env contract: a gymnasium VectorEnv with Box spaces and same-step autoreset (info["final_obs"]
 holds s_{t+1} of envs that ended), like pripg_sim_node.vector_env.make_vector_env; for
@@ -203,7 +209,11 @@ class Runner:
                 "best_eval": self.best_eval, "recent": self._recent_stats()}
 
     def step(self) -> dict[str, float]:
-        """One vector step: planner query, act, env step, observe, update."""
+        """One vector step: planner query, act, env step, observe, update. An agent whose
+        update reads only its replay buffer (agent.update_reads_replay_only: the SAC family)
+        updates before this step's transition is stored, from the transitions up to the
+        previous step: on an env with step_async/step_wait (RosVectorEnv) the update then runs
+        while the sim nodes compute the step. Either env gets the same order of operations."""
         obs = self.obs
         if self.planner_fn is not None:
             u_dagger, h = self.planner_fn(self.env)
@@ -220,7 +230,16 @@ class Runner:
             u_dagger = np.zeros((self.num_envs, self.action_dim), np.float32)
             h = np.zeros(self.num_envs, bool)
         action = self.agent.act(obs, u_dagger, h)
-        next_obs, reward, terminated, truncated, info = self.env.step(action)
+        early = getattr(self.agent, "update_reads_replay_only", False)
+        if early:
+            step_async = getattr(self.env, "step_async", None)
+            if step_async is not None:
+                step_async(action)
+            metrics = self.agent.update()
+            step = self.env.step_wait() if step_async is not None else self.env.step(action)
+        else:
+            step = self.env.step(action)
+        next_obs, reward, terminated, truncated, info = step
         terminated, truncated = np.asarray(terminated, bool), np.asarray(truncated, bool)
         ended = terminated | truncated
         reward = np.asarray(reward, np.float32)
@@ -229,7 +248,8 @@ class Runner:
             reward=reward, next_obs=final_next_obs(np.asarray(next_obs, np.float32), info, ended),
             terminated=terminated, truncated=truncated, planner_action=u_dagger,
             planner_valid=h))
-        metrics = self.agent.update()
+        if not early:
+            metrics = self.agent.update()
         if metrics:
             self._last_update_metrics = metrics
         self.ep_return += reward

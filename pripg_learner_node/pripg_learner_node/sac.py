@@ -19,7 +19,10 @@ ignores it. The update of one mini-batch (`update_step`) reads top to bottom:
 Speed: the update runs without autograd (torch.no_grad), with hand-written backward passes
 (networks.py has the per-layer rules) into preallocated gradient buffers (self.grads) and
 activation workspaces, then Adam as one fused kernel per step (FusedAdam) and the Polyak step
-as one torch._foreach_lerp_. The gradients, with B the batch size and u~ = scale tanh(raw) +
+as one torch._foreach_lerp_. On a CPU the same update runs as compiled C by default
+(sac_kernel.py, SACConfig.update_kernel): the same matmuls through the same sgemm, the
+elementwise work fused, one call instead of ~530 ATen calls. The Python update below stays the
+reference and the GPU path. The gradients, with B the batch size and u~ = scale tanh(raw) +
 bias, raw = mu + exp(log_std) eps (eps fixed, drawn as torch.randn in the order s', s):
 
     critic step:  dL_Q/dq_j = 2 (q_j - y) / B, back through both critics to their parameters
@@ -151,6 +154,8 @@ class SACAgent:
     """SAC on any Box action space; `action_low/high` are the env bounds."""
 
     algo = "sac"
+    # update() reads only the replay buffer (Runner.step may run it while the env steps)
+    update_reads_replay_only = True
 
     def __init__(self, obs_dim: int, action_dim: int, action_low, action_high,
                  config: RunConfig | None = None, device: str | torch.device = "cpu",
@@ -282,6 +287,8 @@ class SACAgent:
                      reason)
             self._kernel_off = True
             return None
+        if self._kernel is None:  # the first binding (not a rebinding): say which update runs
+            log.info("SAC update: the compiled one (%s)", sac_kernel.LIBRARY.path())
         self._kernel = sac_kernel.CompiledSACUpdate(self)
         return self._kernel
 
