@@ -125,3 +125,13 @@ def test_choice_of_the_update(monkeypatch, caplog):
     _feed(strict, np.random.default_rng(0))
     with pytest.raises(RuntimeError, match="not built"):
         strict.update()
+
+
+def test_a_cpu_without_the_build_target_gets_a_load_error(monkeypatch):
+    """An x86 CPU without AVX2/FMA would die of SIGILL in the x86-64-v3 build: load() refuses
+    it with a reason instead (and "auto" then runs the Python update)."""
+    from pripg_sim_node import c_library
+    monkeypatch.setattr(c_library, "missing_cpu_features", lambda: ["avx2", "fma"])
+    lib = c_library.CLibrary("sac_update", sac_kernel.SOURCE, sac_kernel._flags, "",
+                             sac_kernel._configure, "python -m pripg_learner_node.sac_kernel")
+    assert lib.load() is None and "lacks avx2, fma" in lib.load_error()

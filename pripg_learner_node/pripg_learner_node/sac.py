@@ -382,7 +382,7 @@ class SACAgent:
         subclass's actor_extra_loss, autograd runs over the loss at the four head outputs of
         the actor step (mu, u~, log pi, q_pi as leaves) and its gradients go back to C."""
         n = batch["obs"].shape[0]
-        noise = torch.empty(2 * n, self.action_dim)
+        noise = torch.empty(2 * n, self.action_dim, dtype=torch.float32)
         noise[:n].normal_()
         noise[n:].normal_()
         if self._plain_actor_loss:

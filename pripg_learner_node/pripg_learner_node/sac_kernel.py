@@ -25,6 +25,7 @@ once), "compiled" (an error where it does not apply) or "python".
 from __future__ import annotations
 
 import ctypes
+import functools
 from pathlib import Path
 
 import torch
@@ -83,6 +84,14 @@ def _flags(output: Path) -> list[str]:
 
 
 def _configure(lib: ctypes.CDLL) -> None:
+    sizes = (ctypes.c_long * 2)()
+    lib.sac_struct_sizes.argtypes = [_vp]
+    lib.sac_struct_sizes.restype = None
+    lib.sac_struct_sizes(ctypes.addressof(sizes))
+    want = (ctypes.sizeof(ModelStruct), ctypes.sizeof(CallStruct))
+    if tuple(sizes) != want:
+        raise OSError(f"struct sizes {tuple(sizes)} in the library, {want} here: sac_update.c "
+                      "and sac_kernel.py disagree")
     lib.sac_workspace_new.argtypes = [ctypes.POINTER(ModelStruct), _i]
     lib.sac_workspace_new.restype = _vp
     lib.sac_workspace_free.argtypes = [_vp]
@@ -98,6 +107,7 @@ LIBRARY = CLibrary("sac_update", SOURCE, _flags, "", _configure,
 build, load, load_error = LIBRARY.build, LIBRARY.load, LIBRARY.load_error
 
 
+@functools.lru_cache(maxsize=1)
 def sgemm_address() -> int | None:
     """The address of the BLAS sgemm_ that torch's CPU matmuls use (MKL in the x86 wheels),
     or None where libtorch_cpu does not export one."""

@@ -37,6 +37,23 @@ def arch_flags() -> list[str]:
     return ["-march=x86-64-v3"] if platform.machine() in ("x86_64", "AMD64") else []
 
 
+X86_64_V3 = ("avx", "avx2", "bmi1", "bmi2", "f16c", "fma", "movbe")  # /proc/cpuinfo flags
+
+
+def missing_cpu_features() -> list[str]:
+    """The x86-64-v3 features (arch_flags) this CPU lacks: a build would die of SIGILL here.
+    Empty off x86 or where /proc/cpuinfo cannot be read."""
+    if not arch_flags():
+        return []
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return []
+    flags = next((line.split(":", 1)[1].split() for line in text.splitlines()
+                  if line.startswith("flags")), None)
+    return [] if flags is None else [f for f in X86_64_V3 if f not in flags]
+
+
 class CLibrary:
     """One C file as a shared library.
 
@@ -89,6 +106,10 @@ class CLibrary:
         """The library, or None (not built or does not load; load_error() says why)."""
         if self._lib is not None or self._error is not None:
             return self._lib
+        missing = missing_cpu_features()
+        if missing:
+            self._error = f"this CPU lacks {', '.join(missing)} (the build targets x86-64-v3)"
+            return None
         path = self.path()
         if not path.exists():
             self._error = f"not built ({path}); build it with: {self.build_hint}"

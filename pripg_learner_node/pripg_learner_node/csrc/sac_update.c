@@ -99,6 +99,12 @@ typedef struct {
     float *g_u, *g_raw, *g_z;               /* (n, p) */
 } sac_workspace;
 
+/* sizeof the structs that the caller lays out (sac_kernel.py checks its ctypes copies) */
+void sac_struct_sizes(long *out) {
+    out[0] = (long)sizeof(sac_model);
+    out[1] = (long)sizeof(sac_call);
+}
+
 /* ------------------------------------------------------------------------- helpers */
 /* Row-major C (M x N, ldc) = alpha op(A) op(B) + beta C with op(A) M x K: the column-major
  * sgemm of C^T = op(B)^T op(A)^T, i.e. the operands swapped. */
