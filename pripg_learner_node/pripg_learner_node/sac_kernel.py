@@ -35,7 +35,6 @@ from pripg_sim_node.c_library import CLibrary, arch_flags
 SOURCE = Path(__file__).resolve().parent / "csrc" / "sac_update.c"
 MAX_HIDDEN, MAX_CRITICS = 8, 4  # as in sac_update.c
 ACTIVATIONS = {"relu": 0, "tanh": 1, "elu": 2}
-KERNELS = ("auto", "compiled", "python")
 
 _vp, _f, _i = ctypes.c_void_p, ctypes.c_float, ctypes.c_int
 
