@@ -147,6 +147,7 @@ class RosClient:
         self.node = rclpy.create_node(name, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
+        self._clients: dict = {}  # (srv_type, name) -> client, see call()
 
     def spin_until(self, predicate: Callable[[], bool], timeout: float, what: str = "condition") -> None:
         deadline = time.monotonic() + timeout
@@ -175,12 +176,29 @@ class RosClient:
         self.spin_until(lambda: publisher.get_subscription_count() > 0, timeout,
                         f"a subscriber on {publisher.topic_name}")
 
-    def call(self, srv_type: Any, name: str, request: Any, timeout: float = 15.0) -> Any:
-        client = self.node.create_client(srv_type, name)
+    def call(self, srv_type: Any, name: str, request: Any, timeout: float = 15.0,
+             attempt: float = 3.0) -> Any:
+        """The service's answer, resending the request every `attempt` s until `timeout`: with
+        Fast DDS a server can see a request before it has matched the new client's response
+        reader, and then drops the answer ("failed to send response (timeout)" in its log).
+        The client is reused across calls, so that race is paid once per service."""
+        key = (srv_type, name)
+        client = self._clients.get(key)
+        if client is None:
+            client = self._clients[key] = self.node.create_client(srv_type, name)
+        deadline = time.monotonic() + timeout
         self.spin_until(client.service_is_ready, timeout, f"service {name}")
-        future = client.call_async(request)
-        self.spin_until(future.done, timeout, f"the answer of {name}")
-        return future.result()
+        while True:
+            future = client.call_async(request)
+            left = deadline - time.monotonic()
+            try:
+                self.spin_until(future.done, max(0.0, min(attempt, left)), f"the answer of {name}")
+                return future.result()
+            except TimeoutError:
+                client.remove_pending_request(future)
+                if time.monotonic() >= deadline:
+                    raise TimeoutError(f"timed out after {timeout:.1f} s waiting for the answer "
+                                       f"of {name}") from None
 
     def close(self) -> None:
         import rclpy
