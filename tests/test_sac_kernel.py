@@ -135,3 +135,10 @@ def test_a_cpu_without_the_build_target_gets_a_load_error(monkeypatch):
     lib = c_library.CLibrary("sac_update", sac_kernel.SOURCE, sac_kernel._flags, "",
                              sac_kernel._configure, "python -m pripg_learner_node.sac_kernel")
     assert lib.load() is None and "lacks avx2, fma" in lib.load_error()
+
+
+def test_a_missing_source_is_a_load_error(tmp_path):
+    from pripg_sim_node import c_library
+    lib = c_library.CLibrary("sac_update", tmp_path / "gone.c", sac_kernel._flags, "",
+                             sac_kernel._configure, "hint")
+    assert lib.load() is None and "gone.c" in lib.load_error()

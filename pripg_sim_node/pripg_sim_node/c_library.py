@@ -110,7 +110,11 @@ class CLibrary:
         if missing:
             self._error = f"this CPU lacks {', '.join(missing)} (the build targets x86-64-v3)"
             return None
-        path = self.path()
+        try:
+            path = self.path()
+        except (OSError, RuntimeError) as exc:  # the source or what it builds against is missing
+            self._error = str(exc)
+            return None
         if not path.exists():
             self._error = f"not built ({path}); build it with: {self.build_hint}"
             return None
