@@ -142,3 +142,17 @@ def test_a_missing_source_is_a_load_error(tmp_path):
     lib = c_library.CLibrary("sac_update", tmp_path / "gone.c", sac_kernel._flags, "",
                              sac_kernel._configure, "hint")
     assert lib.load() is None and "gone.c" in lib.load_error()
+
+
+def test_a_blas_that_does_not_take_our_calls_is_refused(monkeypatch):
+    """The C code trusts libtorch_cpu's sgemm_ only after one product agrees with torch's (an
+    ILP64 BLAS, say, would read the 32-bit sizes wrong and corrupt the update silently)."""
+    import ctypes
+    assert sac_kernel.sgemm_agrees.__wrapped__()  # the real one (uncached call)
+    fake = ctypes.CFUNCTYPE(None, *[ctypes.c_void_p] * 13)(lambda *args: None)  # writes nothing
+    monkeypatch.setattr(sac_kernel, "sgemm_address",
+                        lambda: ctypes.cast(fake, ctypes.c_void_p).value)
+    assert not sac_kernel.sgemm_agrees.__wrapped__()
+    monkeypatch.setattr(sac_kernel, "sgemm_agrees", sac_kernel.sgemm_agrees.__wrapped__)
+    auto = _agent("auto")
+    assert "sgemm_" in sac_kernel.unsupported_reason(auto) and auto.update_kernel() is None

@@ -95,6 +95,8 @@ def _configure(lib: ctypes.CDLL) -> None:
     lib.sac_workspace_new.restype = _vp
     lib.sac_workspace_free.argtypes = [_vp]
     lib.sac_workspace_free.restype = None
+    lib.sac_gemm_check.argtypes = [_vp, _i, _i, _i, _vp, _vp, _vp]
+    lib.sac_gemm_check.restype = None
     for name in ("sac_forward", "sac_backward", "sac_update"):
         fn = getattr(lib, name)
         fn.argtypes = [ctypes.POINTER(ModelStruct), _vp, ctypes.POINTER(CallStruct)]
@@ -118,6 +120,20 @@ def sgemm_address() -> int | None:
     return ctypes.cast(fn, _vp).value
 
 
+@functools.lru_cache(maxsize=1)
+def sgemm_agrees() -> bool:
+    """One small product through the library's sgemm call equals torch's: the BLAS takes the
+    32-bit sizes and the column-major convention the C code assumes."""
+    lib, address = load(), sgemm_address()
+    if lib is None or address is None:
+        return False
+    g = torch.Generator().manual_seed(0)
+    a, b = torch.randn(5, 7, generator=g), torch.randn(7, 3, generator=g)
+    c = torch.full((5, 3), float("nan"))
+    lib.sac_gemm_check(address, 5, 3, 7, a.data_ptr(), b.data_ptr(), c.data_ptr())
+    return bool(torch.allclose(c, a @ b, rtol=1e-5, atol=1e-5))
+
+
 def unsupported_reason(agent) -> str | None:
     """Why the compiled update cannot run this agent's update, or None if it can."""
     if agent.device.type != "cpu":
@@ -132,6 +148,8 @@ def unsupported_reason(agent) -> str | None:
         return load_error()
     if sgemm_address() is None:
         return "libtorch_cpu exports no sgemm_"
+    if not sgemm_agrees():
+        return "libtorch_cpu's sgemm_ does not take the calls this code makes (not an LP64 BLAS?)"
     return None
 
 

@@ -194,6 +194,15 @@ static void concat_rows(float *x, const float *a, int sa, int cols_a, const floa
     }
 }
 
+/* Row-major C (M x N) = A (M x K) B (K x N) through `sgemm`: the caller compares it with its
+ * own product before trusting the sgemm (an ILP64 BLAS, say, would read the sizes wrong). */
+void sac_gemm_check(void *sgemm, int M, int N, int K, const float *A, const float *B, float *C) {
+    sac_model md;
+    memset(&md, 0, sizeof(md));
+    md.sgemm = (sgemm_fn)sgemm;
+    gemm(&md, 0, 0, M, N, K, 1.0f, A, K, B, N, 0.0f, C, N);
+}
+
 /* ------------------------------------------------------------------------- critic */
 static int critic_in(const sac_model *md, int i) {
     return i == 0 ? md->obs_dim + md->act_dim : md->hidden[i - 1];
