@@ -128,11 +128,17 @@ static void bias_act(float *h, const float *b, int rows, int cols, int act) {
     for (int r = 0; r < rows; r++) {
         float *row = h + (long)r * cols;
         if (act == ACT_RELU) {
-            for (int c = 0; c < cols; c++) { float v = row[c] + b[c]; row[c] = v > 0.0f ? v : 0.0f; }
+            for (int c = 0; c < cols; c++) {
+                const float v = row[c] + b[c];
+                row[c] = v > 0.0f ? v : 0.0f;
+            }
         } else if (act == ACT_TANH) {
             for (int c = 0; c < cols; c++) row[c] = tanhf(row[c] + b[c]);
         } else {
-            for (int c = 0; c < cols; c++) { float v = row[c] + b[c]; row[c] = v > 0.0f ? v : expm1f(v); }
+            for (int c = 0; c < cols; c++) {
+                const float v = row[c] + b[c];
+                row[c] = v > 0.0f ? v : expm1f(v);
+            }
         }
     }
 }
@@ -216,7 +222,8 @@ static void critic_forward(const sac_model *md, sac_workspace *ws, float *const 
     const float *in = ws->xc;
     for (int i = 0; i < L; i++) {
         const int fi = critic_in(md, i), fo = md->hidden[i];
-        gemm(md, 0, 0, n, fo, fi, 1.0f, in, fi, W[i] + (long)j * fi * fo, fo, 0.0f, ws->c[j][i], fo);
+        gemm(md, 0, 0, n, fo, fi, 1.0f, in, fi, W[i] + (long)j * fi * fo, fo, 0.0f, ws->c[j][i],
+             fo);
         bias_act(ws->c[j][i], B[i] + (long)j * fo, n, fo, md->activation);
         in = ws->c[j][i];
     }
@@ -398,7 +405,8 @@ sac_workspace *sac_workspace_new(const sac_model *md, int n) {
              (ws->argmin = calloc((size_t)n, sizeof(int)));
     for (int i = 0; ok && i < md->n_hidden; i++) {
         ok = (ws->a[i] = alloc((long)R * md->hidden[i])) != NULL;
-        for (int j = 0; ok && j < k; j++) ok = (ws->c[j][i] = alloc((long)n * md->hidden[i])) != NULL;
+        for (int j = 0; ok && j < k; j++)
+            ok = (ws->c[j][i] = alloc((long)n * md->hidden[i])) != NULL;
     }
     if (!ok) {
         sac_workspace_free(ws);
