@@ -228,13 +228,11 @@ static void critic_forward(const sac_model *md, sac_workspace *ws, float *const 
         in = ws->c[j][i];
     }
     const int fi = critic_in(md, L);
-    const float *w = W[L] + (long)j * fi, b = B[L][j];
-    for (int r = 0; r < n; r++) {
-        const float *h = in + (long)r * fi;
-        float s = 0.0f;
-        for (int c = 0; c < fi; c++) s += h[c] * w[c];
-        q[r] = s + b;
-    }
+    /* one output: q = h w as an (n, fi) x (fi, 1) sgemm (a plain C dot product does not
+     * vectorize without reassociating the sum) */
+    const float b = B[L][j];
+    gemm(md, 0, 0, n, 1, fi, 1.0f, in, fi, W[L] + (long)j * fi, 1, 0.0f, q, 1);
+    for (int r = 0; r < n; r++) q[r] += b;
 }
 
 /* Backprop dq = dL/dQ_j (n) through critic j (activations of critic_forward): with params,
