@@ -38,7 +38,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="ros2 run pripg_learner_node train",
         description="Train P2P-SAC (paper Algorithm 1) or a baseline on the Go2 arena. Defaults: "
         "the CPU protocol (P2P-SAC, MuJoCo Go2, 8 envs, 300k env steps: plateau T_p = 80k, annealing "
-        "T_d = 20k, then maturity; about 13 min on the 2-core development CPU); --paper gives the paper's budget (1M, T_p = 1e5, T_d = 0).",
+        "T_d = 20k, then maturity; about 10 min on the 2-core development CPU); --paper gives the paper's budget (1M, T_p = 1e5, T_d = 0).",
     )
     p.add_argument("--algo", choices=ALGORITHMS, default="p2p_sac")
     p.add_argument("--backend", choices=["mujoco", "kinematic"], default="mujoco")
