@@ -71,7 +71,6 @@ class CallStruct(ctypes.Structure):
                 ("g_action", _vp), ("g_log_pi", _vp), ("g_q_pi", _vp), ("g_mu", _vp),
                 ("g_log_pi_scalar", _f), ("g_q_pi_scalar", _f),
                 ("out_mu", _vp), ("out_action", _vp), ("out_log_pi", _vp), ("out_q_pi", _vp),
-                ("alpha_grad", _vp),
                 ("critic_loss", _f), ("sac_loss", _f), ("alpha_loss", _f), ("alpha", _f),
                 ("entropy", _f), ("q_mean", _f)]
 
@@ -261,7 +260,6 @@ class CompiledSACUpdate:
                           (agent.alpha_opt, c.alpha_adam)):
             adam.lr, adam.eps = opt.lr, opt.eps
             adam.beta1, adam.beta2 = opt.betas
-        c.alpha_grad = self.alpha_grad.data_ptr()
         return n
 
     def _run(self, fn, ws: int) -> None:
@@ -302,7 +300,6 @@ class CompiledSACUpdate:
             if grads[g] is None:
                 setattr(c, zero, 0.0)
         c.g_mu, c.g_action, c.g_log_pi, c.g_q_pi = (_ptr(g) for g in grads)
-        self._grads_alive = grads  # until the call returns
         ws, _ = self._workspace(c.n)
         self._run(self.lib.sac_backward, ws)
 

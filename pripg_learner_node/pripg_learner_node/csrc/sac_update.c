@@ -78,13 +78,12 @@ typedef struct {
     /* sac_forward's head outputs for the actor step (may be NULL): mu, u~ (n, p), log pi,
      * q_pi (n) of the rows of s */
     float *out_mu, *out_action, *out_log_pi, *out_q_pi;
-    float *alpha_grad; /* one float: dL_alpha / dlog_alpha (0 without autotune) */
     /* results: critic loss, SAC actor loss, alpha loss, alpha, entropy, mean Q */
     float critic_loss, sac_loss, alpha_loss, alpha, entropy, q_mean;
 } sac_call;
 
 typedef struct {
-    int n, hmax;
+    int n;
     float *x2;                              /* (2n, obs) actor input [s'; s] */
     float *a[MAX_HIDDEN];                   /* (2n, hidden[i]) actor activations */
     float *head_t;                          /* (2p, 2n) heads' pre-activations, transposed */
@@ -390,7 +389,6 @@ sac_workspace *sac_workspace_new(const sac_model *md, int n) {
     int hmax = 1;
     for (int i = 0; i < md->n_hidden; i++) hmax = md->hidden[i] > hmax ? md->hidden[i] : hmax;
     ws->n = n;
-    ws->hmax = hmax;
     int ok = (ws->x2 = alloc((long)R * md->obs_dim)) && (ws->head_t = alloc(2L * p * R)) &&
              (ws->u2 = alloc((long)R * p)) && (ws->log_pi2 = alloc(R)) &&
              (ws->mu_s = alloc((long)n * p)) && (ws->du_draw = alloc((long)n * p)) &&
@@ -533,15 +531,13 @@ int sac_backward(const sac_model *md, sac_workspace *ws, sac_call *call) {
     aps[nap++] = (sac_param *)&md->log_std_b;
     adam_step(aps, nap, &call->actor_adam);
 
-    /* temperature step */
+    /* temperature step; log_alpha's gradient buffer says dL_alpha/dlog_alpha (0 without it) */
+    if (!call->autotune_alpha) call->alpha_loss = 0.0f;
+    md->log_alpha.g[0] = call->alpha_loss;
     if (call->autotune_alpha) {
-        md->log_alpha.g[0] = call->alpha_loss;
         sac_param *la = (sac_param *)&md->log_alpha;
         adam_step(&la, 1, &call->alpha_adam);
-    } else {
-        call->alpha_loss = 0.0f;
     }
-    if (call->alpha_grad) *call->alpha_grad = call->alpha_loss;
 
     /* Polyak: phi_targ <- rho phi_targ + (1 - rho) phi (torch.lerp's form for weights < 0.5) */
     const float w = 1.0f - call->polyak;
