@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import signal
 import time
 
@@ -151,6 +152,51 @@ def test_signal_makes_stop_the_last_message(processes, ros, policy, sig, output)
     assert is_move(rig.commands[-2][1]) or is_stop(rig.commands[-2][1])
     assert is_stop(rig.commands[-1][1]), "the last message is not a stop"
     assert sum(is_move(m) for _, m in rig.commands) > 5
+
+
+def _group_gone(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+@pytest.mark.parametrize("output", ["sport", "twist"])
+def test_sigkill_leaves_the_stop_to_the_guard(processes, ros, policy, output):
+    """A node killed with SIGKILL cannot stop the robot itself: its stop guard does, on the
+    wire, after the last Move; the guard then exits by itself."""
+    rig = Rig(ros, output)
+    proc = deploy(processes, policy, "--output", output, "--status-period", "0.25")
+    rig.wait_ready(proc)
+    rig.moves_until_running()
+    rig.stream(0.3, 0.0)
+    assert rig.status and rig.status[-1]["stop_guard"] == "armed", rig.status[-1:]
+    proc.popen.send_signal(signal.SIGKILL)  # the node itself (the pip route's ros2 run execs)
+    rc = rig.wait_exit(proc, timeout=10.0, x=0.0)  # poses keep coming: no Move may follow
+    assert rc == -signal.SIGKILL
+    ros.spin_until(lambda: rig.commands and is_stop(rig.commands[-1][1]), 5.0, "the guard's stop")
+    t_last_move = next(t for t, m in reversed(rig.commands) if is_move(m))
+    rig.stream(0.5, 0.0)
+    assert sum(is_move(m) for _, m in rig.commands) > 5
+    after = [m for t, m in rig.commands if t > t_last_move]
+    assert after and all(is_stop(m) for m in after), "a Move came after the guard's stop"
+    ros.spin_until(lambda: _group_gone(proc.popen.pid), 10.0, "the stop guard to exit")
+    assert "died without stopping: StopMove sent" in proc.output(), proc.output()[-1500:]
+
+
+def test_clean_exit_releases_the_guard_without_a_second_stop(processes, ros, policy):
+    rig = Rig(ros)
+    proc = deploy(processes, policy)
+    rig.wait_ready(proc)
+    rig.moves_until_running()
+    proc.popen.send_signal(signal.SIGINT)
+    assert rig.wait_exit(proc, timeout=10.0, x=0.0) == 0
+    ros.spin_until(lambda: _group_gone(proc.popen.pid), 10.0, "the stop guard to exit")
+    rig.ros.spin_for(0.5)
+    last_move = max(k for k, (_, m) in enumerate(rig.commands) if is_move(m))
+    assert [is_stop(m) for _, m in rig.commands[last_move + 1:]] == [True]  # the node's one stop
+    assert "died without stopping" not in proc.output()
 
 
 def test_dry_run_sends_nothing_but_reports(processes, ros, policy):

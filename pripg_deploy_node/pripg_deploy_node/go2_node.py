@@ -13,6 +13,8 @@ Exit codes: 0 goal reached or stopped by SIGINT/SIGTERM, 1 an error in the contr
 policy file or arguments (one line on stderr, nothing sent), 3 geofence breached. On every
 exit the last message sent is a StopMove (zero Twist), published reliably; the node then waits
 (<= stop_ack_timeout) for the sport Response to it or the subscribers' DDS acknowledgement.
+A death the node cannot handle (SIGKILL, the OOM killer, a crash) is covered by the stop guard
+(stop_guard.py), a second process armed before the first command, which then sends the StopMove.
 """
 
 from __future__ import annotations
@@ -68,6 +70,8 @@ PARAMS = {  # ROS parameter name -> (argparse flag default, help)
     "yaw_ref": (math.pi / 2, "heading held and trained at (rad)"),
     "status_period": (1.0, "status topic / log line period (s)"),
     "stop_ack_timeout": (3.5, "wait this long for the final StopMove to be acknowledged (s)"),
+    "stop_guard": (True, "run the stop guard: a second process that sends StopMove if this one "
+                         "is killed (SIGKILL, OOM, a crash); --no-stop-guard: none"),
     "executor": ("single", "single (SingleThreadedExecutor) | events (rclpy EventsExecutor)"),
     "realtime_priority": (0, "SCHED_FIFO priority of the node's threads (command line only; "
                              "needs CAP_SYS_NICE or an rtprio limit), 0 = normal scheduling"),
@@ -84,7 +88,8 @@ def build_parser() -> argparse.ArgumentParser:
     for name, (default, help_) in PARAMS.items():
         flag = "--" + name.replace("_", "-")
         if isinstance(default, bool):
-            p.add_argument(flag, action="store_true", help=help_)
+            p.add_argument(flag, action=argparse.BooleanOptionalAction if default else "store_true",
+                           default=default, help=help_)
         elif isinstance(default, list):
             p.add_argument(flag, type=float, nargs=len(default), default=default, help=help_)
         else:
@@ -94,6 +99,57 @@ def build_parser() -> argparse.ArgumentParser:
                    help="record poses, commands and status to a rosbag2 MCAP bag by a recorder "
                    "process (default DIR: bags/go2-<time>); it is stopped after the final StopMove")
     return p
+
+
+class StopGuard:
+    """The stop guard process (stop_guard.py) and the pipe whose closing tells it the node died."""
+
+    def __init__(self, output: str, topic: str, stop_ack_timeout: float) -> None:
+        import subprocess
+
+        package_root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+        env = dict(os.environ)
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (package_root, env.get("PYTHONPATH")) if p)
+        # same process group: a Ctrl-C reaches it (it ignores it) and a harness's killpg too
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "pripg_deploy_node.stop_guard", "--output", output,
+             "--topic", topic, "--stop-ack-timeout", str(stop_ack_timeout)],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
+        self.released = False
+
+    def wait_armed(self, timeout: float = 30.0) -> None:
+        """Until the guard's publisher exists; ValueError if it exits or stays silent."""
+        import select
+
+        from .stop_guard import READY
+
+        deadline, out = time.monotonic() + timeout, b""
+        while READY.encode() not in out:
+            left = deadline - time.monotonic()
+            ready, _, _ = select.select([self.proc.stdout], [], [], max(left, 0.0))
+            chunk = os.read(self.proc.stdout.fileno(), 256) if ready else b""
+            if not chunk:
+                self.proc.kill()
+                raise ValueError("the stop guard did not start (--no-stop-guard runs without one)")
+            out += chunk
+
+    def state(self) -> str:
+        rc = self.proc.poll()
+        return "armed" if rc is None else f"exited ({rc})"
+
+    def release(self) -> None:
+        """The node has stopped the robot itself (or sent nothing): the guard exits silently."""
+        if self.released:
+            return
+        self.released = True
+        from .stop_guard import DONE
+
+        try:
+            self.proc.stdin.write(DONE.encode())
+            self.proc.stdin.close()
+            self.proc.wait(timeout=5.0)
+        except Exception:  # a dead or stuck guard: nothing to release
+            self.proc.kill()
 
 
 def start_recording(node: "Go2DeployNode", directory: str):
@@ -188,6 +244,8 @@ class Go2DeployNode(Node):
         self.ticks = self.sent = 0
         self.status_ticks, self.status_t = 0, time.monotonic()
         self.following = self.trigger.following
+        self.guard: StopGuard | None = None
+        self.guard_lost = False
         self.pose_wall = self.tick_wall = 0.0
         self.get_logger().info(f"policy {cfg['policy']} ({self.policy.meta.get('algo')}, "
                                f"{self.policy.meta.get('env_steps')} steps), goal {goal}, "
@@ -278,8 +336,13 @@ class Go2DeployNode(Node):
                   "last_command": self.last_cmd, "commands_sent": self.sent,
                   "pose": None if self.safety.pose is None else
                   [round(v, 4) for v in (self.safety.pose.x, self.safety.pose.y, self.safety.pose.yaw)],
-                  "poses_accepted": self.safety.accepted, "poses_rejected": dict(self.safety.rejected)}
+                  "poses_accepted": self.safety.accepted, "poses_rejected": dict(self.safety.rejected),
+                  "stop_guard": "off" if self.guard is None else self.guard.state()}
         self.status_pub.publish(String(data=json.dumps(status)))
+        if self.guard is not None and status["stop_guard"] != "armed" and not self.guard_lost:
+            self.guard_lost = True
+            self.get_logger().error(f"the stop guard {status['stop_guard']}: a kill of this node "
+                                    "would no longer send StopMove")
         self.get_logger().info("status " + json.dumps(status))
 
     def final_stop(self, executor) -> None:
@@ -327,12 +390,23 @@ def main(argv: list[str] | None = None) -> int:
             executor = EventsExecutor()
         else:
             executor = rclpy.executors.SingleThreadedExecutor()
-        if args.record is not None:
-            try:
+        try:
+            if node.pub is not None and node.cfg["stop_guard"]:
+                node.guard = StopGuard(node.cfg["output"], node.pub.topic_name,
+                                       node.cfg["stop_ack_timeout"])
+            if args.record is not None:
                 recorder = start_recording(node, args.record)
-            except ValueError as exc:
-                print(f"go2: error: {exc}", file=sys.stderr)
-                return 2
+            if node.guard is not None:
+                node.guard.wait_armed()
+        except ValueError as exc:  # nothing was sent: release the guard, so it sends nothing
+            print(f"go2: error: {exc}", file=sys.stderr)
+            if node.guard is not None:
+                node.guard.release()
+            if recorder is not None:
+                from pripg_sim_node.bag_io import stop_recorder
+
+                stop_recorder(recorder)
+            return 2
         executor.add_node(node)
         try:
             while node.exit_code is None and not stop:
@@ -344,6 +418,8 @@ def main(argv: list[str] | None = None) -> int:
             node.get_logger().info(f"{stop[0]}: stopping")
             node.exit_code = 0
         node.final_stop(executor)
+        if node.guard is not None:  # only now: a death before this line leaves it to the guard
+            node.guard.release()
         if recorder is not None:
             from pripg_sim_node.bag_io import stop_recorder
 
