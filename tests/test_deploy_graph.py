@@ -46,13 +46,14 @@ class Rig:
         ros.node.create_subscription(msg_type, topic, lambda m: self.commands.append((time.monotonic(), m)), RELIABLE)
         self.status: list[dict] = []
         self.k = 0  # poses published so far (callables of stream() get it)
+        self.frame_id = "world"  # of the poses published
         ros.node.create_subscription(String, "/pripg/deploy/status",
                                      lambda m: self.status.append(json.loads(m.data)), RELIABLE)
 
     def publish(self, x: float, y: float, yaw: float = math.pi / 2) -> float:
         msg = PoseStamped()
         msg.header.stamp = self.ros.node.get_clock().now().to_msg()
-        msg.header.frame_id = "world"
+        msg.header.frame_id = self.frame_id
         msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = float(x), float(y), 0.3
         msg.pose.orientation.z, msg.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
         self.pose_pub.publish(msg)

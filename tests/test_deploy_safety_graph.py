@@ -40,13 +40,15 @@ def test_stale_pose_stops_within_one_cycle_and_stays_stopped_until_fresh_poses(p
     assert proc.alive()
 
 
-@pytest.mark.parametrize("bad", ["nan", "inf", "jump"])
+@pytest.mark.parametrize("bad", ["nan", "inf", "jump", "frame"])
 def test_rejected_poses_do_not_drive_the_robot(processes, ros, policy, bad):
     rig = Rig(ros)
-    proc = deploy(processes, policy, "--status-period", "0.25")
+    proc = deploy(processes, policy, "--status-period", "0.25", "--pose-frame", "world")
     rig.wait_ready(proc)
     rig.moves_until_running()
-    value = {"nan": math.nan, "inf": math.inf, "jump": 1.0}[bad]
+    value = {"nan": math.nan, "inf": math.inf, "jump": 1.0, "frame": 0.0}[bad]
+    if bad == "frame":
+        rig.frame_id = "mocap_y_up"  # good numbers in a frame the node was not told to expect
     t_bad = time.monotonic()
     rig.stream(1.0, value)  # bad poses keep coming at 50 Hz
     after = [(t, m) for t, m in rig.commands if t > t_bad]
@@ -54,7 +56,7 @@ def test_rejected_poses_do_not_drive_the_robot(processes, ros, policy, bad):
     assert stops, "no StopMove while only bad poses arrive"
     assert not any(is_move(m) for t, m in after if t >= stops[0])
     ros.spin_until(lambda: rig.status and rig.status[-1]["state"] == "stale", 3.0, "stale status")
-    reason = "jump" if bad == "jump" else "nonfinite"
+    reason = {"jump": "jump", "frame": "frame"}.get(bad, "nonfinite")
     assert rig.status[-1]["poses_rejected"][reason] > 10
     assert rig.status[-1]["pose"][0] == pytest.approx(0.0)  # the last good pose
     assert proc.alive()

@@ -176,6 +176,17 @@ def test_standin_y_up_output_round_trips_through_pose_input():
         assert (p.x, p.y, p.yaw) == pytest.approx((0.7, -1.1, yaw))
 
 
+def test_origin_and_yaw_offset_move_the_mocap_pose_into_the_arena():
+    cfg = PoseConfig(origin=(0.5, -1.0), yaw_offset=-0.25)
+    p = planar_pose((1.0, 2.0, 0.3), _quat_z(math.pi / 2 + 0.25), cfg)
+    assert (p.x, p.y, p.yaw) == pytest.approx((1.5, 1.0, math.pi / 2))
+    assert planar_pose((0, 0, 0), _quat_z(3.0), PoseConfig(yaw_offset=0.5)).yaw == \
+        pytest.approx(3.5 - 2 * math.pi)  # wrapped
+    for bad in ({"origin": (math.nan, 0.0)}, {"origin": (1.0,)}, {"yaw_offset": math.inf}):
+        with pytest.raises(ValueError):
+            PoseConfig(**bad)
+
+
 def test_nonfinite_or_zero_quaternion_makes_a_nonfinite_pose():
     assert not planar_pose((math.nan, 0, 0), _quat_z(0)).finite()
     assert not planar_pose((0, math.inf, 0), _quat_z(0)).finite()
@@ -209,12 +220,22 @@ def test_nonfinite_jump_and_repeated_stamp_are_rejected():
     assert m.offer(_pose(0.01, 0), 0.01, stamp=10.0) == "stamp"
     assert m.pose == _pose(0, 0)  # never replaced by a rejected pose
     assert m.offer(_pose(0.2, 0), 0.01, stamp=10.01) is None  # within 0.25 + 2 * 0.01
-    assert m.rejected == {"nonfinite": 2, "jump": 1, "stamp": 1}
+    assert m.rejected == {"frame": 0, "nonfinite": 2, "jump": 1, "stamp": 1}
     # after a gap a proportionally larger motion is plausible, up to max_gap
     assert m.offer(_pose(1.0, 0), 0.41, stamp=10.4) is None
     assert m.offer(_pose(1.0, 1.3), 10.0, stamp=11.0) == "jump"  # > 0.25 + 2 * 0.5
     assert m.offer(_pose(1.0, 1.2), 10.0, stamp=11.0) is None
     assert m.decide(10.01) is Decision.RUN
+
+
+def test_pose_in_another_frame_is_rejected_when_a_frame_is_set():
+    m = SafetyMonitor(SafetyConfig(frame_id="world"))
+    assert m.offer(_pose(0, 0), 0.0, frame_id="map") == "frame"
+    assert m.pose is None and m.rejected["frame"] == 1
+    assert m.offer(_pose(0, 0), 0.01, frame_id="world") is None
+    assert m.offer(_pose(0, 0.01), 0.02) is None  # no frame given: not checked
+    anyframe = SafetyMonitor(SafetyConfig())
+    assert anyframe.offer(_pose(0, 0), 0.0, frame_id="map") is None
 
 
 def test_geofence_and_goal_latch():

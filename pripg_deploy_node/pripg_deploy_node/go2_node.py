@@ -59,6 +59,10 @@ PARAMS = {  # ROS parameter name -> (argparse flag default, help)
                         "a multiple of the rate (within 2 percent), else timer. The timer always "
                         "catches stale poses"),
     "up_axis": ("z", "mocap up axis: z | y (Motive default)"),
+    "pose_frame": ("", "accept only poses whose header.frame_id is this, e.g. world (empty: any)"),
+    "origin": ([0.0, 0.0], "arena coordinates X Y of the mocap origin (m), added to every position"),
+    "yaw_offset": (0.0, "added to the measured heading (rad): for a rigid body whose x axis is "
+                        "not the Go2's forward direction"),
     "pose_timeout": (0.1, "stop when the last good pose is older (s)"),
     "max_jump": (0.25, "reject a pose farther than this (+ 1 m/s * min(dt, 0.5 s)) from the last (m)"),
     "geofence": ([-2.2, 2.0, -2.0, 3.5], "X_MIN X_MAX Y_MIN Y_MAX (m)"),
@@ -206,10 +210,11 @@ class Go2DeployNode(Node):
         self.trigger = CycleTrigger(TriggerConfig(mode=cfg["trigger"], rate=cfg["rate"]))
         goal = tuple(float(v) for v in cfg["goal"])
         self.goal = goal
-        self.pose_cfg = PoseConfig(up_axis=cfg["up_axis"])
+        self.pose_cfg = PoseConfig(up_axis=cfg["up_axis"], origin=tuple(float(v) for v in cfg["origin"]),
+                                   yaw_offset=float(cfg["yaw_offset"]))
         self.safety = SafetyMonitor(SafetyConfig(
             pose_timeout=cfg["pose_timeout"], max_jump=cfg["max_jump"], geofence=tuple(cfg["geofence"]),
-            goal=goal, goal_radius=cfg["goal_radius"]))
+            goal=goal, goal_radius=cfg["goal_radius"], frame_id=cfg["pose_frame"]))
         self.shaper = CommandShaper(CommandConfig(cfg["max_vx"], cfg["max_vy"], cfg["max_wz"],
                                                   cfg["smoothing_tau"], cfg["yaw_hold_gain"],
                                                   cfg["yaw_ref"]))
@@ -256,9 +261,12 @@ class Go2DeployNode(Node):
         now = time.monotonic()
         p, q = msg.pose.position, msg.pose.orientation
         pose = planar_pose((p.x, p.y, p.z), (q.x, q.y, q.z, q.w), self.pose_cfg)
-        reason = self.safety.offer(pose, now, stamp_seconds(msg.header.stamp.sec, msg.header.stamp.nanosec))
+        reason = self.safety.offer(pose, now, stamp_seconds(msg.header.stamp.sec, msg.header.stamp.nanosec),
+                                   msg.header.frame_id)
         if reason is not None:
-            self.get_logger().warning(f"pose rejected ({reason}): {pose}", throttle_duration_sec=1.0)
+            what = f"frame {msg.header.frame_id!r}, expected {self.cfg['pose_frame']!r}" \
+                if reason == "frame" else str(pose)
+            self.get_logger().warning(f"pose rejected ({reason}): {what}", throttle_duration_sec=1.0)
             return
         self.pose_wall = time.time()
         run = self.trigger.on_pose(now)

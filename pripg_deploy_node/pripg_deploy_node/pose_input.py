@@ -35,6 +35,9 @@ class PoseConfig:
     def __post_init__(self) -> None:
         if self.up_axis not in ("z", "y"):
             raise ValueError(f"up_axis must be 'z' or 'y', got {self.up_axis!r}")
+        if len(self.origin) != 2 or not all(math.isfinite(v) for v in (*self.origin, self.yaw_offset)):
+            raise ValueError(f"origin (2 values) and yaw_offset must be finite, got {self.origin}, "
+                             f"{self.yaw_offset}")
 
 
 @dataclass(frozen=True)

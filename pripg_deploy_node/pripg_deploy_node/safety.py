@@ -1,6 +1,7 @@
 """Safety monitor of the deployment loop: which poses to trust and when the Go2 must stop.
 
 Pose gate (every incoming pose):
+  - a header frame_id other than the configured one (if one is set) -> rejected ("frame");
   - non-finite position or orientation -> rejected ("nonfinite");
   - a header stamp that does not advance (a repeated or reordered sample) -> rejected ("stamp");
     a zero stamp skips this check;
@@ -52,7 +53,8 @@ class Decision(enum.Enum):
 class SafetyConfig:
     """pose_timeout (s); max_jump (m), max_speed (m/s), max_gap (s) of the jump test; geofence
     (x_min, x_max, y_min, y_max), default the paper's arena [-2.2, 2.0] x [-2.0, 3.5];
-    goal and goal_radius (paper: (0, 2.8), 0.3 m)."""
+    goal and goal_radius (paper: (0, 2.8), 0.3 m); frame_id: the only header frame accepted
+    ("" accepts any)."""
 
     pose_timeout: float = 0.1
     max_jump: float = 0.25
@@ -61,6 +63,7 @@ class SafetyConfig:
     geofence: tuple[float, float, float, float] = (-2.2, 2.0, -2.0, 3.5)
     goal: tuple[float, float] = (0.0, 2.8)
     goal_radius: float = 0.3
+    frame_id: str = ""
 
     def __post_init__(self) -> None:
         if not self.pose_timeout > 0:
@@ -82,14 +85,19 @@ class SafetyMonitor:
     pose: PlanarPose | None = None  # last accepted pose
     arrival: float = -math.inf  # its arrival time
     stamp: float = 0.0  # its header stamp (s)
-    rejected: dict[str, int] = field(default_factory=lambda: {"nonfinite": 0, "stamp": 0, "jump": 0})
+    rejected: dict[str, int] = field(default_factory=lambda: {"frame": 0, "nonfinite": 0, "stamp": 0,
+                                                              "jump": 0})
     accepted: int = 0
     latched: Decision | None = None
 
-    def offer(self, pose: PlanarPose, arrival: float, stamp: float = 0.0) -> str | None:
-        """Gate one pose; returns None if accepted, else the rejection reason."""
+    def offer(self, pose: PlanarPose, arrival: float, stamp: float = 0.0,
+              frame_id: str | None = None) -> str | None:
+        """Gate one pose (frame_id: its header's, None = not checked); returns None if
+        accepted, else the rejection reason."""
         reason = None
-        if not pose.finite():
+        if self.config.frame_id and frame_id is not None and frame_id != self.config.frame_id:
+            reason = "frame"
+        elif not pose.finite():
             reason = "nonfinite"
         elif stamp > 0.0 and self.stamp > 0.0 and stamp <= self.stamp:
             reason = "stamp"
