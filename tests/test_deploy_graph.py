@@ -208,3 +208,21 @@ def test_dry_run_sends_nothing_but_reports(processes, ros, policy):
     assert rig.status and rig.status[-1]["state"] == "run"
     assert rig.status[-1]["last_command"][0] > 0.1
     assert rig.commands == [] and proc.alive()
+
+
+def test_ros_parameters_configure_the_node_like_the_flags(processes, ros, policy):
+    """`--ros-args -p name:=value` sets what the flags set (here: no flag at all)."""
+    rig = Rig(ros, "twist")
+    proc = processes.ros2_run("pripg_deploy_node", "go2", "--ros-args", "-p", f"policy:={policy}",
+                              "-p", "output:=twist", "-p", "status_period:=0.25",
+                              "-p", "pose_frame:=world", "-p", "goal:=[0.0, 2.0]", "-p", "stop_guard:=false")
+    rig.wait_ready(proc)
+    rig.moves_until_running()
+    rig.stream(0.5, 0.0)
+    status = rig.status[-1]
+    assert status["stop_guard"] == "off" and status["state"] == "run", status
+    assert "goal (0.0, 2.0)" in proc.output()
+    rig.frame_id = "map"
+    rig.stream(0.5, 0.0)
+    ros.spin_for(0.3)
+    assert rig.status[-1]["poses_rejected"]["frame"] > 10
