@@ -26,7 +26,7 @@ cycles at the end (its status topic), node_trigger_switches = its log lines of e
 
     python benchmarks/bench_deploy.py [--duration 15] [--cases auto@100 auto@120 ...]
         [--transport default|udp] [--executors single events] [--node-realtime-priority N]
-        [--realtime-priority 0] [--policy P.pt]
+        [--realtime-priority 0] [--policy P.pt] [--node-args='ARGS' ...]
 """
 
 from __future__ import annotations
@@ -105,7 +105,8 @@ def pct(x: list[float] | np.ndarray, q: float) -> float | None:
 
 
 def measure(mode: str, executor: str, policy: Path, duration: float, warmup: float,
-            realtime: int, pose_rate: float, spin: float, node_realtime: int | None) -> dict:
+            realtime: int, pose_rate: float, spin: float, node_realtime: int | None,
+            node_args: list[str] = ()) -> dict:
     import rclpy
     from rclpy.experimental import EventsExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -122,7 +123,8 @@ def measure(mode: str, executor: str, policy: Path, duration: float, warmup: flo
         subprocess.Popen([str(Path(sys.prefix) / "bin" / "ros2"), "run", "pripg_deploy_node", "go2",
                           "--policy", str(policy), "--trace", "--trigger", mode,
                           "--status-period", "1.0", "--executor", executor,
-                          *([] if node_realtime is None else ["--realtime-priority", str(node_realtime)])],
+                          *([] if node_realtime is None else ["--realtime-priority", str(node_realtime)]),
+                          *node_args],
                          start_new_session=True,
                          stdout=node_log, stderr=subprocess.STDOUT),
     ]
@@ -189,7 +191,7 @@ def measure(mode: str, executor: str, policy: Path, duration: float, warmup: flo
     return {
         "mode": mode, "executor": executor, "standins_realtime_priority": realtime,
         "node_realtime_priority": "node default (0)" if node_realtime is None else node_realtime,
-        "pose_rate_hz": pose_rate, "commands": len(rows),
+        "pose_rate_hz": pose_rate, "node_args": list(node_args), "commands": len(rows),
         "node_trigger": status[-1].get("trigger") if status else None,
         "node_trigger_switches": switches,  # the node's log lines, warm-up included
         "loop_rate_hz": round(1e3 / float(np.mean(intervals)), 2),
@@ -230,6 +232,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--node-realtime-priority", type=int, default=None,
                    help="the deploy node's --realtime-priority (default: the node's own default)")
     p.add_argument("--policy", type=Path, help="policy file (default: a random 2x256 actor)")
+    p.add_argument("--node-args", action="append", type=lambda s: s.split(), metavar="'ARGS'",
+                   help="extra arguments of the deploy node, one quoted string per variant (repeat "
+                   "the option); each case runs once per variant, e.g. --node-args='' "
+                   "--node-args='--no-stop-guard'")
     a = p.parse_args(argv)
     cases = []
     for case in a.cases:
@@ -248,9 +254,10 @@ def main(argv: list[str] | None = None) -> int:
 
             policy = Path(tmp) / "random_2x256.pt"
             write_demo_policy(policy, random=True)
+        variants = a.node_args or [[]]
         results = [measure(m, e, policy, a.duration, a.warmup, a.realtime_priority, r,
-                           1e-3 * a.publisher_spin_ms, a.node_realtime_priority)
-                   for m, r in cases for e in a.executors]
+                           1e-3 * a.publisher_spin_ms, a.node_realtime_priority, v)
+                   for m, r in cases for e in a.executors for v in variants]
     goals = {"latency_p99_ms": 5.0, "jitter_p99_ms": 2.0}
     out = {"benchmark": "deploy", "policy": str(a.policy or "random 2x256 actor (relu)"),
            "cpu_count": os.cpu_count(), "load_avg_1min": round(os.getloadavg()[0], 2),

@@ -6,7 +6,10 @@ For each spawn (Arena.sample_spawns, seeded): start `ros2 run pripg_sim_node go2
 pripg_deploy_node go2 --policy P`, and watch the stand-in's state until the deploy node exits.
 A spawn counts as reached when the deploy node exits 0 (goal reached, StopMove sent) with the
 robot within the goal radius (+5 cm of coasting), never in contact with a cylinder or wall and
-never fallen. Prints one JSON line per spawn, then a JSON summary.
+never fallen, and the last request the stand-in executed is a StopMove. Prints one JSON line per
+spawn, then a JSON summary: wall_s runs from the deploy node's start to its exit (start-up,
+the stop guard and the final StopMove's acknowledgement included), drive_s from the first Move
+the stand-in executed to its first StopMove.
 
     .venv/bin/python benchmarks/bench_deploy_course.py --policy runs/<run>/checkpoints/policy_best.pt [--spawns 6]
         [--pose-rate 120]
@@ -45,6 +48,7 @@ def run_spawn(policy: str, x: float, y: float, log_dir: Path, timeout: float,
         processes.ros2_run("pripg_sim_node", "go2_standin", "--backend", "mujoco", "--x", f"{x}", "--y", f"{y}",
                            "--pose-rate", f"{pose_rate}")
         ros.spin_until(lambda: bool(states), 40.0, "the stand-in")
+        requests = ros.collect(String, "/go2_standin/requests", QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE))
         t0 = time.monotonic()
         deploy = processes.ros2_run("pripg_deploy_node", "go2", "--policy", policy, "--status-period", "0.5")
         status = ros.collect(String, "/pripg/deploy/status", QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
@@ -55,10 +59,15 @@ def run_spawn(policy: str, x: float, y: float, log_dir: Path, timeout: float,
         triggers = collections.Counter(s["trigger"] for s in statuses if s["state"] == "run")
         trace = [json.loads(m.data) for m in states]
         final = trace[-1]
+        reqs = [json.loads(m.data) for m in requests]  # what the stand-in executed, with its clock
+        moves = [r["t"] for r in reqs if r["api_id"] == 1008]
+        stops = [r["t"] for r in reqs if r["api_id"] == 1003 and moves and r["t"] > moves[0]]
         return {"spawn": [round(x, 3), round(y, 3)], "exit_code": deploy.popen.poll(),
                 "wall_s": round(time.monotonic() - t0, 2), "final": [round(final["x"], 3), round(final["y"], 3)],
                 "goal_distance": round(math.hypot(final["x"], final["y"] - 2.8), 3),
                 "collided": any(t["collided"] for t in trace), "fallen": any(t["fallen"] for t in trace),
+                "drive_s": round(stops[0] - moves[0], 2) if stops else None,  # first Move to StopMove
+                "last_request_stop": bool(reqs) and reqs[-1]["api_id"] == 1003,
                 "status_while_running": dict(triggers)}  # 2 Hz samples: what drove the cycles
     finally:
         processes.stop_all()
@@ -86,11 +95,12 @@ def main() -> None:
                                      args.pose_rate))
             print(json.dumps(results[-1]), flush=True)
     reached = [r for r in results if r["exit_code"] == 0 and r["goal_distance"] < arena.goal_radius + 0.05
-               and not r["collided"] and not r["fallen"]]
+               and not r["collided"] and not r["fallen"] and r["last_request_stop"]]
     print(json.dumps({"benchmark": "deploy_course", "policy": args.policy, "pose_rate_hz": args.pose_rate,
                       "spawns": len(results),
                       "reached_goal_without_collision": len(reached),
-                      "mean_wall_s": float(np.mean([r["wall_s"] for r in reached])) if reached else None}))
+                      "mean_wall_s": float(np.mean([r["wall_s"] for r in reached])) if reached else None,
+                      "mean_drive_s": float(np.mean([r["drive_s"] for r in reached])) if reached else None}))
 
 
 if __name__ == "__main__":

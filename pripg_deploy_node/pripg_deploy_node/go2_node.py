@@ -20,6 +20,7 @@ A death the node cannot handle (SIGKILL, the OOM killer, a crash) is covered by 
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import math
 import os
@@ -416,6 +417,12 @@ def main(argv: list[str] | None = None) -> int:
                 stop_recorder(recorder)
             return 2
         executor.add_node(node)
+        # The start-up objects (torch, rclpy: ~180k) go to the permanent generation. A full
+        # collection over them takes 70-130 ms here, longer than the pose timeout; the loop
+        # allocates too little to trigger one in runs of minutes (measured: the first came in
+        # the teardown), but after freeze() one would scan only what the loop allocated.
+        gc.collect()
+        gc.freeze()
         try:
             while node.exit_code is None and not stop:
                 executor.spin_once(timeout_sec=0.05)
