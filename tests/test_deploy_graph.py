@@ -200,6 +200,30 @@ def test_clean_exit_releases_the_guard_without_a_second_stop(processes, ros, pol
     assert "died without stopping" not in proc.output()
 
 
+def _process_state(pid: int) -> str:
+    with open(f"/proc/{pid}/stat") as f:
+        return f.read().rsplit(")", 1)[1].split()[0]
+
+
+def test_ctrl_z_stops_the_robot_before_suspending_and_resumes_on_fresh_poses(processes, ros, policy):
+    rig = Rig(ros)
+    proc = deploy(processes, policy)
+    rig.wait_ready(proc)
+    rig.moves_until_running()
+    t_signal = time.monotonic()
+    proc.popen.send_signal(signal.SIGTSTP)
+    rig.stream(1.0, 0.0)  # the poses keep coming while it is suspended
+    assert _process_state(proc.popen.pid) == "T", "the node did not suspend itself"
+    stops = [t for t, m in rig.commands if t > t_signal and is_stop(m)]
+    assert stops and stops[0] - t_signal < 0.3, "no StopMove before the suspension"
+    assert not any(is_move(m) for t, m in rig.commands if t > stops[0]), "moved while suspended"
+    n = len(rig.commands)
+    proc.popen.send_signal(signal.SIGCONT)
+    rig.stream(1.0, 0.0)
+    assert any(is_move(m) for _, m in rig.commands[n:]), "did not resume with fresh poses"
+    assert proc.alive() and "resumed" in proc.output()
+
+
 def test_dry_run_sends_nothing_but_reports(processes, ros, policy):
     rig = Rig(ros)
     proc = deploy(processes, policy, "--dry-run", "--status-period", "0.25")

@@ -9,6 +9,7 @@ is a multiple of the control rate; trigger.py) the cycle runs on the pose's arri
 `--realtime-priority N` (SCHED_FIFO) removes most scheduling jitter on a busy computer
 (benchmarks/bench_deploy.py measures all of these).
 
+Ctrl-Z (SIGTSTP) sends StopMove before the process suspends itself.
 Exit codes: 0 goal reached or stopped by SIGINT/SIGTERM, 1 an error in the control loop, 2 bad
 policy file or arguments (one line on stderr, nothing sent), 3 geofence breached. On every
 exit the last message sent is a StopMove (zero Twist), published reliably; the node then waits
@@ -354,6 +355,19 @@ class Go2DeployNode(Node):
                                     "would no longer send StopMove")
         self.get_logger().info("status " + json.dumps(status))
 
+    def suspend(self) -> None:
+        """Ctrl-Z (SIGTSTP): StopMove, acknowledged (<= 0.5 s), then the process stops itself.
+        After SIGCONT (`fg`) the loop goes on; the last pose is stale by then, so the robot
+        stays stopped until fresh poses arrive."""
+        self.get_logger().warning("SIGTSTP: StopMove, then suspended (fg or SIGCONT resumes)")
+        self.shaper.reset()
+        if self.pub is not None:
+            self.send(None)
+            self.last_stop, self.last_cmd = time.monotonic(), "stop"
+            self.pub.wait_for_all_acked(Duration(nanoseconds=500_000_000))
+        os.kill(os.getpid(), signal.SIGSTOP)
+        self.get_logger().info("resumed: moving again once the poses are fresh")
+
     def final_stop(self, executor) -> None:
         """StopMove as the last message, delivered: wait (<= stop_ack_timeout) for the robot's
         Response to it or, failing that, for every subscriber's DDS acknowledgement (Fast DDS
@@ -391,9 +405,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f"go2: error: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}",
                   file=sys.stderr)
             return 2
-        stop = []
+        stop, suspend = [], []
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda s, _f: stop.append(signal.Signals(s).name))
+        signal.signal(signal.SIGTSTP, lambda _s, _f: suspend.append(True))  # Ctrl-Z
         if node.cfg["executor"] == "events":  # spin_once with a finite timeout only (FACTS.md)
             from rclpy.experimental import EventsExecutor
             executor = EventsExecutor()
@@ -426,6 +441,9 @@ def main(argv: list[str] | None = None) -> int:
         try:
             while node.exit_code is None and not stop:
                 executor.spin_once(timeout_sec=0.05)
+                if suspend and not stop:
+                    suspend.clear()
+                    node.suspend()
         except Exception as exc:  # never leave the robot moving: stop, then report
             node.get_logger().error(f"control loop failed: {exc!r}; stopping")
             node.exit_code = 1
