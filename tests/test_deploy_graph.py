@@ -186,6 +186,29 @@ def test_sigkill_leaves_the_stop_to_the_guard(processes, ros, policy, output):
     assert "died without stopping: StopMove sent" in proc.output(), proc.output()[-1500:]
 
 
+def test_a_frozen_control_loop_gets_the_guards_stop_and_moves_again_after(processes, ros, policy):
+    """SIGSTOP freezes the node (it cannot handle it): its heartbeat stops, and the guard sends
+    StopMove after --hang-timeout; after SIGCONT the node's own commands take over again."""
+    rig = Rig(ros)
+    proc = deploy(processes, policy, "--hang-timeout", "0.3")
+    rig.wait_ready(proc)
+    rig.moves_until_running()
+    rig.stream(0.3, 0.0)
+    t_freeze = time.monotonic()
+    proc.popen.send_signal(signal.SIGSTOP)
+    rig.stream(1.0, 0.0)  # poses keep coming
+    stops = [t for t, m in rig.commands if t > t_freeze and is_stop(m)]
+    assert stops, ("no StopMove from the guard while the node was frozen", [(round(t - t_freeze, 3), m.header.identity.api_id) for t, m in rig.commands[-30:]])
+    assert 0.25 < stops[0] - t_freeze < 0.3 + 0.25, stops[0] - t_freeze
+    assert not any(is_move(m) for t, m in rig.commands if t > stops[0])
+    n = len(rig.commands)
+    proc.popen.send_signal(signal.SIGCONT)
+    rig.stream(1.0, 0.0)
+    assert any(is_move(m) for _, m in rig.commands[n:]), "did not move again after SIGCONT"
+    assert "control loop has not run for" in proc.output()
+    assert proc.alive()
+
+
 def test_clean_exit_releases_the_guard_without_a_second_stop(processes, ros, policy):
     rig = Rig(ros)
     proc = deploy(processes, policy)

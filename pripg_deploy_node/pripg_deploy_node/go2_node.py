@@ -14,8 +14,9 @@ Exit codes: 0 goal reached or stopped by SIGINT/SIGTERM, 1 an error in the contr
 policy file or arguments (one line on stderr, nothing sent), 3 geofence breached. On every
 exit the last message sent is a StopMove (zero Twist), published reliably; the node then waits
 (<= stop_ack_timeout) for the sport Response to it or the subscribers' DDS acknowledgement.
-A death the node cannot handle (SIGKILL, the OOM killer, a crash) is covered by the stop guard
-(stop_guard.py), a second process armed before the first command, which then sends the StopMove.
+A death the node cannot handle (SIGKILL, the OOM killer, a crash), or a control loop that stops
+running (hang_timeout), is covered by the stop guard (stop_guard.py), a second process armed
+before the first command, which then sends the StopMove.
 """
 
 from __future__ import annotations
@@ -43,6 +44,7 @@ from .command import SPORT_REQUEST_TOPIC, CommandConfig, CommandShaper, fill_spo
 from .policy import PolicyLoadError, load_deploy_policy
 from .pose_input import PoseConfig, observation, planar_pose, stamp_seconds
 from .safety import Decision, SafetyConfig, SafetyMonitor
+from .stop_guard import StopGuard
 from .trigger import MODES as TRIGGER_MODES
 from .trigger import CycleTrigger, TriggerConfig
 
@@ -77,7 +79,9 @@ PARAMS = {  # ROS parameter name -> (argparse flag default, help)
     "status_period": (1.0, "status topic / log line period (s)"),
     "stop_ack_timeout": (3.5, "wait this long for the final StopMove to be acknowledged (s)"),
     "stop_guard": (True, "run the stop guard: a second process that sends StopMove if this one "
-                         "is killed (SIGKILL, OOM, a crash); --no-stop-guard: none"),
+                         "is killed (SIGKILL, OOM, a crash) or its loop stops; --no-stop-guard: none"),
+    "hang_timeout": (0.3, "the stop guard sends StopMove when the control loop has not run for "
+                          "this long (s), 0 = only on death"),
     "executor": ("single", "single (SingleThreadedExecutor) | events (rclpy EventsExecutor)"),
     "realtime_priority": (0, "SCHED_FIFO priority of the node's threads (command line only; "
                              "needs CAP_SYS_NICE or an rtprio limit), 0 = normal scheduling"),
@@ -105,57 +109,6 @@ def build_parser() -> argparse.ArgumentParser:
                    help="record poses, commands and status to a rosbag2 MCAP bag by a recorder "
                    "process (default DIR: bags/go2-<time>); it is stopped after the final StopMove")
     return p
-
-
-class StopGuard:
-    """The stop guard process (stop_guard.py) and the pipe whose closing tells it the node died."""
-
-    def __init__(self, output: str, topic: str, stop_ack_timeout: float) -> None:
-        import subprocess
-
-        package_root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-        env = dict(os.environ)
-        env["PYTHONPATH"] = os.pathsep.join(p for p in (package_root, env.get("PYTHONPATH")) if p)
-        # same process group: a Ctrl-C reaches it (it ignores it) and a harness's killpg too
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "pripg_deploy_node.stop_guard", "--output", output,
-             "--topic", topic, "--stop-ack-timeout", str(stop_ack_timeout)],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
-        self.released = False
-
-    def wait_armed(self, timeout: float = 30.0) -> None:
-        """Until the guard's publisher exists; ValueError if it exits or stays silent."""
-        import select
-
-        from .stop_guard import READY
-
-        deadline, out = time.monotonic() + timeout, b""
-        while READY.encode() not in out:
-            left = deadline - time.monotonic()
-            ready, _, _ = select.select([self.proc.stdout], [], [], max(left, 0.0))
-            chunk = os.read(self.proc.stdout.fileno(), 256) if ready else b""
-            if not chunk:
-                self.proc.kill()
-                raise ValueError("the stop guard did not start (--no-stop-guard runs without one)")
-            out += chunk
-
-    def state(self) -> str:
-        rc = self.proc.poll()
-        return "armed" if rc is None else f"exited ({rc})"
-
-    def release(self) -> None:
-        """The node has stopped the robot itself (or sent nothing): the guard exits silently."""
-        if self.released:
-            return
-        self.released = True
-        from .stop_guard import DONE
-
-        try:
-            self.proc.stdin.write(DONE.encode())
-            self.proc.stdin.close()
-            self.proc.wait(timeout=5.0)
-        except Exception:  # a dead or stuck guard: nothing to release
-            self.proc.kill()
 
 
 def start_recording(node: "Go2DeployNode", directory: str):
@@ -205,6 +158,8 @@ class Go2DeployNode(Node):
         if not cfg["policy"]:
             raise ValueError("no policy file given (--policy PATH or -p policy:=PATH)")
         self.policy = load_deploy_policy(cfg["policy"])  # PolicyLoadError before any publisher
+        if not cfg["hang_timeout"] >= 0:
+            raise ValueError(f"hang_timeout {cfg['hang_timeout']}: need >= 0 (0 = off)")
         if cfg["output"] not in ("sport", "twist") or not cfg["rate"] > 0 or \
                 cfg["executor"] not in ("single", "events") or cfg["trigger"] not in TRIGGER_MODES:
             raise ValueError("need output sport|twist, rate > 0, executor single|events, "
@@ -253,6 +208,7 @@ class Go2DeployNode(Node):
         self.following = self.trigger.following
         self.guard: StopGuard | None = None
         self.guard_lost = False
+        self.guard_ok = False  # see guard_matched
         self.pose_wall = self.tick_wall = 0.0
         self.get_logger().info(f"policy {cfg['policy']} ({self.policy.meta.get('algo')}, "
                                f"{self.policy.meta.get('env_steps')} steps), goal {goal}, "
@@ -298,9 +254,13 @@ class Go2DeployNode(Node):
         if self.exit_code is not None:
             return
         self.trigger.cycle(now)
+        if self.guard is not None:
+            self.guard.beat()
         self.tick_wall = time.time()
         self.ticks += 1
         d = self.safety.decide(now)
+        if d is Decision.RUN and not self.guard_matched():
+            d = Decision.WAIT  # no first Move before the stop guard reaches the robot too
         if d is not self.decision:
             self.get_logger().info(f"state {self.decision.value} -> {d.value} (pose age "
                                    f"{1e3 * self.safety.age(now):.0f} ms, pose {self.safety.pose})")
@@ -319,6 +279,16 @@ class Go2DeployNode(Node):
             if d.terminal:
                 self.exit_code = EXIT_CODES[d]
                 self.get_logger().info(f"{d.value}: stopped at {self.safety.pose}, exit {self.exit_code}")
+
+    def guard_matched(self) -> bool:
+        """True once the stop guard's publisher has matched as many subscribers as ours (it
+        stays True: a subscriber that joins later must not stall the loop)."""
+        if self.guard is None or self.guard_ok:
+            return True
+        if self.guard.matched() >= self.pub.get_subscription_count():
+            self.guard_ok = True
+            self.get_logger().info(f"stop guard armed ({self.guard.matched()} subscriber(s))")
+        return self.guard_ok
 
     def send(self, cmd):
         if self.pub is None:
@@ -417,7 +387,7 @@ def main(argv: list[str] | None = None) -> int:
         try:
             if node.pub is not None and node.cfg["stop_guard"]:
                 node.guard = StopGuard(node.cfg["output"], node.pub.topic_name,
-                                       node.cfg["stop_ack_timeout"])
+                                       node.cfg["stop_ack_timeout"], node.cfg["hang_timeout"])
             if args.record is not None:
                 recorder = start_recording(node, args.record)
             if node.guard is not None:
@@ -450,6 +420,8 @@ def main(argv: list[str] | None = None) -> int:
         if stop:
             node.get_logger().info(f"{stop[0]}: stopping")
             node.exit_code = 0
+        if node.guard is not None:
+            node.guard.stopping()
         node.final_stop(executor)
         if node.guard is not None:  # only now: a death before this line leaves it to the guard
             node.guard.release()
