@@ -281,14 +281,18 @@ class Go2DeployNode(Node):
                 self.get_logger().info(f"{d.value}: stopped at {self.safety.pose}, exit {self.exit_code}")
 
     def guard_matched(self) -> bool:
-        """True once the stop guard's publisher has matched as many subscribers as ours (it
-        stays True: a subscriber that joins later must not stall the loop)."""
+        """False while our publisher has matched more subscribers than the stop guard's. Once
+        both have matched the same (> 0) it stays True: a subscriber that joins later must
+        not stall the loop."""
         if self.guard is None or self.guard_ok:
             return True
-        if self.guard.matched() >= self.pub.get_subscription_count():
+        ours = self.pub.get_subscription_count()
+        if self.guard.matched() < ours:
+            return False
+        if ours > 0:
             self.guard_ok = True
-            self.get_logger().info(f"stop guard armed ({self.guard.matched()} subscriber(s))")
-        return self.guard_ok
+            self.get_logger().info(f"stop guard armed: it reaches the {ours} subscriber(s) we do")
+        return True
 
     def send(self, cmd):
         if self.pub is None:

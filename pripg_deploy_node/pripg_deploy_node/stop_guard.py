@@ -86,14 +86,19 @@ class StopGuard:
         env["PYTHONPATH"] = os.pathsep.join(p for p in (package_root, env.get("PYTHONPATH")) if p)
         argv = [sys.executable, "-m", "pripg_deploy_node.stop_guard", "--output", output,
                 "--topic", topic, "--stop-ack-timeout", str(stop_ack_timeout)]
-        # unlinked once the guard has mapped it too (wait_armed)
-        fd, path = tempfile.mkstemp(prefix="pripg-go2-heartbeat-",
-                                    dir="/dev/shm" if os.path.isdir("/dev/shm") else None)
-        os.close(fd)
-        self.heartbeat = Heartbeat(path)
-        argv += ["--heartbeat", path, "--hang-timeout", str(hang_timeout)]
-        # same process group: a Ctrl-C reaches it (it ignores it) and a harness's killpg too
-        self.proc = subprocess.Popen(argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
+        path = None
+        try:  # the mapping is unlinked once the guard has mapped it too (wait_armed)
+            fd, path = tempfile.mkstemp(prefix="pripg-go2-heartbeat-",
+                                        dir="/dev/shm" if os.path.isdir("/dev/shm") else None)
+            os.close(fd)
+            self.heartbeat = Heartbeat(path)
+            argv += ["--heartbeat", path, "--hang-timeout", str(hang_timeout)]
+            # same process group: a Ctrl-C reaches it (it ignores it) and a harness's killpg too
+            self.proc = subprocess.Popen(argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
+        except OSError as exc:
+            if path is not None and os.path.exists(path):
+                os.unlink(path)
+            raise ValueError(f"the stop guard could not start: {exc}") from None
         self.released = False
 
     def beat(self) -> None:
