@@ -18,12 +18,12 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import random
 import subprocess
 import sys
 import time
 
 import numpy as np
+from bench_deploy import _isolate  # one random domain, localhost only, the transports
 
 TOPIC = "/api/sport/request"
 
@@ -78,12 +78,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--count", type=int, default=500, help="publishes per mode")
     p.add_argument("--transport", choices=["default", "udp"], default="default")
     a = p.parse_args(argv)
-    if a.role == "bench":
-        os.environ.setdefault("ROS_DOMAIN_ID", str(random.Random(os.getpid()).randint(1, 101)))
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-        os.environ["FASTDDS_BUILTIN_TRANSPORTS"] = {"default": "DEFAULT", "udp": "UDPv4"}[a.transport]
-    else:
+    if a.role == "subscriber":
         return run_subscriber(a.seconds)
+    _isolate(a.transport)  # the subscriber inherits the domain and the transports
     import rclpy
     from unitree_api.msg import Request
 

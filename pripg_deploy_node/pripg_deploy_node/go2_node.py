@@ -150,6 +150,12 @@ def start_recording(node: "Go2DeployNode", directory: str):
     return proc
 
 
+def stop_recording(proc) -> None:
+    from pripg_sim_node.bag_io import stop_recorder
+
+    stop_recorder(proc)
+
+
 class Go2DeployNode(Node):
     def __init__(self, args: argparse.Namespace) -> None:
         super().__init__("pripg_go2_deploy")
@@ -401,9 +407,7 @@ def main(argv: list[str] | None = None) -> int:
             if node.guard is not None:
                 node.guard.release()
             if recorder is not None:
-                from pripg_sim_node.bag_io import stop_recorder
-
-                stop_recorder(recorder)
+                stop_recording(recorder)
             return 2
         executor.add_node(node)
         # The start-up objects (torch, rclpy: ~180k) go to the permanent generation. A full
@@ -430,9 +434,7 @@ def main(argv: list[str] | None = None) -> int:
         if node.guard is not None:  # only now: a death before this line leaves it to the guard
             node.guard.release()
         if recorder is not None:
-            from pripg_sim_node.bag_io import stop_recorder
-
-            stop_recorder(recorder)
+            stop_recording(recorder)
         return node.exit_code
     finally:
         if node is not None:
