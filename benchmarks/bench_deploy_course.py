@@ -24,7 +24,6 @@ import argparse
 import collections
 import json
 import math
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -32,9 +31,8 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))  # the test harness: isolated domain, process groups
 
-from ros_harness import ProcessManager, RosClient, isolate_ros_environment, reserve_domain_id  # noqa: E402
+from pripg_ros.graph_harness import ProcessManager, RosClient, isolate_ros_environment, reserve_domain_id  # noqa: E402
 
 
 def run_spawn(policy: str, x: float, y: float, log_dir: Path, timeout: float,
@@ -83,7 +81,7 @@ def main() -> None:
     parser.add_argument("--pose-rate", type=float, default=120.0, help="the stand-in's pose rate (Hz)")
     args = parser.parse_args()
     isolate_ros_environment(reserve_domain_id())
-    from pripg_sim_node.arena import Arena
+    from pripg_core.arena import Arena
 
     arena = Arena()
     results = []

@@ -14,13 +14,11 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "pripg_learner_node"))
 
 from pripg_learner_node.config import RunConfig  # noqa: E402
 from pripg_learner_node.runner import Runner, make_gym_vector_env  # noqa: E402

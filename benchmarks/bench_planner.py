@@ -31,10 +31,8 @@ import time
 import numpy as np
 
 _ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-for _pkg in ("pripg_sim_node", "pripg_planner_node"):
-    sys.path.insert(0, os.path.join(_ROOT, _pkg))
 
-from pripg_sim_node.arena import Arena  # noqa: E402
+from pripg_core.arena import Arena  # noqa: E402
 from pripg_planner_node.closed_loop import run_closed_loop  # noqa: E402
 from pripg_planner_node.config import ReapConfig  # noqa: E402
 from pripg_planner_node.osqp_reference import DEFAULT_SETTINGS, OsqpReference  # noqa: E402

@@ -28,7 +28,6 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import sys
 import time
 from pathlib import Path
 
@@ -36,7 +35,6 @@ import numpy as np
 import torch
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "pripg_learner_node"))
 
 from pripg_learner_node.config import RunConfig  # noqa: E402
 from pripg_learner_node.replay import TransitionBatch  # noqa: E402

@@ -30,13 +30,11 @@ import argparse
 import copy
 import json
 import os
-import sys
 import time
 
 import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, os.path.join(ROOT, "pripg_sim_node"))
 
 import mujoco  # noqa: E402
 
@@ -44,7 +42,7 @@ from pripg_sim_node import go2_tick  # noqa: E402
 from pripg_sim_node.go2_assets import find_go2_assets  # noqa: E402
 from pripg_sim_node.go2_mujoco import Go2Config, Go2Sim  # noqa: E402
 from pripg_sim_node.kinematic import KINEMATIC_FIT, fit_first_order_tau  # noqa: E402
-from pripg_sim_node.task import TaskConfig  # noqa: E402
+from pripg_core.task import TaskConfig  # noqa: E402
 from pripg_sim_node.vector_env import make_vector_env  # noqa: E402
 
 

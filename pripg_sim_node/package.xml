@@ -7,15 +7,18 @@
   <maintainer email="maintainers@pripg-rl.org">PriPG-RL maintainers</maintainer>
   <license>BSD-3-Clause</license>
 
+  <!-- Exactly what the package imports (tests/test_import_boundaries.py checks). torch, mujoco,
+       onnxruntime, osqp, gymnasium, rosbags, tqdm: from PyPI (requirements.txt,
+       docker/requirements-docker.txt); they have no rosdep keys on Ubuntu 24.04. -->
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>pripg_msgs</exec_depend>
   <exec_depend>unitree_api</exec_depend>
+  <exec_depend>pripg_core</exec_depend>
+  <exec_depend>pripg_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
 
-  <!-- torch, mujoco, onnxruntime, osqp, gymnasium, rosbags: from PyPI (requirements.txt,
-       docker/requirements-docker.txt); they have no rosdep keys on Ubuntu 24.04. -->
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -16,7 +16,7 @@ set -euo pipefail
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 VENV=${VENV:-$ROOT/.venv}
 STAMPS=$VENV/.pripg
-PY_PACKAGES=(pripg_sim_node pripg_planner_node pripg_learner_node pripg_deploy_node)
+PY_PACKAGES=(pripg_core pripg_ros pripg_bag pripg_sim_node pripg_planner_node pripg_learner_node pripg_deploy_node)
 MSG_PACKAGES=(unitree_api pripg_msgs)
 T0=$(date +%s)
 

@@ -12,10 +12,10 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
-from pripg_sim_node.bag_io import BagMessage, BagReader
-from pripg_sim_node.record_node import message_class, qos_from_dicts
+from pripg_bag.bag_io import BagMessage, BagReader
+from pripg_bag.record_node import message_class, qos_from_dicts
 
-from ros_harness import RosClient
+from pripg_ros.graph_harness import RosClient
 
 
 class BagFeeder:

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from ros_harness import ProcessManager, RosClient, isolate_ros_environment, reserve_domain_id
+from pripg_ros.graph_harness import ProcessManager, RosClient, isolate_ros_environment, reserve_domain_id
 
 REPO = Path(__file__).resolve().parents[1]
 DATA = Path(__file__).resolve().parent / "data"

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from pripg_sim_node.arena import PAPER_OBSTACLES, Arena
-from pripg_sim_node.frames import body_to_world, world_to_body
+from pripg_core.arena import PAPER_OBSTACLES, Arena
+from pripg_core.frames import body_to_world, world_to_body
 
 
 def test_paper_geometry():
@@ -81,7 +81,7 @@ def test_yaw_hold_scalar_equals_the_batched_hold():
     numbers, across the +-pi wrap and the rate clip."""
     import math
 
-    from pripg_sim_node.task import TaskConfig
+    from pripg_core.task import TaskConfig
 
     cfg = TaskConfig()
     yaws = np.linspace(-3 * math.pi, 3 * math.pi, 97)

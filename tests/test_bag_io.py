@@ -15,7 +15,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.rosbag2 import Reader as RosbagsReader
 from ruamel.yaml import YAML
 
-from pripg_sim_node.bag_io import BagError, BagReader, BagWriter, qos_dict
+from pripg_bag.bag_io import BagError, BagReader, BagWriter, qos_dict
 
 DATA = Path(__file__).resolve().parent / "data"
 FIXTURES = {

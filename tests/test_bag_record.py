@@ -1,4 +1,4 @@
-"""Graph tests of the recorder (`ros2 run pripg_sim_node record`): SIGINT/SIGTERM leave a
+"""Graph tests of the recorder (`ros2 run pripg_bag record`): SIGINT/SIGTERM leave a
 complete bag holding exactly what was published (bytes, counts, types, offered QoS, a latched
 message published before the recorder started); a SIGKILL leaves a bag read up to its last
 flush; bag_io.record_command starts it."""
@@ -17,7 +17,7 @@ from rosbags.rosbag2 import Reader as RosbagsReader
 from std_msgs.msg import String
 
 from bag_harness import wait_for_recorder
-from pripg_sim_node.bag_io import BagReader, record_command
+from pripg_bag.bag_io import BagReader, record_command
 
 pytestmark = pytest.mark.graph
 POSE, LATCHED = "/bag_test/pose", "/bag_test/latched"
@@ -106,7 +106,7 @@ def test_recorder_waits_for_publishers_and_rejects_an_existing_dir(processes, ro
 
 PARENT = """
 import os, sys, time
-from pripg_sim_node.bag_io import start_recorder, stop_recorder
+from pripg_bag.bag_io import start_recorder, stop_recorder
 rec = start_recorder(sys.argv[1], [sys.argv[2]], flush_period=0.0)
 print("recorder", rec.pid, flush=True)
 if sys.argv[3] == "stop":

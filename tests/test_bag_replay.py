@@ -23,7 +23,7 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from bag_harness import BagFeeder, command_stream
-from pripg_sim_node.bag_io import BagReader, project_typestore, replay_command
+from pripg_bag.bag_io import BagReader, project_typestore, replay_command
 
 pytestmark = pytest.mark.graph
 REPO = Path(__file__).resolve().parents[1]
@@ -78,7 +78,8 @@ def test_rollout_replayed_by_the_replay_command_gives_reap_the_same_plans(proces
     from pripg_msgs.msg import ArenaGeometry, PrivilegedStateBatch
     from pripg_msgs.srv import Plan
 
-    from pripg_sim_node import ros_io
+    from pripg_core import topics
+    from pripg_ros import qos
 
     bag = DATA / "rollout_bag"
     reader = BagReader(bag)
@@ -88,9 +89,9 @@ def test_rollout_replayed_by_the_replay_command_gives_reap_the_same_plans(proces
     processes.ros2_run("pripg_planner_node", "reap", *json.loads(reader.custom_data["reap_args"]))
     from pripg_planner_node.reap_node import STATE_QOS  # deep: the bag has bursts of states
 
-    states = ros.collect(PrivilegedStateBatch, ros_io.PRIVILEGED_STATE, STATE_QOS)
-    ros.collect(ArenaGeometry, ros_io.PRIVILEGED_ARENA, ros_io.LATCHED_QOS)
-    ros.spin_until(lambda: ros.node.count_subscribers("/" + ros_io.PRIVILEGED_STATE) >= 2, 20.0,
+    states = ros.collect(PrivilegedStateBatch, topics.PRIVILEGED_STATE, STATE_QOS)
+    ros.collect(ArenaGeometry, topics.PRIVILEGED_ARENA, qos.LATCHED_QOS)
+    ros.spin_until(lambda: ros.node.count_subscribers("/" + topics.PRIVILEGED_STATE) >= 2, 20.0,
                    "the planner's state subscription")
     # The replay starts once it has matched both subscribers (planner and this test) on both
     # topics, so no recorded step is published before the test can see it (even under load).
@@ -107,7 +108,7 @@ def test_rollout_replayed_by_the_replay_command_gives_reap_the_same_plans(proces
             step = int(states[seen].step)
             seen += 1
             if step in recorded:  # asked as the learner would: when the step's state is out
-                replanned[step] = ros.call(Plan, ros_io.PLAN, Plan.Request(step=step, num_envs=4))
+                replanned[step] = ros.call(Plan, topics.PLAN, Plan.Request(step=step, num_envs=4))
     for step, plan in recorded.items():
         assert list(replanned[step].valid) == list(plan.valid), step
         np.testing.assert_allclose(np.asarray(replanned[step].u_dagger), plan.u_dagger, atol=1e-4,

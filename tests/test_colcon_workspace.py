@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-PY_PACKAGES = ["pripg_sim_node", "pripg_planner_node", "pripg_learner_node", "pripg_deploy_node"]
+PY_PACKAGES = ["pripg_core", "pripg_ros", "pripg_bag", "pripg_sim_node", "pripg_planner_node", "pripg_learner_node", "pripg_deploy_node"]
 COLCON = shutil.which("colcon", path=str(Path(sys.prefix) / "bin")) or shutil.which("colcon")
 
 
@@ -49,7 +49,7 @@ def test_colcon_build_then_ros2_run(tmp_path):
         assert list((install / pkg).glob(f"lib/python3*/site-packages/{pkg}/csrc/{source}")), \
             f"{pkg}: csrc/{source} is not installed"
     script = (f"source {install}/setup.bash && cd {tmp_path} && "
-              "for e in $(ros2 pkg executables | grep -E '^pripg_(sim|planner|learner|deploy)_node ' | tr ' ' ':'); do "
+              "for e in $(ros2 pkg executables | grep -E '^pripg_(bag|sim_node|planner_node|learner_node|deploy_node) ' | tr ' ' ':'); do "
               "ros2 run ${e%%:*} ${e##*:} --help >/dev/null || { echo FAILED $e; exit 1; }; echo OK $e; done")
     run = subprocess.run(["bash", "-c", script], env=env, capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stdout + run.stderr

@@ -374,7 +374,7 @@ def test_yaw_hold_gain_and_wrap():
 
 
 def test_heading_compensation_keeps_the_world_velocity():
-    from pripg_sim_node.frames import body_to_world
+    from pripg_core.frames import body_to_world
 
     shaper = CommandShaper(CommandConfig(smoothing_tau=0.0, yaw_hold_gain=0.0))
     u = np.array([0.4, 0.1])

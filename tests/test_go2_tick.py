@@ -11,7 +11,7 @@ mujoco = pytest.importorskip("mujoco")
 from pripg_sim_node import go2_tick  # noqa: E402
 from pripg_sim_node.go2_assets import Go2AssetsError, find_go2_assets  # noqa: E402
 from pripg_sim_node.go2_mujoco import Go2Config, Go2MujocoBackend, Go2Sim  # noqa: E402
-from pripg_sim_node.task import TaskConfig  # noqa: E402
+from pripg_core.task import TaskConfig  # noqa: E402
 from pripg_sim_node.walking_policy import WalkingPolicy, gemm_elu_layers  # noqa: E402
 
 try:

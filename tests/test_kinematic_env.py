@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from pripg_sim_node.arena import Arena
+from pripg_core.arena import Arena
 from pripg_sim_node.kinematic import KinematicBackend, KinematicFit
-from pripg_sim_node.privileged import PrivilegedState
-from pripg_sim_node.task import Outcome, TaskConfig
+from pripg_core.privileged import PrivilegedState
+from pripg_core.task import Outcome, TaskConfig
 from pripg_sim_node.vector_env import make_vector_env
 
 
@@ -189,7 +189,7 @@ def test_actions_are_clipped_to_bounds():
 
 
 def test_plot_episodes_writes_png(tmp_path):
-    from pripg_sim_node.plotting import plot_episodes
+    from pripg_learner_node.plotting import plot_episodes
 
     env = make_vector_env("kinematic", num_envs=3, seed=0)
     obs, _ = env.reset(seed=0)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pripg_sim_node.arena import Arena
+from pripg_core.arena import Arena
 from pripg_planner_node.config import ReapConfig
 from pripg_planner_node.lag_compensation import LagCompensator
 from pripg_planner_node.reap import ReapPlanner

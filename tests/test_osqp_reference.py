@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pripg_sim_node.arena import Arena
+from pripg_core.arena import Arena
 from pripg_planner_node.config import ReapConfig
 from pripg_planner_node.mpc_problem import MpcProblem
 from pripg_planner_node.osqp_reference import OsqpReference

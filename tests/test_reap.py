@@ -7,8 +7,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from pripg_sim_node.arena import Arena
-from pripg_sim_node.frames import world_to_body
+from pripg_core.arena import Arena
+from pripg_core.frames import world_to_body
 from pripg_planner_node.closed_loop import run_closed_loop
 from pripg_planner_node.config import ReapConfig
 from pripg_planner_node.osqp_reference import OsqpReference

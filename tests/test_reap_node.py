@@ -8,7 +8,8 @@ import time
 import numpy as np
 import pytest
 
-from pripg_sim_node import ros_io
+from pripg_core import topics
+from pripg_ros import codecs, qos
 
 B = 6
 
@@ -16,13 +17,13 @@ B = 6
 def _reset_and_wait(ros, sim):
     from pripg_msgs.msg import ActionBatch, ObservationBatch
 
-    obs = ros.collect(ObservationBatch, ros_io.OBSERVATION, ros_io.BATCH_QOS)
-    pub = ros.node.create_publisher(ActionBatch, ros_io.ACTION, ros_io.BATCH_QOS)
+    obs = ros.collect(ObservationBatch, topics.OBSERVATION, qos.BATCH_QOS)
+    pub = ros.node.create_publisher(ActionBatch, topics.ACTION, qos.BATCH_QOS)
     ros.wait_for_subscriber(pub, timeout=30)
-    ros.spin_until(lambda: ros.node.count_publishers(ros_io.OBSERVATION) > 0, 20, "sim publisher")
+    ros.spin_until(lambda: ros.node.count_publishers(topics.OBSERVATION) > 0, 20, "sim publisher")
     for _ in range(40):
         msg = ActionBatch(step=0, num_envs=B, action_dim=2, reset=True, seed=11)
-        msg.action = ros_io.f32(np.zeros(2 * B))
+        msg.action = codecs.f32(np.zeros(2 * B))
         pub.publish(msg)
         try:
             ros.spin_until(lambda: bool(obs), 0.5, "reset answer")
@@ -35,7 +36,7 @@ def _reset_and_wait(ros, sim):
 def _plan(ros, step, num_envs=B):
     from pripg_msgs.srv import Plan
 
-    return ros.call(Plan, ros_io.PLAN, Plan.Request(step=step, num_envs=num_envs), timeout=30)
+    return ros.call(Plan, topics.PLAN, Plan.Request(step=step, num_envs=num_envs), timeout=30)
 
 
 @pytest.fixture
@@ -58,12 +59,12 @@ def test_learner_client_gets_plans_for_the_batch(graph, ros):
 
         obs.clear()
         msg = ActionBatch(step=step, num_envs=B, action_dim=2)
-        msg.action = ros_io.f32(np.zeros(2 * B))
+        msg.action = codecs.f32(np.zeros(2 * B))
         pub.publish(msg)
         ros.spin_until(lambda: bool(obs), 10, "next step")
     assert response.num_envs == B and response.step == step
     assert all(response.valid), (response.message, reap.output())
-    u = ros_io.read_f32(response.u_dagger, (B, 2))
+    u = codecs.read_f32(response.u_dagger, (B, 2))
     assert np.isfinite(u).all() and (np.abs(u) <= 0.5 + 1e-6).all()
     # robots spawn facing +y, below the goal: the planner pushes them forward (body v_x > 0)
     assert (u[:, 0] > 0).mean() >= 0.5, u
@@ -77,7 +78,7 @@ def test_missing_state_gives_h_zero_quickly(graph, ros):
     response = _plan(ros, step=12345)
     waited = time.monotonic() - t0
     assert not any(response.valid) and len(response.valid) == B
-    assert np.all(ros_io.read_f32(response.u_dagger, (B, 2)) == 0)
+    assert np.all(codecs.read_f32(response.u_dagger, (B, 2)) == 0)
     assert "no privileged state" in response.message or "no arena" in response.message
     assert waited < 5.0
 

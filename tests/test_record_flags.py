@@ -7,8 +7,8 @@ import math
 import numpy as np
 
 from pripg_deploy_node.demo_policy import write_demo_policy
-from pripg_sim_node import ros_io
-from pripg_sim_node.bag_io import BagReader
+from pripg_ros import codecs
+from pripg_bag.bag_io import BagReader
 
 
 def _counts(bag) -> dict[str, tuple[str, int]]:
@@ -41,10 +41,10 @@ def test_train_records_public_and_privileged_topics(processes, tmp_path):
         for topic, _type, _t, raw in reader.messages():
             if topic == "/pripg/observation":
                 m = deserialize_message(raw, ObservationBatch)
-                msgs["obs"][m.step] = ros_io.read_f32(m.observation, (3, 4))
+                msgs["obs"][m.step] = codecs.read_f32(m.observation, (3, 4))
             elif topic == "/pripg/privileged/state":
                 m = deserialize_message(raw, PrivilegedStateBatch)
-                msgs["state"][m.step] = ros_io.read_f32(m.position, (3, 2))
+                msgs["state"][m.step] = codecs.read_f32(m.position, (3, 2))
             elif topic == "/pripg/action":
                 m = deserialize_message(raw, ActionBatch)
                 if not m.reset:

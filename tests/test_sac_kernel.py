@@ -130,7 +130,7 @@ def test_choice_of_the_update(monkeypatch, caplog):
 def test_a_cpu_without_the_build_target_gets_a_load_error(monkeypatch):
     """An x86 CPU without AVX2/FMA would die of SIGILL in the x86-64-v3 build: load() refuses
     it with a reason instead (and "auto" then runs the Python update)."""
-    from pripg_sim_node import c_library
+    from pripg_core import c_library
     monkeypatch.setattr(c_library, "missing_cpu_features", lambda: ["avx2", "fma"])
     lib = c_library.CLibrary("sac_update", sac_kernel.SOURCE, sac_kernel._flags, "",
                              sac_kernel._configure, "python -m pripg_learner_node.sac_kernel")
@@ -138,7 +138,7 @@ def test_a_cpu_without_the_build_target_gets_a_load_error(monkeypatch):
 
 
 def test_a_missing_source_is_a_load_error(tmp_path):
-    from pripg_sim_node import c_library
+    from pripg_core import c_library
     lib = c_library.CLibrary("sac_update", tmp_path / "gone.c", sac_kernel._flags, "",
                              sac_kernel._configure, "hint")
     assert lib.load() is None and "gone.c" in lib.load_error()

@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pripg_sim_node import ros_io
+from pripg_core import topics
+from pripg_ros import codecs, qos
 
 B = 4
 
@@ -20,18 +21,18 @@ def _action(step: int, actions=None, reset: bool = False, seed: int = -1, num_en
     from pripg_msgs.msg import ActionBatch
 
     msg = ActionBatch(step=step, num_envs=num_envs, action_dim=2, reset=reset, seed=seed)
-    msg.action = ros_io.f32(np.zeros((num_envs, 2)) if actions is None else actions)
+    msg.action = codecs.f32(np.zeros((num_envs, 2)) if actions is None else actions)
     return msg
 
 
 def _connect(ros, sim):
     from pripg_msgs.msg import ActionBatch, ObservationBatch, PrivilegedStateBatch
 
-    obs = ros.collect(ObservationBatch, ros_io.OBSERVATION, ros_io.BATCH_QOS)
-    states = ros.collect(PrivilegedStateBatch, ros_io.PRIVILEGED_STATE, ros_io.BATCH_QOS)
-    pub = ros.node.create_publisher(ActionBatch, ros_io.ACTION, ros_io.BATCH_QOS)
+    obs = ros.collect(ObservationBatch, topics.OBSERVATION, qos.BATCH_QOS)
+    states = ros.collect(PrivilegedStateBatch, topics.PRIVILEGED_STATE, qos.BATCH_QOS)
+    pub = ros.node.create_publisher(ActionBatch, topics.ACTION, qos.BATCH_QOS)
     ros.wait_for_subscriber(pub, timeout=30)
-    ros.spin_until(lambda: ros.node.count_publishers(ros_io.OBSERVATION) > 0, 20, "sim publisher")
+    ros.spin_until(lambda: ros.node.count_publishers(topics.OBSERVATION) > 0, 20, "sim publisher")
     for _ in range(40):  # our subscription may be matched a little after the sim's
         pub.publish(_action(0, reset=True, seed=7))
         try:
@@ -50,10 +51,10 @@ def test_lockstep_steps_publish_public_and_privileged_batches(sim, ros):
     pub, obs, states = _connect(ros, sim)
     first = obs[-1]
     assert first.step == 0 and first.num_envs == B and first.obs_dim == 4
-    s0 = ros_io.read_f32(first.observation, (B, 4))
+    s0 = codecs.read_f32(first.observation, (B, 4))
     np.testing.assert_allclose(s0[:, 2:], [[0.0, 2.8]] * B)  # s_t = [x, y, x_goal, y_goal]
     state0 = states[-1]
-    z0 = ros_io.read_f32(state0.position, (B, 2))
+    z0 = codecs.read_f32(state0.position, (B, 2))
     np.testing.assert_allclose(z0, s0[:, :2], atol=1e-6)
     assert all(state0.episode_start)
 
@@ -62,18 +63,18 @@ def test_lockstep_steps_publish_public_and_privileged_batches(sim, ros):
     ros.spin_until(lambda: bool(obs) and bool(states), 10, "step 1")
     one = obs[-1]
     assert one.step == 1 and states[-1].step == 1
-    s1 = ros_io.read_f32(one.observation, (B, 4))
+    s1 = codecs.read_f32(one.observation, (B, 4))
     assert (s1[:, 1] > s0[:, 1]).all(), "robots facing +y must move towards +y"
-    np.testing.assert_allclose(ros_io.read_f32(one.reward, (B,)), -1 - 0.02 * 0.25, rtol=1e-5)
+    np.testing.assert_allclose(codecs.read_f32(one.reward, (B,)), -1 - 0.02 * 0.25, rtol=1e-5)
 
 
 def test_reset_with_seed_is_deterministic(sim, ros):
     pub, obs, _ = _connect(ros, sim)
-    a = ros_io.read_f32(obs[-1].observation, (B, 4)).copy()
+    a = codecs.read_f32(obs[-1].observation, (B, 4)).copy()
     obs.clear()
     pub.publish(_action(0, reset=True, seed=7))
     ros.spin_until(lambda: bool(obs), 10, "second reset")
-    np.testing.assert_array_equal(ros_io.read_f32(obs[-1].observation, (B, 4)), a)
+    np.testing.assert_array_equal(codecs.read_f32(obs[-1].observation, (B, 4)), a)
 
 
 @pytest.mark.parametrize("bad", ["nan", "size", "step"])
@@ -99,14 +100,14 @@ def test_arena_is_latched_on_the_privileged_topic_only(sim, ros):
     from pripg_msgs.msg import ArenaGeometry
 
     _connect(ros, sim)
-    arena_msg = ros.wait_for_message(ArenaGeometry, ros_io.PRIVILEGED_ARENA, qos=ros_io.LATCHED_QOS, timeout=10)
-    (arena,) = ros_io.arenas_from_msg(arena_msg)
-    from pripg_sim_node.arena import Arena
+    arena_msg = ros.wait_for_message(ArenaGeometry, topics.PRIVILEGED_ARENA, qos=qos.LATCHED_QOS, timeout=10)
+    (arena,) = codecs.arenas_from_msg(arena_msg)
+    from pripg_core.arena import Arena
 
     np.testing.assert_allclose(arena.obstacle_centers(), Arena().obstacle_centers(), atol=1e-6)
     assert arena.goal == pytest.approx((0.0, 2.8))
-    topics = dict(ros.node.get_topic_names_and_types())
-    assert topics["/" + ros_io.OBSERVATION] == ["pripg_msgs/msg/ObservationBatch"]
+    graph = dict(ros.node.get_topic_names_and_types())
+    assert graph["/" + topics.OBSERVATION] == ["pripg_msgs/msg/ObservationBatch"]
     # the public observation type carries no geometry and no heading
     from pripg_msgs.msg import ObservationBatch
 

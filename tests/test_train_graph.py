@@ -11,7 +11,8 @@ import time
 import pytest
 import torch
 
-from pripg_sim_node import ros_io
+from pripg_core import topics
+from pripg_ros import qos
 
 TRAIN = ["--backend", "kinematic", "--num-envs", "3", "--eval-every", "0", "--no-progress",
          "--discovery-timeout", "5"]
@@ -35,7 +36,7 @@ def test_trains_on_two_sim_namespaces_and_never_subscribes_privileged(processes,
         processes.ros2_run("pripg_planner_node", "reap", "--ros-args", "-r", f"__ns:={ns}")
     from pripg_msgs.msg import TrainingMetrics
 
-    metrics = ros.collect(TrainingMetrics, "/" + ros_io.METRICS, ros_io.BATCH_QOS)
+    metrics = ros.collect(TrainingMetrics, "/" + topics.METRICS, qos.BATCH_QOS)
     train = processes.ros2_run("pripg_learner_node", "train", *TRAIN, "--steps", "600",
                                "--sim-namespaces", "/a", "/b", "--out", str(tmp_path / "run"))
     subscriptions: set[str] = set()
@@ -84,8 +85,8 @@ def test_brings_up_missing_nodes_and_stops_them(processes, ros, tmp_path):
     assert "started: sim:default, reap:default" in train.output()
     assert (tmp_path / "run/nodes/sim-default.log").exists()
     # the children are gone: nobody publishes observations any more
-    ros.spin_until(lambda: ros.node.count_publishers("/" + ros_io.OBSERVATION) == 0, 15, "sim to stop")
-    ros.spin_until(lambda: ros.node.count_subscribers("/" + ros_io.PRIVILEGED_STATE) == 0, 15, "planner to stop")
+    ros.spin_until(lambda: ros.node.count_publishers("/" + topics.OBSERVATION) == 0, 15, "sim to stop")
+    ros.spin_until(lambda: ros.node.count_subscribers("/" + topics.PRIVILEGED_STATE) == 0, 15, "planner to stop")
 
 
 def test_ctrl_c_saves_a_checkpoint_that_resumes(processes, tmp_path):

@@ -118,7 +118,7 @@ def start_recording(node: "Go2DeployNode", directory: str):
     (so the first command, and the poses it came from, are in the bag)."""
     import subprocess
 
-    from pripg_sim_node.bag_io import record_command
+    from pripg_bag.bag_io import record_command
 
     bag = directory or time.strftime("bags/go2-%Y%m%d-%H%M%S")
     if os.path.exists(bag):
@@ -151,7 +151,7 @@ def start_recording(node: "Go2DeployNode", directory: str):
 
 
 def stop_recording(proc) -> None:
-    from pripg_sim_node.bag_io import stop_recorder
+    from pripg_bag.bag_io import stop_recorder
 
     stop_recorder(proc)
 

@@ -21,7 +21,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from pripg_sim_node import ros_io
+from pripg_core import topics
+from pripg_ros import codecs, qos
 
 log = logging.getLogger(__name__)
 
@@ -55,10 +56,10 @@ class RosVectorEnv(VectorEnv):
         self._action_cls = ActionBatch
         self.sims: list[_Sim] = []
         for ns in namespaces or [""]:
-            sim = _Sim(ns or "/", node.create_publisher(ActionBatch, namespaced_topic(ns, ros_io.ACTION), ros_io.BATCH_QOS),
-                       node.create_client(Plan, namespaced_topic(ns, ros_io.PLAN)))
-            node.create_subscription(ObservationBatch, namespaced_topic(ns, ros_io.OBSERVATION),
-                                     sim.inbox.append, ros_io.BATCH_QOS)
+            sim = _Sim(ns or "/", node.create_publisher(ActionBatch, namespaced_topic(ns, topics.ACTION), qos.BATCH_QOS),
+                       node.create_client(Plan, namespaced_topic(ns, topics.PLAN)))
+            node.create_subscription(ObservationBatch, namespaced_topic(ns, topics.OBSERVATION),
+                                     sim.inbox.append, qos.BATCH_QOS)
             self.sims.append(sim)
         self.single_observation_space = gym.spaces.Box(-np.inf, np.inf, (4,), np.float32)
         self.single_action_space = gym.spaces.Box(-action_limit, action_limit, (2,), np.float32)
@@ -111,7 +112,7 @@ class RosVectorEnv(VectorEnv):
         for k, sim in enumerate(self.sims):
             sim.num_envs, sim.step = int(got[k].num_envs), 0
         self._set_num_envs(sum(s.num_envs for s in self.sims))
-        obs = np.concatenate([ros_io.read_f32(got[k].observation, (s.num_envs, 4)) for k, s in enumerate(self.sims)])
+        obs = np.concatenate([codecs.read_f32(got[k].observation, (s.num_envs, 4)) for k, s in enumerate(self.sims)])
         return obs.copy(), {}
 
     def _peek(self, sim: _Sim, step: int, got: dict, k: int) -> bool:
@@ -141,8 +142,8 @@ class RosVectorEnv(VectorEnv):
         start = 0
         for sim in self.sims:
             msg = self._action_cls(step=sim.step, num_envs=sim.num_envs, action_dim=2)
-            ros_io.stamp(self.node, msg.header)
-            msg.action = ros_io.f32(actions[start:start + sim.num_envs])
+            codecs.stamp(self.node, msg.header)
+            msg.action = codecs.f32(actions[start:start + sim.num_envs])
             sim.publisher.publish(msg)
             start += sim.num_envs
         self._stepping = True
@@ -164,7 +165,7 @@ class RosVectorEnv(VectorEnv):
 
     def _merge(self, msgs: list[Any]):
         cat = lambda name, shape: np.concatenate(  # noqa: E731
-            [ros_io.read_f32(getattr(m, name), (m.num_envs, *shape)) for m in msgs])
+            [codecs.read_f32(getattr(m, name), (m.num_envs, *shape)) for m in msgs])
         obs = cat("observation", (4,)).copy()
         final_obs = cat("final_observation", (4,)).copy()
         reward = cat("reward", ())
@@ -214,7 +215,7 @@ class RosPlanner:
         for sim, future in zip(env.sims, futures):
             res = future.result() if future is not None and future.done() else None
             if res is not None and res.num_envs == sim.num_envs and res.step == sim.step:
-                u.append(ros_io.read_f32(res.u_dagger, (sim.num_envs, 2)))
+                u.append(codecs.read_f32(res.u_dagger, (sim.num_envs, 2)))
                 h.append(np.asarray(res.valid, bool))
             else:
                 if future is not None and not future.done():

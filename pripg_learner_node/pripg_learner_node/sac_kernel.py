@@ -30,7 +30,7 @@ from pathlib import Path
 
 import torch
 
-from pripg_sim_node.c_library import CLibrary, arch_flags
+from pripg_core.c_library import CLibrary, arch_flags
 
 SOURCE = Path(__file__).resolve().parent / "csrc" / "sac_update.c"
 MAX_HIDDEN, MAX_CRITICS = 8, 4  # as in sac_update.c

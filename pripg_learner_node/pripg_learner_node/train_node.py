@@ -117,28 +117,28 @@ def _in_process(config: RunConfig, flags: argparse.Namespace):
 
 def _start_recording(node, executor, launcher, env, flags: argparse.Namespace, config: RunConfig) -> None:
     """A recorder child process for every graph topic of every sim namespace, plus metrics."""
-    from pripg_sim_node import ros_io
-    from pripg_sim_node.bag_io import record_command
+    from pripg_core import topics
+    from pripg_bag.bag_io import record_command
 
     from .graph_launcher import wait_for_recorder
     from .ros_vector_env import namespaced_topic
 
-    names = [ros_io.OBSERVATION, ros_io.ACTION, ros_io.PRIVILEGED_STATE, ros_io.PRIVILEGED_ARENA]
-    topics = [namespaced_topic(ns, name) for ns in flags.sim_namespaces for name in names] + ["/" + ros_io.METRICS]
+    names = [topics.OBSERVATION, topics.ACTION, topics.PRIVILEGED_STATE, topics.PRIVILEGED_ARENA]
+    recorded = [namespaced_topic(ns, name) for ns in flags.sim_namespaces for name in names] + ["/" + topics.METRICS]
     bag = Path(flags.record or Path(config.run_dir) / "bag")
     if bag.exists():
         raise ValueError(f"--record {bag}: already exists (a bag is never overwritten)")
-    argv = record_command(bag, topics, stop_with_parent=True,
+    argv = record_command(bag, recorded, stop_with_parent=True,
                           custom_data={"pripg.run_dir": str(config.run_dir), "pripg.algo": config.algo})
     launcher.start_argv("recorder", argv)
-    for topic in topics[:-1]:  # every topic that has a publisher now (metrics may have none)
+    for topic in recorded[:-1]:  # every topic that has a publisher now (metrics may have none)
         wait_for_recorder(node, executor, topic, 30.0, launcher)
     deadline = time.monotonic() + 30.0  # and our own action publishers have matched it
     while any(sim.publisher.get_subscription_count() < 2 for sim in env.sims):
         if time.monotonic() > deadline:
             raise RuntimeError("the recorder did not match the action publisher within 30 s")
         executor.spin_once(timeout_sec=0.05)
-    node.get_logger().info(f"recording {len(topics)} topics to {bag}")
+    node.get_logger().info(f"recording {len(recorded)} topics to {bag}")
 
 
 def _metrics_publisher(node, config: RunConfig):
@@ -147,9 +147,10 @@ def _metrics_publisher(node, config: RunConfig):
 
     from pripg_msgs.msg import TrainingMetrics
 
-    from pripg_sim_node import ros_io
+    from pripg_core import topics
+    from pripg_ros import codecs, qos
 
-    pub = node.create_publisher(TrainingMetrics, ros_io.METRICS, ros_io.BATCH_QOS)
+    pub = node.create_publisher(TrainingMetrics, topics.METRICS, qos.BATCH_QOS)
     run_id = Path(config.run_dir).name
 
     def publish(group: str, env_step: int, row: dict) -> None:
@@ -157,7 +158,7 @@ def _metrics_publisher(node, config: RunConfig):
                  if k != "env_steps" and not math.isnan(float(v))]
         msg = TrainingMetrics(run_id=run_id, env_step=int(env_step), update_step=int(row.get("updates", 0)),
                               names=[k for k, _ in items], values=[v for _, v in items])
-        ros_io.stamp(node, msg.header)
+        codecs.stamp(node, msg.header)
         pub.publish(msg)
     return publish
 

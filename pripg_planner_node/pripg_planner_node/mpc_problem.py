@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pripg_sim_node.arena import Arena
+from pripg_core.arena import Arena
 
 from .config import ReapConfig
 from .terminal_ingredients import lqr_terminal_weight

@@ -47,8 +47,8 @@ from typing import Callable
 
 import numpy as np
 
-from pripg_sim_node.arena import Arena
-from pripg_sim_node.frames import world_to_body
+from pripg_core.arena import Arena
+from pripg_core.frames import world_to_body
 
 from .config import ReapConfig
 from .lag_compensation import LagCompensator

@@ -20,7 +20,8 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 
-from pripg_sim_node import ros_io
+from pripg_core import topics
+from pripg_ros import codecs, entry, qos
 
 from .config import ReapConfig
 from .reap import PlanResult, ReapPlanner
@@ -41,7 +42,7 @@ class ReapNode(Node):
         from pripg_msgs.msg import ArenaGeometry, PrivilegedStateBatch
         from pripg_msgs.srv import Plan
 
-        ros_io.declare_flags_as_parameters(self, flags, PARAMETERS)
+        entry.declare_flags_as_parameters(self, flags, PARAMETERS)
         self.flags = flags
         self.config = ReapConfig(
             max_iterations=int(flags.iterations),
@@ -59,22 +60,22 @@ class ReapNode(Node):
         # Reentrant: a plan request that awaits its state must not block the state callback
         # (a mutually exclusive group would deadlock). Still one thread: no MultiThreadedExecutor.
         self.group = ReentrantCallbackGroup()
-        self.create_subscription(ArenaGeometry, ros_io.PRIVILEGED_ARENA, self.on_arena, ros_io.LATCHED_QOS,
+        self.create_subscription(ArenaGeometry, topics.PRIVILEGED_ARENA, self.on_arena, qos.LATCHED_QOS,
                                  callback_group=self.group)
-        self.create_subscription(PrivilegedStateBatch, ros_io.PRIVILEGED_STATE, self.on_state, STATE_QOS,
+        self.create_subscription(PrivilegedStateBatch, topics.PRIVILEGED_STATE, self.on_state, STATE_QOS,
                                  callback_group=self.group)
-        self.create_service(Plan, ros_io.PLAN, self.on_plan, callback_group=self.group)
+        self.create_service(Plan, topics.PLAN, self.on_plan, callback_group=self.group)
         if flags.stats_period > 0:
             self.create_timer(float(flags.stats_period), self.log_stats)
         self.get_logger().info(
             f"REAP: N={self.config.horizon}, beta={self.config.beta}, budget {self.config.max_iterations} "
-            f"iterations / t_cpu {self.config.t_cpu}; serving {self.resolve_service_name(ros_io.PLAN)}"
+            f"iterations / t_cpu {self.config.t_cpu}; serving {self.resolve_service_name(topics.PLAN)}"
         )
 
     # ------------------------------------------------------------------- privileged input
     def on_arena(self, msg) -> None:
         try:
-            arenas = ros_io.arenas_from_msg(msg)
+            arenas = codecs.arenas_from_msg(msg)
         except ValueError as err:
             self.get_logger().error(f"bad arena geometry ignored: {err}")
             return
@@ -91,8 +92,8 @@ class ReapNode(Node):
             return
         b = int(msg.num_envs)
         try:
-            position = ros_io.read_f32(msg.position, (b, 2)).astype(np.float64)
-            yaw = ros_io.read_f32(msg.yaw, (b,)).astype(np.float64)
+            position = codecs.read_f32(msg.position, (b, 2)).astype(np.float64)
+            yaw = codecs.read_f32(msg.yaw, (b,)).astype(np.float64)
             if not (np.isfinite(position).all() and np.isfinite(yaw).all()):
                 raise ValueError("position or yaw contains NaN or inf")
             if len(self.planners) > 1 and len(self.planners) != b:
@@ -157,15 +158,15 @@ class ReapNode(Node):
                 why = "no arena geometry received yet"
             self.stats["late"] += 1
             self.get_logger().warning(f"plan for step {step}: h = 0 ({why})", throttle_duration_sec=5.0)
-            response.u_dagger = ros_io.f32(np.zeros(2 * b))
+            response.u_dagger = codecs.f32(np.zeros(2 * b))
             response.valid = [False] * b
-            response.iterations = ros_io.u32(np.zeros(b))
+            response.iterations = codecs.u32(np.zeros(b))
             response.message = why
             return response
         result, _ = entry
-        response.u_dagger = ros_io.f32(np.clip(result.u_body, -self.config.u_max, self.config.u_max))
+        response.u_dagger = codecs.f32(np.clip(result.u_body, -self.config.u_max, self.config.u_max))
         response.valid = [bool(v) for v in result.valid]
-        response.iterations = ros_io.u32(result.iterations)
+        response.iterations = codecs.u32(result.iterations)
         response.compute_time_s = float(result.compute_time_s)
         invalid = int((~result.valid).sum())
         if invalid:
@@ -193,7 +194,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ros2 run pripg_planner_node reap",
         description="REAP planner agent (anytime-feasible MPC, paper Section III) serving "
-        f"{ros_io.PLAN} from {ros_io.PRIVILEGED_PREFIX}* topics. ROS parameters of the same "
+        f"{topics.PLAN} from {topics.PRIVILEGED_PREFIX}* topics. ROS parameters of the same "
         "names override the flags.",
     )
     parser.add_argument("--iterations", type=int, default=defaults.max_iterations,
@@ -218,4 +219,4 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    return ros_io.run_node("reap", ReapNode, build_parser(), argv, user_errors=(ValueError,))
+    return entry.run_node("reap", ReapNode, build_parser(), argv, user_errors=(ValueError,))

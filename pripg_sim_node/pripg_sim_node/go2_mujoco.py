@@ -36,9 +36,9 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from .arena import Arena
+from pripg_core.arena import Arena
 from .go2_assets import Go2Assets, find_go2_assets
-from .task import TaskConfig
+from pripg_core.task import TaskConfig
 from .walking_policy import WalkingPolicy, dynamic_batch_onnx  # noqa: F401 (re-exported)
 
 logger = logging.getLogger(__name__)

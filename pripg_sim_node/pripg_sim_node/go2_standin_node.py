@@ -25,7 +25,7 @@ import time
 
 import numpy as np
 
-from .arena import Arena
+from pripg_core.arena import Arena
 from .kinematic import KINEMATIC_FIT
 
 API_ID_STOP_MOVE = 1003
@@ -134,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
     from std_msgs.msg import String
     from unitree_api.msg import Request, Response
 
-    from .ros_io import init_stoppable
+    from pripg_ros.entry import init_stoppable
 
     argv = list(sys.argv if argv is None else argv)
     a = build_parser().parse_args(remove_ros_args(argv)[1:])

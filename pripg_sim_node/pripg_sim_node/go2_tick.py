@@ -31,7 +31,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from .c_library import CLibrary, arch_flags
+from pripg_core.c_library import CLibrary, arch_flags
 from .walking_policy import gemm_elu_layers
 
 log = logging.getLogger(__name__)

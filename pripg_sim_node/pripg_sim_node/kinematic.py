@@ -19,8 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .arena import Arena
-from .task import TaskConfig
+from pripg_core.arena import Arena
+from pripg_core.task import TaskConfig
 
 
 @dataclass(frozen=True)

@@ -17,8 +17,9 @@ from collections.abc import Sequence
 import numpy as np
 from rclpy.node import Node
 
-from . import ros_io
-from .task import TaskConfig
+from pripg_core import topics
+from pripg_ros import codecs, entry, qos
+from pripg_core.task import TaskConfig
 from .vector_env import NavigationVectorEnv, make_vector_env
 
 
@@ -30,7 +31,7 @@ class SimNode(Node):
         super().__init__("pripg_sim")
         from pripg_msgs.msg import ActionBatch, ArenaGeometry, ObservationBatch, PrivilegedStateBatch
 
-        ros_io.declare_flags_as_parameters(self, flags, PARAMETERS)
+        entry.declare_flags_as_parameters(self, flags, PARAMETERS)
         if flags.num_envs < 1:
             raise ValueError(f"--num-envs must be >= 1, got {flags.num_envs}")
         config = TaskConfig(t_max=flags.t_max, randomize_obstacles=flags.randomize_obstacles,
@@ -47,17 +48,17 @@ class SimNode(Node):
         self.step_count = 0
         self.arena_version = 0
         self._msgs = (ObservationBatch, PrivilegedStateBatch)
-        self.obs_pub = self.create_publisher(ObservationBatch, ros_io.OBSERVATION, ros_io.BATCH_QOS)
-        self.state_pub = self.create_publisher(PrivilegedStateBatch, ros_io.PRIVILEGED_STATE, ros_io.BATCH_QOS)
-        self.arena_pub = self.create_publisher(ArenaGeometry, ros_io.PRIVILEGED_ARENA, ros_io.LATCHED_QOS)
-        self.create_subscription(ActionBatch, ros_io.ACTION, self.on_action, ros_io.BATCH_QOS)
+        self.obs_pub = self.create_publisher(ObservationBatch, topics.OBSERVATION, qos.BATCH_QOS)
+        self.state_pub = self.create_publisher(PrivilegedStateBatch, topics.PRIVILEGED_STATE, qos.BATCH_QOS)
+        self.arena_pub = self.create_publisher(ArenaGeometry, topics.PRIVILEGED_ARENA, qos.LATCHED_QOS)
+        self.create_subscription(ActionBatch, topics.ACTION, self.on_action, qos.BATCH_QOS)
         self._reset(seed)
         tick = ""
         if flags.backend == "mujoco":
             tick = " (compiled tick)" if self.env.backend.compiled is not None else " (Python tick)"
         self.get_logger().info(
             f"{self.env.num_envs} envs on the {type(self.env.backend).__name__} backend{tick}; waiting for "
-            f"{self.resolve_topic_name(ros_io.ACTION)}"
+            f"{self.resolve_topic_name(topics.ACTION)}"
         )
 
     # ---------------------------------------------------------------------------- steps
@@ -80,7 +81,7 @@ class SimNode(Node):
                 raise ValueError(f"batch is {msg.num_envs} x {msg.action_dim}, this sim has {b} x 2")
             if msg.step != self.step_count:
                 raise ValueError(f"action for step {msg.step}, the sim is at step {self.step_count}")
-            actions = ros_io.read_f32(msg.action, (b, 2))
+            actions = codecs.read_f32(msg.action, (b, 2))
             if not np.isfinite(actions).all():
                 raise ValueError("actions contain NaN or inf")
         except ValueError as err:
@@ -101,8 +102,8 @@ class SimNode(Node):
     # -------------------------------------------------------------------------- output
     def _publish_arena(self) -> None:
         arenas = self.env.arenas if self.env.config.randomize_obstacles else [self.env.arena]
-        msg = ros_io.arena_to_msg(arenas, self.arena_version)
-        ros_io.stamp(self, msg.header)
+        msg = codecs.arena_to_msg(arenas, self.arena_version)
+        codecs.stamp(self, msg.header)
         self.arena_pub.publish(msg)
         self.arena_version += 1
 
@@ -111,37 +112,37 @@ class SimNode(Node):
         b = self.env.num_envs
         priv = self.env.privileged()
         state = state_cls()
-        ros_io.stamp(self, state.header)
+        codecs.stamp(self, state.header)
         state.step = self.step_count
         state.num_envs = b
-        state.position = ros_io.f32(priv.position)
-        state.yaw = ros_io.f32(priv.yaw)
+        state.position = codecs.f32(priv.position)
+        state.yaw = codecs.f32(priv.yaw)
         state.episode_start = [bool(v) for v in episode_start]
         state.state_dim = priv.full_state.shape[1]
-        state.full_state = ros_io.f32(priv.full_state)
+        state.full_state = codecs.f32(priv.full_state)
         self.state_pub.publish(state)  # before the observation: the planner needs it first
 
         msg = observation_cls()
-        ros_io.stamp(self, msg.header)
+        codecs.stamp(self, msg.header)
         msg.step = self.step_count
         msg.num_envs = b
         msg.obs_dim = obs.shape[1]
-        msg.observation = ros_io.f32(obs)
-        msg.final_observation = ros_io.f32(final_obs)
-        msg.reward = ros_io.f32(reward)
+        msg.observation = codecs.f32(obs)
+        msg.final_observation = codecs.f32(final_obs)
+        msg.reward = codecs.f32(reward)
         msg.terminated = [bool(v) for v in terminated]
         msg.truncated = [bool(v) for v in truncated]
         msg.outcome = np.asarray(outcome, np.uint8).tobytes()
         if ep:
-            msg.episode_return = ros_io.f32(np.nan_to_num(ep["episode_return"]))
-            msg.episode_length = ros_io.u32(ep["episode_length"])
-            msg.path_length = ros_io.f32(np.nan_to_num(ep["path_length"]))
+            msg.episode_return = codecs.f32(np.nan_to_num(ep["episode_return"]))
+            msg.episode_length = codecs.u32(ep["episode_length"])
+            msg.path_length = codecs.f32(np.nan_to_num(ep["path_length"]))
             goal = np.asarray(self.env.arena.goal)
-            msg.spawn_distance = ros_io.f32(np.nan_to_num(np.linalg.norm(ep["spawn"] - goal, axis=-1)))
+            msg.spawn_distance = codecs.f32(np.nan_to_num(np.linalg.norm(ep["spawn"] - goal, axis=-1)))
         else:
             zeros = np.zeros(b)
-            msg.episode_return = msg.path_length = msg.spawn_distance = ros_io.f32(zeros)
-            msg.episode_length = ros_io.u32(zeros)
+            msg.episode_return = msg.path_length = msg.spawn_distance = codecs.f32(zeros)
+            msg.episode_length = codecs.u32(zeros)
         self.obs_pub.publish(msg)
 
 
@@ -149,8 +150,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ros2 run pripg_sim_node sim",
         description="Lock-step navigation envs (paper Section VI): learner observations on "
-        f"{ros_io.OBSERVATION}, actions on {ros_io.ACTION}, planner state and arena on "
-        f"{ros_io.PRIVILEGED_PREFIX}*. ROS parameters of the same names override the flags.",
+        f"{topics.OBSERVATION}, actions on {topics.ACTION}, planner state and arena on "
+        f"{topics.PRIVILEGED_PREFIX}*. ROS parameters of the same names override the flags.",
     )
     parser.add_argument("--backend", choices=["mujoco", "kinematic"], default="mujoco")
     parser.add_argument("--num-envs", dest="num_envs", type=int, default=8)
@@ -167,4 +168,4 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    return ros_io.run_node("sim", SimNode, build_parser(), argv)
+    return entry.run_node("sim", SimNode, build_parser(), argv)

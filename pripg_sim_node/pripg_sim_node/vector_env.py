@@ -21,9 +21,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from .arena import Arena
-from .privileged import PrivilegedState
-from .task import TIMEOUT, TaskConfig
+from pripg_core.arena import Arena
+from pripg_core.privileged import PrivilegedState
+from pripg_core.task import TIMEOUT, TaskConfig
 
 logger = logging.getLogger(__name__)
 

@@ -4,7 +4,7 @@
     cd /work/main && .venv/bin/python tests/data/make_bags.py [--only rollout|deploy] [--out DIR]
 
 Each bag is recorded from a live node graph (isolated ROS domain, as in the tests) by the
-project's own recorder (`ros2 run pripg_sim_node record`), stopped with SIGINT:
+project's own recorder (`ros2 run pripg_bag record`), stopped with SIGINT:
 
 rollout_bag/  a short training rollout: the kinematic sim (4 envs, seed 3) driven by a
     client that, for every step k, calls the REAP planner's plan service (pripg/plan) for
@@ -35,9 +35,9 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE.parent))  # tests/: ros_harness, bag_harness
+sys.path.insert(0, str(HERE.parent))  # tests/: bag_harness
 
-from ros_harness import ProcessManager, RosClient, isolate_ros_environment, reserve_domain_id  # noqa: E402
+from pripg_ros.graph_harness import ProcessManager, RosClient, isolate_ros_environment, reserve_domain_id  # noqa: E402
 
 PLAN_TOPIC = "pripg/recorded/plan"
 ROLLOUT_TOPICS = ["pripg/privileged/state", "pripg/privileged/arena", "pripg/observation", "pripg/action", PLAN_TOPIC]
@@ -65,28 +65,29 @@ def record_rollout(out: Path, processes: ProcessManager, ros: RosClient) -> None
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     from bag_harness import wait_for_recorder
-    from pripg_sim_node import ros_io
+    from pripg_core import topics
+    from pripg_ros import codecs, qos
 
     bag = out / "rollout_bag"
     shutil.rmtree(bag, ignore_errors=True)
-    recorder = processes.ros2_run("pripg_sim_node", "record", str(bag), "--topics", *ROLLOUT_TOPICS,
+    recorder = processes.ros2_run("pripg_bag", "record", str(bag), "--topics", *ROLLOUT_TOPICS,
                                   "--meta", "sim_args=" + json.dumps(SIM_ARGS),
                                   "--meta", "reap_args=" + json.dumps(REAP_ARGS))
     processes.ros2_run("pripg_planner_node", "reap", *REAP_ARGS)
     processes.ros2_run("pripg_sim_node", "sim", *SIM_ARGS)
-    action_pub = ros.node.create_publisher(ActionBatch, ros_io.ACTION, ros_io.BATCH_QOS)
+    action_pub = ros.node.create_publisher(ActionBatch, topics.ACTION, qos.BATCH_QOS)
     plan_pub = ros.node.create_publisher(Plan.Response, PLAN_TOPIC,
                                          QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
-    observations = ros.collect(ObservationBatch, ros_io.OBSERVATION, ros_io.BATCH_QOS)
+    observations = ros.collect(ObservationBatch, topics.OBSERVATION, qos.BATCH_QOS)
     wait_for_recorder(ros, ROLLOUT_TOPICS, timeout=30.0)
     ros.spin_until(lambda: action_pub.get_subscription_count() >= 2, 30.0, "the sim's action subscription")
     ros.spin_for(0.5)
 
     def send(step: int, action, reset: bool = False) -> None:
         msg = ActionBatch()
-        ros_io.stamp(ros.node, msg.header)
+        codecs.stamp(ros.node, msg.header)
         msg.step, msg.num_envs, msg.action_dim = step, 4, 2
-        msg.action = ros_io.f32(action)
+        msg.action = codecs.f32(action)
         msg.reset, msg.seed = reset, ROLLOUT_SEED
         n = len(observations)
         action_pub.publish(msg)
@@ -97,7 +98,7 @@ def record_rollout(out: Path, processes: ProcessManager, ros: RosClient) -> None
     send(0, np.zeros((4, 2)), reset=True)
     for k in range(ROLLOUT_STEPS):
         request = Plan.Request(step=k, num_envs=4, budget_s=0.0)
-        response = ros.call(Plan, ros_io.PLAN, request)
+        response = ros.call(Plan, topics.PLAN, request)
         plan_pub.publish(response)
         u = np.frombuffer(response.u_dagger, np.float32).reshape(4, 2).astype(np.float64)
         valid = np.asarray(response.valid, bool)
@@ -115,7 +116,7 @@ def record_deploy(out: Path, processes: ProcessManager, ros: RosClient) -> None:
     shutil.rmtree(bag, ignore_errors=True)
     policy = Path(tempfile.mkdtemp(prefix="pripg-bags-")) / "policy.pt"
     write_demo_policy(policy)
-    recorder = processes.ros2_run("pripg_sim_node", "record", str(bag), "--topics", *DEPLOY_TOPICS,
+    recorder = processes.ros2_run("pripg_bag", "record", str(bag), "--topics", *DEPLOY_TOPICS,
                                   "--meta", "deploy_args=" + json.dumps(DEPLOY_ARGS),
                                   "--meta", "standin_args=" + json.dumps(STANDIN_ARGS),
                                   "--meta", "policy=pripg_deploy_node.demo_policy.write_demo_policy()")
@@ -144,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=HERE)
     args = parser.parse_args(argv)
     isolate_ros_environment(reserve_domain_id())
-    from pripg_sim_node.bag_io import BagReader
+    from pripg_bag.bag_io import BagReader
 
     jobs = {"rollout": record_rollout, "deploy": record_deploy}
     for name, job in jobs.items():

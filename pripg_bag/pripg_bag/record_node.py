@@ -1,4 +1,4 @@
-"""`ros2 run pripg_sim_node record DIR [--topics T ...]`: record live topics into a rosbag2 MCAP bag.
+"""`ros2 run pripg_bag record DIR [--topics T ...]`: record live topics into a rosbag2 MCAP bag.
 
 Subscribes raw (serialized CDR, no deserialization) to the given topics, or to every topic
 but /rosout and /parameter_events when none are given, as their publishers appear: the type
@@ -29,7 +29,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProf
 from rclpy.utilities import remove_ros_args
 
 from .bag_io import DEFAULT_CHUNK_BYTES, BagError, BagWriter, qos_dict
-from .ros_io import init_stoppable
+from pripg_ros.entry import init_stoppable
 
 EXCLUDED = ("/rosout", "/parameter_events")
 
@@ -147,7 +147,7 @@ class RecordNode(Node):
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="ros2 run pripg_sim_node record",
+        prog="ros2 run pripg_bag record",
         description="Record topics into a rosbag2 bag (MCAP storage, CDR). SIGINT/SIGTERM closes it.")
     parser.add_argument("dir", help="bag directory to create (must not exist)")
     parser.add_argument("--topics", nargs="+", default=[], metavar="TOPIC",

@@ -11,7 +11,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .arena import Arena
+from pripg_core.arena import Arena
 
 logger = logging.getLogger(__name__)
 

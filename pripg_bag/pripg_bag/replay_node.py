@@ -1,4 +1,4 @@
-"""`ros2 run pripg_sim_node replay BAG [--rate R | --fast] [--topics ...]`: publish a bag into a live graph.
+"""`ros2 run pripg_bag replay BAG [--rate R | --fast] [--topics ...]`: publish a bag into a live graph.
 
 Reads any rosbag2 bag (MCAP or SQLite3 storage, ours or another tool's; a cut-short MCAP up to
 its last complete chunk) through bag_io.BagReader and publishes its messages as recorded
@@ -28,7 +28,7 @@ from rclpy.utilities import remove_ros_args
 
 from .bag_io import BagError, BagReader
 from .record_node import message_class, qos_from_dicts
-from .ros_io import init_stoppable
+from pripg_ros.entry import init_stoppable
 
 
 class ReplayNode(Node):
@@ -110,7 +110,7 @@ def replay(node: ReplayNode, executor: SingleThreadedExecutor, stop: list[str]) 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="ros2 run pripg_sim_node replay",
+        prog="ros2 run pripg_bag replay",
         description="Publish a rosbag2 bag's messages into the graph with the recorded timing.")
     parser.add_argument("bag", help="bag directory (or .mcap file)")
     speed = parser.add_mutually_exclusive_group()

@@ -467,13 +467,13 @@ def record_command(directory: str | os.PathLike, topics: Sequence[str] = (), *,
                    flush_period: float | None = None, custom_data: Mapping[str, str] | None = None,
                    node_name: str | None = None, stop_with_parent: bool = False,
                    ros_args: Sequence[str] = ()) -> list[str]:
-    """argv that starts the recorder (`ros2 run pripg_sim_node record DIR --topics ...`).
+    """argv that starts the recorder (`ros2 run pripg_bag record DIR --topics ...`).
 
     Empty `topics`: every topic of the graph. Relative topic names resolve in the recorder's
     namespace (pass e.g. ros_args=["-r", "__ns:=/sim1"]). Stop it with SIGINT or SIGTERM
     (stop_recorder) to get a complete bag; with stop_with_parent it also closes the bag and
     exits when the process that started it dies."""
-    argv = [*_ros2(), "run", "pripg_sim_node", "record", str(directory)]
+    argv = [*_ros2(), "run", "pripg_bag", "record", str(directory)]
     if stop_with_parent:
         argv.append("--stop-with-parent")
     if topics:
@@ -492,8 +492,8 @@ def record_command(directory: str | os.PathLike, topics: Sequence[str] = (), *,
 def replay_command(bag: str | os.PathLike, *, rate: float | None = None, fast: bool = False,
                    topics: Sequence[str] = (), wait_for_subscribers: float = 0.0,
                    min_subscribers: int = 1, ros_args: Sequence[str] = ()) -> list[str]:
-    """argv that replays a bag into the graph (`ros2 run pripg_sim_node replay BAG ...`)."""
-    argv = [*_ros2(), "run", "pripg_sim_node", "replay", str(bag)]
+    """argv that replays a bag into the graph (`ros2 run pripg_bag replay BAG ...`)."""
+    argv = [*_ros2(), "run", "pripg_bag", "replay", str(bag)]
     if fast:
         argv.append("--fast")
     elif rate is not None:

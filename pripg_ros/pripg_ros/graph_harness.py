@@ -1,6 +1,6 @@
-"""Test harness for ROS 2 graph tests: isolated domains, node processes, waiting helpers.
+"""Harness for ROS 2 graph tests and benchmarks: isolated domains, node processes, waiting helpers.
 
-Isolation (FACTS.md): every test session reserves its own ROS_DOMAIN_ID (a lock file per id,
+Isolation (measured with rclpy 7.1 and Fast DDS here): every test session reserves its own ROS_DOMAIN_ID (a lock file per id,
 so that concurrent test runs on one machine never share a domain), discovery is limited to
 localhost, and Fast DDS uses UDPv4 only (no shared-memory files left behind by killed
 processes). Every process a test starts runs in its own process group and is stopped (SIGINT,

@@ -1,0 +1,1 @@
+"""pripg_bag: rosbag2 MCAP recording, replay and reading (rosbags)."""
