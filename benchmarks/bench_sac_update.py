@@ -12,11 +12,13 @@ sgemm rate measured in this run on the update's own matmul shapes; ratio = ours 
 
     .venv/bin/pip install -r benchmarks/requirements.txt   # Stable-Baselines3, pinned
     .venv/bin/python benchmarks/bench_sac_update.py [--threads 1] [--updates 200] [--rounds 5]
+    .venv/bin/python benchmarks/bench_sac_update.py --rounds 3 --updates 100   # ~1 min
     .venv/bin/python benchmarks/bench_sac_update.py --profile   # where our update's time goes
 
 "ours" is agent.update() with the default SACConfig.update_kernel ("auto": the compiled update
-of sac_kernel.py on a CPU); the Python update (update_kernel "python") is timed alongside
-unless --no-python. --kernel python profiles or times the Python one as "ours".
+of fast/kernel.py on a CPU); the other kernels, "manual" (fast/manual.py) and "autograd"
+(sac.py's reference update), are timed alongside (--others, "none" for neither). --kernel
+manual (or autograd) profiles or times that one as "ours".
 
 --profile runs torch.profiler over --updates of our update instead and reports, per update,
 the time in matmul ops (mm, addmm, bmm, baddbmm; their GFLOP/s against the sgemm rate of this
@@ -55,14 +57,14 @@ def random_batch(rng, n):
 
 def make_ours(device, kernel="auto"):
     """Our agent.update() with SACConfig.update_kernel = kernel; returns (run, the kernel that
-    runs: "compiled" or "python")."""
+    runs: "autograd", "manual" or "compiled")."""
     cfg = RunConfig(algo="sac", device=device)
     cfg.sac.learning_starts = 0
     cfg.sac.buffer_capacity = FILL
     cfg.sac.update_kernel = kernel
     agent = SACAgent(OBS, ACT, [-0.7] * ACT, [0.7] * ACT, cfg, device, seed=0)
     agent.observe(random_batch(np.random.default_rng(0), FILL))
-    used = "python" if agent.update_kernel() is None else "compiled"
+    used = agent.update_kernel_in_use
     return (lambda n: [agent.update() for _ in range(n)]), used
 
 
@@ -167,16 +169,18 @@ def profile_update(run, updates: int, threads: int) -> dict:
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--threads", type=int, default=1)
-    p.add_argument("--updates", type=int, default=200)
-    p.add_argument("--rounds", type=int, default=5)
-    p.add_argument("--device", default="cpu")
-    p.add_argument("--kernel", choices=["auto", "compiled", "python"], default="auto",
-                   help="SACConfig.update_kernel of 'ours' (default auto: compiled on a CPU)")
-    p.add_argument("--no-sb3", action="store_true")
-    p.add_argument("--no-python", action="store_true",
-                   help="do not also time our Python update (update_kernel python)")
+    p = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()),
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--threads", type=int, default=1, help="torch threads")
+    p.add_argument("--updates", type=int, default=200, help="updates per round and runner")
+    p.add_argument("--rounds", type=int, default=5, help="alternating measurement rounds")
+    p.add_argument("--device", default="cpu", help="torch device of our agents and SB3's")
+    p.add_argument("--kernel", choices=["auto", "compiled", "manual", "autograd"], default="auto",
+                   help="SACConfig.update_kernel of 'ours' (auto: compiled on a CPU)")
+    p.add_argument("--others", nargs="+", choices=["manual", "autograd", "none"],
+                   default=["manual", "autograd"],
+                   help="our other update kernels, timed alongside (none: neither)")
+    p.add_argument("--no-sb3", action="store_true", help="do not time Stable-Baselines3")
     p.add_argument("--profile", action="store_true", help="profile our update instead (JSON)")
     args = p.parse_args()
     torch.set_num_threads(args.threads)
@@ -186,8 +190,9 @@ def main() -> None:
         print(json.dumps({**out, "kernel": kernel}, indent=2))
         return
     runners = {"ours": ours}
-    if not args.no_python and kernel != "python":
-        runners["python"] = make_ours(args.device, "python")[0]
+    for other in args.others:
+        if other not in ("none", kernel):
+            runners[other] = make_ours(args.device, other)[0]
     if not args.no_sb3:
         runners["sb3"] = make_sb3(args.device)
     for run in runners.values():
@@ -222,11 +227,12 @@ def main() -> None:
     out["ours_over_matmul_bound_per_round_median"] = round(statistics.median(
         o / (g / flops) for o, g in zip(rates["ours"], gemm)), 3)
     out["ours_best_round_over_matmul_bound"] = round(max(rates["ours"]) / (max(gemm) / flops), 3)
-    if "python" in med:
-        out.update({"python_kernel_updates_per_s": round(med["python"], 1),
-                    "python_kernel_over_matmul_bound": round(med["python"] / limit, 3),
-                    "ours_over_python_kernel_per_round_median": round(statistics.median(
-                        o / b for o, b in zip(rates["ours"], rates["python"])), 2)})
+    for other in ("manual", "autograd"):
+        if other in med:
+            out.update({f"{other}_kernel_updates_per_s": round(med[other], 1),
+                        f"{other}_kernel_over_matmul_bound": round(med[other] / limit, 3),
+                        f"ours_over_{other}_kernel_per_round_median": round(statistics.median(
+                            o / b for o, b in zip(rates["ours"], rates[other])), 2)})
     if "sb3" in med:
         out.update({"sb3_updates_per_s": round(med["sb3"], 1),
                     "sb3_all_rounds": [round(x, 1) for x in rates["sb3"]],

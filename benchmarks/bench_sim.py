@@ -38,11 +38,11 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 import mujoco  # noqa: E402
 
+from pripg_core.task import TaskConfig  # noqa: E402
 from pripg_sim_node import go2_tick  # noqa: E402
 from pripg_sim_node.go2_assets import find_go2_assets  # noqa: E402
 from pripg_sim_node.go2_mujoco import Go2Config, Go2Sim  # noqa: E402
 from pripg_sim_node.kinematic import KINEMATIC_FIT, fit_first_order_tau  # noqa: E402
-from pripg_core.task import TaskConfig  # noqa: E402
 from pripg_sim_node.vector_env import make_vector_env  # noqa: E402
 
 
@@ -314,7 +314,8 @@ def prediction_error(tau: float, seeds: int = 4, horizon: int = 15) -> dict:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     ap.add_argument("--long", action="store_true", help="300 s random-command fall check")
     ap.add_argument("--fit", action="store_true", help="fit the kinematic model")
     ap.add_argument("--out", default=None, help="optional folder for the JSON")

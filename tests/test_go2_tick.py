@@ -1,4 +1,5 @@
-"""The compiled Go2 control tick (go2_tick.py, csrc/go2_tick.c) against the Python tick."""
+"""The compiled Go2 control tick (go2_tick.py, csrc/go2_tick.c) against the Python tick
+(go2_mujoco.Go2Sim); both read the layout of go2_layout.py."""
 
 import ctypes
 import math
@@ -8,10 +9,10 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
+from pripg_core.task import TaskConfig  # noqa: E402
 from pripg_sim_node import go2_tick  # noqa: E402
 from pripg_sim_node.go2_assets import Go2AssetsError, find_go2_assets  # noqa: E402
 from pripg_sim_node.go2_mujoco import Go2Config, Go2MujocoBackend, Go2Sim  # noqa: E402
-from pripg_core.task import TaskConfig  # noqa: E402
 from pripg_sim_node.walking_policy import WalkingPolicy, gemm_elu_layers  # noqa: E402
 
 try:
@@ -81,10 +82,8 @@ def _walked_pair(lib, ticks: int):
     tick = go2_tick.CompiledTick(lib, c.model, [c], ASSETS.policy, task)
     mujoco.mj_copyData(c.data, c.model, py.data)
     r = tick.robots[0]
-    for i in range(3):
-        r.command[i], r.measured[i], r.trim[i] = py._command[i], py._measured[i], py._trim[i]
-    for j in range(12):
-        r.last_action[j] = float(py._last_action[j])
+    r.load_state(py.controller_state())
+    assert c.controller_state() == py.controller_state()
     return py, c, r, tick
 
 
@@ -96,8 +95,9 @@ def test_compiled_observation_and_trim_are_the_python_ones_exactly(lib):
     lib.go2_observation(c.data._address, ctypes.addressof(r),
                         (ctypes.c_double * 3)(*command), got.ctypes.data)
     np.testing.assert_array_equal(got, np.clip(expected, -100, 100))
-    assert list(r.command) == py._command and list(r.measured) == py._measured
-    assert list(r.trim) == py._trim
+    state = py.controller_state()
+    assert list(r.command) == state.command and list(r.measured) == state.measured
+    assert list(r.trim) == state.trim
     hold = TaskConfig().yaw_hold_scalar(py.yaw(), py.yaw_ref)
     assert lib.go2_yaw_hold(c.data._address, ctypes.addressof(r)) == hold
 
@@ -112,7 +112,7 @@ def test_compiled_backend_follows_the_python_backend():
     for b in (py, cc):
         b.reset_envs(np.arange(n), spawns, yaws, rng)
     u = rng.uniform(-0.4, 0.4, (n, 2))
-    for k in range(25):  # 0.5 s: before chaos amplifies pi_ll's float32 rounding differences
+    for _ in range(25):  # 0.5 s: before chaos amplifies pi_ll's float32 rounding differences
         py.step(u)
         cc.step(u)
         (p_pos, p_hit, p_fell), (c_pos, c_hit, c_fell) = py.readings(), cc.readings()
@@ -138,7 +138,8 @@ def test_compiled_tick_reports_collisions_and_falls(lib):
     b.reset_envs(np.arange(2), np.array([[0.0, -0.55], [1.0, -1.5]]),
                  np.array([math.pi / 2, math.pi / 2]), np.random.default_rng(0))
     flip = b.sims[1]
-    flip.data.qpos[flip._bq + 3:flip._bq + 7] = [0.0, 1.0, 0.0, 0.0]
+    bq = flip.layout.bq
+    flip.data.qpos[bq + 3:bq + 7] = [0.0, 1.0, 0.0, 0.0]
     b.step(np.array([[0.5, 0.0], [0.0, 0.0]]))
     _, hit, fell = b.readings()
     assert fell[1] and b.sims[1].fallen() and not hit[1]

@@ -1,5 +1,7 @@
-"""SAC: squashed Gaussian actor, batched twin critics, temperature, Polyak, determinism."""
+"""SAC: squashed Gaussian actor, batched twin critics, temperature, Polyak, determinism; the
+autograd update of sac.py against the paper's losses, and the fast updates against it."""
 
+import copy
 import math
 
 import numpy as np
@@ -84,13 +86,14 @@ def random_batch(rng, n=256, terminated=False):
                            np.zeros((n, 2), np.float32), np.zeros(n, bool))
 
 
-@pytest.mark.parametrize("kernel", ["python", "compiled"])
+@pytest.mark.parametrize("kernel", ["autograd", "manual", "compiled"])
 def test_update_polyak_temperature_and_frozen_critic_in_actor_step(kernel):
     torch.manual_seed(0)
     cfg = small_config()
     cfg.sac.update_kernel = kernel
     agent = SACAgent(4, 2, [-1, -1], [1, 1], cfg, "cpu", seed=0)
     assert agent.target_entropy == -2.0  # -dim(U)
+    assert agent.update_kernel_in_use == kernel
     agent.observe(random_batch(np.random.default_rng(0)))
     with torch.no_grad():  # targets away from the critics: the Polyak step is then large
         for t in agent.critic_target.parameters():
@@ -160,42 +163,8 @@ def test_device_selection():
             resolve_device("cuda")
 
 
-# ---------------------------------------------------------------------- manual backward
-def reference_update(agent, batch):
-    """The update of sac.py's docstring with plain autograd over the networks' forward
-    functions (the implementation before the hand-written backward). Returns its gradients."""
-    obs, action, reward = batch["obs"], batch["action"], batch["reward"]
-    next_obs, terminated = batch["next_obs"], batch["terminated"]
-    alpha = agent.log_alpha.detach().exp()
-    with torch.no_grad():
-        next_action, next_log_pi, _ = agent.actor.sample(next_obs)
-        q_next = agent.critic_target(next_obs, next_action).min(0).values
-        y = reward + agent.cfg.gamma * (1.0 - terminated) * (q_next - alpha * next_log_pi)
-    critic_params = list(agent.critic.parameters())
-    critic_loss = (agent.critic(obs, action) - y).pow(2).mean(1).sum()
-    g_critic = torch.autograd.grad(critic_loss, critic_params)
-    agent.critic_opt.step(list(g_critic))
-    pi_action, log_pi, mu = agent.actor.sample(obs)
-    q_pi = agent.critic(obs, pi_action).min(0).values
-    actor_loss = (alpha * log_pi - q_pi).mean()
-    extra, _ = agent.actor_extra_loss(batch, mu, pi_action, log_pi, q_pi, alpha)
-    if extra is not None:
-        actor_loss = actor_loss + extra
-    actor_params = list(agent.actor.parameters())
-    g_actor = torch.autograd.grad(actor_loss, actor_params)  # critics: no gradient
-    agent.actor_opt.step(list(g_actor))
-    alpha_loss = -(agent.log_alpha.exp() * (log_pi.detach() + agent.target_entropy)).mean()
-    (g_alpha,) = torch.autograd.grad(alpha_loss, [agent.log_alpha])
-    agent.alpha_opt.step([g_alpha])
-    with torch.no_grad():
-        rho = agent.cfg.polyak
-        for t, p in zip(agent.critic_target.parameters(), critic_params):
-            t.mul_(rho).add_((1 - rho) * p)
-    return {"critic": g_critic, "actor": g_actor, "log_alpha": [g_alpha],
-            "loss/critic": critic_loss.detach(), "loss/actor": actor_loss.detach()}
-
-
-def _agent_for(kind, hidden=(64, 64), activation="relu", kernel="python"):
+# ---------------------------------------------------------------------- the three kernels
+def _agent_for(kind, hidden=(64, 64), activation="relu", kernel="autograd"):
     from pripg_learner_node.accel_sac import AccelSACAgent
     from pripg_learner_node.p2p_sac import P2PSACAgent
     algo = kind.split("-")[0]
@@ -228,24 +197,79 @@ def _assert_grads_close(got, want, what):
     for i, (g, w) in enumerate(zip(got, want)):
         scale = float(w.abs().max()) + 1e-12
         torch.testing.assert_close(g, w, rtol=1e-5, atol=1e-5 * scale,
-                                   msg=lambda m: f"{what}[{i}]: {m}")
+                                   msg=lambda m, i=i: f"{what}[{i}]: {m}")
 
 
-@pytest.mark.parametrize("kernel", ["python", "compiled"])
+def _normal_log_prob(x, mean, std):
+    return -0.5 * ((x - mean) / std) ** 2 - torch.log(std) - 0.5 * math.log(2 * math.pi)
+
+
+def test_autograd_update_computes_the_papers_losses():
+    """sac.py's reference update: its losses, recomputed here from the networks' forward on
+    the same noise with the paper's formulas (Section II-E, eqs. SACactor and L_alpha), and
+    its Polyak step."""
+    torch.manual_seed(0)
+    agent = _agent_for("sac", kernel="autograd")
+    for _ in range(3):
+        agent.update()
+    before = copy.deepcopy(agent)
+    batch = agent.sample_batch()
+    torch.manual_seed(1)
+    m = agent.update_step(batch)
+    torch.manual_seed(1)
+    n = batch["obs"].shape[0]
+    eps_next, eps = torch.randn(n, 2), torch.randn(n, 2)  # drawn in the order s', s
+    scale, bias = before.actor.action_scale, before.actor.action_bias
+    alpha = before.log_alpha.exp().detach()
+
+    def sample(actor, obs, noise):  # u~ = scale tanh(mu + std eps) + bias and log pi(u~|s)
+        mu, log_std = actor(obs)
+        raw = mu + log_std.exp() * noise
+        log_pi = (_normal_log_prob(raw, mu, log_std.exp())
+                  - torch.log(scale * (1 - torch.tanh(raw) ** 2))).sum(-1)
+        return scale * torch.tanh(raw) + bias, log_pi
+
+    with torch.no_grad():
+        u_next, log_pi_next = sample(before.actor, batch["next_obs"], eps_next)
+        q_targ = torch.minimum(*before.critic_target(batch["next_obs"], u_next))
+        y = batch["reward"] + 0.99 * (1 - batch["terminated"]) * (q_targ - alpha * log_pi_next)
+        q1, q2 = before.critic(batch["obs"], batch["action"])
+        u, log_pi = sample(before.actor, batch["obs"], eps)
+        q_pi = torch.minimum(*agent.critic(batch["obs"], u))  # the critics after their step
+    assert agent.cfg.gamma == 0.99
+    want = {"loss/critic": ((q1 - y) ** 2).mean() + ((q2 - y) ** 2).mean(),
+            "loss/sac": (alpha * log_pi - q_pi).mean(),
+            "loss/alpha": (-alpha * (log_pi + agent.target_entropy)).mean(),
+            "entropy": -log_pi.mean(), "q_mean": (q1.mean() + q2.mean()) / 2}
+    for k, v in want.items():
+        torch.testing.assert_close(torch.as_tensor(m[k]), v, rtol=1e-4, atol=1e-5, msg=k)
+    assert m["loss/actor"] == m["loss/sac"]
+    rho = agent.cfg.polyak
+    for t0, t1, p in zip(before.critic_target.parameters(), agent.critic_target.parameters(),
+                         agent.critic.parameters()):
+        torch.testing.assert_close(t1, rho * t0 + (1 - rho) * p.detach())
+    # every parameter took a step, with its own gradient
+    for module in ("actor", "critic"):
+        for p0, p1 in zip(getattr(before, module).parameters(),
+                          getattr(agent, module).parameters()):
+            assert not torch.equal(p0, p1)
+    assert agent.log_alpha != before.log_alpha
+
+
+@pytest.mark.parametrize("kernel", ["manual", "compiled"])
 @pytest.mark.parametrize("kind,hidden,activation", [
     ("sac", (64, 64), "relu"), ("sac", (32, 48, 40), "tanh"), ("sac", (48,), "elu"),
     ("sac", (), "relu"),
     ("p2p_sac-immature", (64, 64), "relu"), ("p2p_sac-mature", (64, 64), "relu"),
     ("accel_sac", (64, 64), "relu"), ("accel_sac-beta0", (64, 64), "relu")])
-def test_manual_backward_matches_autograd(kind, hidden, activation, kernel):
-    """One hand-written update (the Python one of sac.py, or the compiled one of
-    sac_kernel.py) == the plain autograd update: same start (after a few updates, so Adam's
-    moments are not trivial), batch and noise; gradients of critic, actor and log_alpha, the
-    losses and every parameter afterwards."""
-    import copy
+def test_fast_update_matches_autograd(kind, hidden, activation, kernel):
+    """One update of a fast kernel (fast/manual.py's hand-written backward, or fast/kernel.py's
+    compiled one) == sac.py's autograd update: same start (after a few updates, so Adam's
+    moments are not trivial), batch and noise; gradients of critic, actor and log_alpha, every
+    metric (the subclass's too) and every parameter afterwards."""
     torch.manual_seed(0)
     agent = _agent_for(kind, hidden, activation, kernel)
-    assert (agent.update_kernel() is not None) == (kernel == "compiled")
+    assert agent.update_kernel_in_use == kernel
     if kind.startswith("p2p_sac"):
         assert agent.maturity == (1 if kind.endswith("-mature") else 0)
     for _ in range(3):
@@ -256,14 +280,19 @@ def test_manual_backward_matches_autograd(kind, hidden, activation, kernel):
     torch.manual_seed(1)
     metrics = agent.update_step(batch)
     torch.manual_seed(1)
-    want = reference_update(ref, batch)
+    want = ref.autograd_update(batch)
     for what in ("critic", "actor", "log_alpha"):
-        _assert_grads_close(agent.grads[what], want[what], what)
-    for what in ("loss/critic", "loss/actor"):
-        torch.testing.assert_close(torch.as_tensor(metrics[what]), want[what], rtol=1e-5,
-                                   atol=1e-6)
+        assert len(agent.grads[what]) == len(ref.grads[what]) > 0, what
+        _assert_grads_close(agent.grads[what], ref.grads[what], what)
+    assert set(metrics) == set(want)
+    for what, value in want.items():
+        torch.testing.assert_close(torch.as_tensor(metrics[what], dtype=torch.float32),
+                                   torch.as_tensor(value, dtype=torch.float32), rtol=1e-5,
+                                   atol=1e-6, msg=what)
     if kind.startswith("p2p_sac"):
         assert float(metrics["loss/anchor"]) > 0
+    if kind == "accel_sac":
+        assert float(metrics["loss/pseudo_label"]) > 0
     for module in ("actor", "critic", "critic_target"):
         for (name, p), q in zip(getattr(agent, module).named_parameters(),
                                 getattr(ref, module).parameters()):

@@ -1,5 +1,6 @@
-"""The compiled SAC update (sac_kernel.py, csrc/sac_update.c): choice, binding, equivalence over
-many updates. One update of every algorithm against autograd: test_sac.py."""
+"""The fast SAC updates (fast/: manual.py, kernel.py with csrc/sac_update.c): the choice of
+SACConfig.update_kernel, the compiled kernel's binding, equivalence with sac.py's autograd
+update over many updates. One update of every algorithm against autograd: test_sac.py."""
 
 import copy
 import logging
@@ -7,13 +8,12 @@ import logging
 import numpy as np
 import pytest
 import torch
+from test_sac import random_batch, small_config
 
-from pripg_learner_node import sac_kernel
 from pripg_learner_node.config import RunConfig, validate
+from pripg_learner_node.fast import kernel
 from pripg_learner_node.p2p_sac import P2PSACAgent
 from pripg_learner_node.sac import SACAgent
-
-from test_sac import random_batch, small_config
 
 torch.set_num_threads(1)
 
@@ -41,33 +41,60 @@ def _feed(agent, rng, steps=4):
 
 
 @pytest.mark.parametrize("algo", ["sac", "p2p_sac"])
-def test_compiled_and_python_updates_train_alike(algo):
-    """60 updates from the same seed: both paths draw the same noise and batches, so they
-    agree to float32 rounding (1e-7 relative here after 60 updates), P2P-SAC across its
-    maturity switch."""
+def test_the_three_kernels_train_alike(algo):
+    """60 updates from the same seed: all three kernels draw the same noise and batches, so
+    the manual and the compiled one agree with the autograd one to float32 rounding, P2P-SAC
+    across its maturity switch."""
     cls = P2PSACAgent if algo == "p2p_sac" else SACAgent
-    agents = {k: _agent(k, cls, algo) for k in ("python", "compiled")}
-    assert agents["python"].update_kernel() is None
-    assert agents["compiled"].update_kernel() is not None
+    kernels = ("autograd", "manual", "compiled")
+    agents = {k: _agent(k, cls, algo) for k in kernels}
+    assert [agents[k].update_kernel_in_use for k in kernels] == list(kernels)
     metrics = {}
     for k, agent in agents.items():
         rng = np.random.default_rng(1)
         torch.manual_seed(1)
         metrics[k] = []
-        for step in range(6):
+        for _ in range(6):
             _feed(agent, rng, 1)
             for _ in range(10):
                 metrics[k].append(agent.update())
         if algo == "p2p_sac":
             assert agent.maturity == 1
-    for key in ("loss/critic", "loss/actor", "alpha", "entropy"):
-        got = np.array([m[key] for m in metrics["compiled"]])
-        want = np.array([m[key] for m in metrics["python"]])
-        np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-6, err_msg=key)
-    for (name, p), q in zip(agents["compiled"].actor.named_parameters(),
-                            agents["python"].actor.parameters()):
-        torch.testing.assert_close(p, q, rtol=1e-4, atol=1e-6, msg=f"actor.{name}")
-    assert agents["compiled"].actor_opt.step_count == agents["python"].actor_opt.step_count == 60
+    for fast in ("manual", "compiled"):
+        for key in ("loss/critic", "loss/actor", "alpha", "entropy"):
+            got = np.array([m[key] for m in metrics[fast]])
+            want = np.array([m[key] for m in metrics["autograd"]])
+            np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-6, err_msg=f"{fast} {key}")
+        for (name, p), q in zip(agents[fast].actor.named_parameters(),
+                                agents["autograd"].actor.parameters()):
+            torch.testing.assert_close(p, q, rtol=1e-4, atol=1e-6, msg=f"{fast} actor.{name}")
+    assert all(agents[k].actor_opt.step_count == 60 for k in kernels)
+
+
+def test_each_kernel_continues_another_kernels_checkpoint():
+    """The optimizers' state is one format (FusedAdam) for all kernels: a state_dict written
+    under one kernel resumes under any other, which then trains like the first would have."""
+    kernels = ("autograd", "manual", "compiled")
+    for first in kernels:
+        start = _agent(first, P2PSACAgent, "p2p_sac")
+        _feed(start, np.random.default_rng(0))
+        for _ in range(5):
+            start.update()
+        state = copy.deepcopy(start.state_dict())
+        actors = {}
+        for then in kernels:
+            agent = _agent(then, P2PSACAgent, "p2p_sac", seed=7)  # other init: all comes from state
+            agent.load_state_dict(copy.deepcopy(state))
+            torch.manual_seed(3)
+            for _ in range(5):
+                agent.update()
+            assert agent.update_kernel_in_use == then and agent.num_updates == 10
+            assert agent.critic_opt.step_count == 10
+            actors[then] = agent.actor.state_dict()
+        for then in ("manual", "compiled"):
+            for k, v in actors[then].items():
+                torch.testing.assert_close(v, actors["autograd"][k], rtol=1e-4, atol=1e-6,
+                                           msg=f"{first} -> {then}: actor.{k}")
 
 
 def test_a_deep_copy_trains_its_own_tensors():
@@ -83,18 +110,18 @@ def test_a_deep_copy_trains_its_own_tensors():
     for k, v in agent.actor.state_dict().items():
         torch.testing.assert_close(v, before[k], rtol=0, atol=0)
     assert any(not torch.equal(v, before[k]) for k, v in twin.actor.state_dict().items())
-    assert twin.update_kernel() is not agent.update_kernel()
+    assert twin.fast_update() is not agent.fast_update()
 
 
 def test_a_replaced_parameter_rebinds():
     agent = _agent("compiled")
     _feed(agent, np.random.default_rng(0))
-    first = agent.update_kernel()
+    first = agent.fast_update()
     agent.update()
     agent.actor.mean.weight.data = agent.actor.mean.weight.data.clone()  # new storage
     assert not first.bound(agent)
     agent.update()
-    assert agent.update_kernel() is not first
+    assert agent.fast_update() is not first and agent.update_kernel_in_use == "compiled"
 
 
 def test_batch_sizes_get_their_own_workspace():
@@ -104,7 +131,7 @@ def test_batch_sizes_get_their_own_workspace():
         agent.cfg.batch_size = n
         m = agent.update()
         assert np.isfinite(m["loss/critic"])
-    assert sorted(agent.update_kernel()._workspaces) == [17, 64]
+    assert sorted(agent.fast_update()._workspaces) == [17, 64]
 
 
 def test_choice_of_the_update(monkeypatch, caplog):
@@ -112,14 +139,24 @@ def test_choice_of_the_update(monkeypatch, caplog):
     cfg.sac.update_kernel = "fast"
     with pytest.raises(ValueError, match="update_kernel"):
         validate(cfg)
-    # the library missing: "auto" falls back to Python once, with a log line; "compiled" fails
-    monkeypatch.setattr(sac_kernel, "load", lambda: None)
-    monkeypatch.setattr(sac_kernel, "load_error", lambda: "not built (test)")
+    with pytest.raises(ValueError, match="update_kernel"):
+        _agent("fast").fast_update()
+    for name in ("autograd", "manual", "compiled", "auto", "python"):
+        cfg.sac.update_kernel = name
+        validate(cfg)
+    # "python", the old name of "manual" (configs and checkpoints from before), runs manual
+    assert _agent("python").update_kernel_in_use == "manual"
+    assert _agent("autograd").fast_update() is None
+    assert _agent("auto").update_kernel_in_use == "compiled"  # on this CPU
+    # the library missing: "auto" falls back to manual once, with a log line; "compiled" fails
+    monkeypatch.setattr(kernel, "load", lambda: None)
+    monkeypatch.setattr(kernel, "load_error", lambda: "not built (test)")
     auto = _agent("auto")
     _feed(auto, np.random.default_rng(0))
-    with caplog.at_level(logging.INFO, logger="pripg_learner_node.sac"):
+    with caplog.at_level(logging.INFO, logger="pripg_learner_node.fast.choice"):
         m1, m2 = auto.update(), auto.update()
-    assert auto.update_kernel() is None and np.isfinite(m2["loss/critic"])
+    assert auto.update_kernel_in_use == "manual"
+    assert np.isfinite(m1["loss/critic"]) and np.isfinite(m2["loss/critic"])
     assert sum("not built (test)" in r.getMessage() for r in caplog.records) == 1
     strict = _agent("compiled")
     _feed(strict, np.random.default_rng(0))
@@ -129,18 +166,18 @@ def test_choice_of_the_update(monkeypatch, caplog):
 
 def test_a_cpu_without_the_build_target_gets_a_load_error(monkeypatch):
     """An x86 CPU without AVX2/FMA would die of SIGILL in the x86-64-v3 build: load() refuses
-    it with a reason instead (and "auto" then runs the Python update)."""
+    it with a reason instead (and "auto" then runs the manual update)."""
     from pripg_core import c_library
     monkeypatch.setattr(c_library, "missing_cpu_features", lambda: ["avx2", "fma"])
-    lib = c_library.CLibrary("sac_update", sac_kernel.SOURCE, sac_kernel._flags, "",
-                             sac_kernel._configure, "python -m pripg_learner_node.sac_kernel")
+    lib = c_library.CLibrary("sac_update", kernel.SOURCE, kernel._flags, "",
+                             kernel._configure, kernel.BUILD_COMMAND)
     assert lib.load() is None and "lacks avx2, fma" in lib.load_error()
 
 
 def test_a_missing_source_is_a_load_error(tmp_path):
     from pripg_core import c_library
-    lib = c_library.CLibrary("sac_update", tmp_path / "gone.c", sac_kernel._flags, "",
-                             sac_kernel._configure, "hint")
+    lib = c_library.CLibrary("sac_update", tmp_path / "gone.c", kernel._flags, "",
+                             kernel._configure, "hint")
     assert lib.load() is None and "gone.c" in lib.load_error()
 
 
@@ -148,11 +185,11 @@ def test_a_blas_that_does_not_take_our_calls_is_refused(monkeypatch):
     """The C code trusts libtorch_cpu's sgemm_ only after one product agrees with torch's (an
     ILP64 BLAS, say, would read the 32-bit sizes wrong and corrupt the update silently)."""
     import ctypes
-    assert sac_kernel.sgemm_agrees.__wrapped__()  # the real one (uncached call)
+    assert kernel.sgemm_agrees.__wrapped__()  # the real one (uncached call)
     fake = ctypes.CFUNCTYPE(None, *[ctypes.c_void_p] * 13)(lambda *args: None)  # writes nothing
-    monkeypatch.setattr(sac_kernel, "sgemm_address",
+    monkeypatch.setattr(kernel, "sgemm_address",
                         lambda: ctypes.cast(fake, ctypes.c_void_p).value)
-    assert not sac_kernel.sgemm_agrees.__wrapped__()
-    monkeypatch.setattr(sac_kernel, "sgemm_agrees", sac_kernel.sgemm_agrees.__wrapped__)
+    assert not kernel.sgemm_agrees.__wrapped__()
+    monkeypatch.setattr(kernel, "sgemm_agrees", kernel.sgemm_agrees.__wrapped__)
     auto = _agent("auto")
-    assert "sgemm_" in sac_kernel.unsupported_reason(auto) and auto.update_kernel() is None
+    assert "sgemm_" in kernel.unsupported_reason(auto) and auto.update_kernel_in_use == "manual"

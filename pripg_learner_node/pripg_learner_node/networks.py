@@ -10,7 +10,7 @@ of kernel launches and Python calls of an SAC update compared with two nn.Sequen
 (on the 2-core CPU at one thread, forward + backward measured the same as two nn.Linear
 stacks: the matmuls dominate there; the launch savings matter on a GPU).
 
-Manual backward (used by the SAC update, sac.py, under torch.no_grad()): both modules offer a
+Manual backward (used by the manual SAC update, fast/manual.py, under torch.no_grad()): both modules offer a
 forward that keeps the layer activations (forward_with_activations, the same math as forward,
 optionally into preallocated workspaces) and a hand-written backward over them, so an update
 needs no autograd graph. For a layer h_out = act(h_in W + b) (actor: h_in W^T + b, nn.Linear

@@ -8,132 +8,38 @@ Runner and the ROS learner node drive the same code:
     metrics = agent.update()                                   # gradient step(s), may be {}
 
 act() never sees privileged state: the planner's answer (u_dagger, h) is passed in, plain SAC
-ignores it. The update of one mini-batch (`update_step`) reads top to bottom:
+ignores it. One update of a mini-batch (SACAgent.autograd_update, Algorithm P2P-SAC lines 6-16):
 
     y       = r + gamma (1 - d) (min_j Q_targ_j(s', u~') - alpha log pi(u~'|s')),  u~' ~ pi(.|s')
-    L_Q     = sum_j E[(Q_j(s, u) - y)^2]
-    L_pi    = E[alpha log pi(u~|s) - min_j Q_j(s, u~)]  (+ actor_extra_loss, eq. TotalActorLoss)
-    L_alpha = E[-alpha (log pi(u~|s) + H_bar)],  H_bar = -dim(U)
-    phi_targ <- rho phi_targ + (1 - rho) phi
+    L_Q     = sum_j E[(Q_j(s, u) - y)^2]                              (Section II-E)
+    L_pi    = E[alpha log pi(u~|s) - min_j Q_j(s, u~)]  + actor_extra_loss
+                                                  (eqs. SACactor / SACLoss, TotalActorLoss)
+    L_alpha = E[-alpha (log pi(u~|s) + H_bar)],  H_bar = -dim(U)      (Section V-E)
+    phi_targ <- rho phi_targ + (1 - rho) phi                          (Polyak)
 
-Speed: the update runs without autograd (torch.no_grad), with hand-written backward passes
-(networks.py has the per-layer rules) into preallocated gradient buffers (self.grads) and
-activation workspaces, then Adam as one fused kernel per step (FusedAdam) and the Polyak step
-as one torch._foreach_lerp_. On a CPU the same update runs as compiled C by default
-(sac_kernel.py, SACConfig.update_kernel): the same matmuls through the same sgemm, the
-elementwise work fused, one call instead of ~530 ATen calls. The Python update below stays the
-reference and the GPU path. The gradients, with B the batch size and u~ = scale tanh(raw) +
-bias, raw = mu + exp(log_std) eps (eps fixed, drawn as torch.randn in the order s', s):
-
-    critic step:  dL_Q/dq_j = 2 (q_j - y) / B, back through both critics to their parameters
-                  (no gradient w.r.t. the batch)
-    actor step:   dL_pi/d log pi = alpha / B,  dL_pi/d q_pi = -1 / B,  q_pi = min_j Q_j: the
-                  gradient goes to the critic that is the minimum (torch's min subgradient),
-                  through it (updated, frozen: no critic weight gradients) down to the action
-                  only, then through the squashed sample (SquashedGaussianActor.sample_jacobian:
-                  du~/draw = scale (1 - tanh^2 raw), dlog pi/draw = 2 tanh raw, draw/dmu = 1,
-                  draw/dlog_std = std eps, dlog pi/dlog_std = -1 direct, dlog_std/dz = c (1 -
-                  tanh^2 z) for the log_std head's pre-activation z) and the heads and trunk
-    temperature:  dL_alpha/d log_alpha = -alpha (E[log pi] + H_bar) = L_alpha itself
-
-A subclass's actor_extra_loss (P2P-SAC's anchor, Accelerated SAC's pseudo-label loss) gets
-mu, u~, log pi and q_pi as tensors of a small autograd graph: mu and z are leaves, and
-(u~, log pi, q_pi) come from one autograd.Function whose backward is the manual one above, so
-autograd only runs over the loss terms at the head outputs; its d/d(mu, z) then goes through
-the actor's manual backward. Plain SAC (no hook) skips autograd altogether. The actor forward
-for s' (target) and s (actor step) is one pass over both (the actor does not change between
-them). tests/test_sac.py checks one such update against the plain autograd update.
+autograd_update below is that update in plain autograd, the reference. SACConfig.update_kernel
+picks who runs it: "autograd" (this one), "manual" (fast/manual.py: hand-written backward, no
+autograd graph) or "compiled" (fast/kernel.py: the whole update in C), "auto" (the default:
+compiled on a CPU where it applies, else manual). All three draw the same noise in the same
+order and agree to float32 rounding (tests/test_sac.py). On the 2-core development CPU (2x256
+networks, batch 256) the manual one runs ~1.25x and the compiled one ~1.5x as many updates
+per second as this one (benchmarks/bench_sac_update.py).
 """
 
 from __future__ import annotations
 
-import logging
 import math
 
 import numpy as np
 import torch
+from torch.nn import functional as F
 
-from . import sac_kernel
 from .config import NetworkConfig, RunConfig, SACConfig
-from .networks import (ActorGrads, ActorWorkspace, CriticGrads, CriticWorkspace,
-                       SquashedGaussianActor, TwinQCritic)
+from .fast.adam import FusedAdam
+from .fast.choice import choose_update
+from .networks import SquashedGaussianActor, TwinQCritic
 from .replay import ReplayBuffer, TransitionBatch
 from .replay import split as split_rows
-
-log = logging.getLogger(__name__)
-
-
-class FusedAdam:
-    """Adam (Kingma & Ba 2015) over a fixed list of parameters, one fused kernel per step.
-
-    Same update as torch.optim.Adam (betas 0.9/0.999, eps 1e-8, no weight decay), without its
-    per-call Python bookkeeping: torch.optim.Adam.step + zero_grad cost ~0.5-0.8 ms of Python per
-    call on this CPU, several percent of an SAC update that makes three optimizer steps.
-    Uses torch._fused_adam_ where available, else the same math with torch._foreach ops.
-    """
-
-    def __init__(self, params, lr: float, betas: tuple[float, float] = (0.9, 0.999),
-                 eps: float = 1e-8) -> None:
-        self.params = [p for p in params]
-        if not self.params:
-            raise ValueError("FusedAdam needs at least one parameter")
-        self.lr, self.betas, self.eps = float(lr), (float(betas[0]), float(betas[1])), float(eps)
-        self.exp_avg = [torch.zeros_like(p) for p in self.params]
-        self.exp_avg_sq = [torch.zeros_like(p) for p in self.params]
-        device = self.params[0].device
-        self.step_count = torch.zeros((), dtype=torch.float32, device=device)
-        self._steps = [self.step_count] * len(self.params)  # one counter shared by all
-        self._fused = hasattr(torch, "_fused_adam_") and device.type in ("cpu", "cuda")
-
-    def zero_grad(self, set_to_none: bool = True) -> None:
-        for p in self.params:
-            p.grad = None
-
-    @torch.no_grad()
-    def step(self, grads: list[torch.Tensor] | None = None) -> None:
-        """One Adam step with `grads` (one per parameter, in order), default the p.grad."""
-        if grads is None:
-            if any(p.grad is None for p in self.params):
-                raise ValueError("FusedAdam.step: every parameter needs a gradient")
-            grads = [p.grad for p in self.params]
-        elif len(grads) != len(self.params):
-            raise ValueError("FusedAdam.step: one gradient per parameter")
-        beta1, beta2 = self.betas
-        self.step_count += 1
-        if self._fused:
-            torch._fused_adam_(self.params, grads, self.exp_avg, self.exp_avg_sq, [],
-                               self._steps, lr=self.lr, beta1=beta1, beta2=beta2,
-                               weight_decay=0.0, eps=self.eps, amsgrad=False, maximize=False)
-            return
-        t = float(self.step_count)
-        torch._foreach_lerp_(self.exp_avg, grads, 1.0 - beta1)
-        torch._foreach_mul_(self.exp_avg_sq, beta2)
-        torch._foreach_addcmul_(self.exp_avg_sq, grads, grads, 1.0 - beta2)
-        denom = torch._foreach_sqrt(self.exp_avg_sq)
-        torch._foreach_div_(denom, math.sqrt(1.0 - beta2 ** t))
-        torch._foreach_add_(denom, self.eps)
-        torch._foreach_addcdiv_(self.params, self.exp_avg, denom, -self.lr / (1.0 - beta1 ** t))
-
-    def state_dict(self) -> dict:
-        return {"lr": self.lr, "betas": list(self.betas), "eps": self.eps,
-                "step": self.step_count.detach().clone(),
-                "exp_avg": [t.detach().clone() for t in self.exp_avg],
-                "exp_avg_sq": [t.detach().clone() for t in self.exp_avg_sq]}
-
-    def load_state_dict(self, state: dict) -> None:
-        n = len(self.params)
-        if len(state["exp_avg"]) != n or len(state["exp_avg_sq"]) != n:
-            raise ValueError("optimizer state does not match the parameters")
-        with torch.no_grad():
-            for dst, src in zip(self.exp_avg + self.exp_avg_sq,
-                                list(state["exp_avg"]) + list(state["exp_avg_sq"])):
-                if dst.shape != src.shape:
-                    raise ValueError(f"optimizer state shape {tuple(src.shape)} != "
-                                     f"{tuple(dst.shape)}")
-                dst.copy_(src)
-            self.step_count.copy_(state["step"])
-        self.lr, self.eps = float(state["lr"]), float(state["eps"])
-        self.betas = (float(state["betas"][0]), float(state["betas"][1]))
 
 
 def make_adam(params, lr: float) -> FusedAdam:
@@ -183,19 +89,10 @@ class SACAgent:
         self.actor_opt = make_adam(self.actor.parameters(), self.cfg.lr)
         self.critic_opt = make_adam(self.critic.parameters(), self.cfg.lr)
         self.alpha_opt = make_adam([self.log_alpha], self.cfg.lr)
-        self._critic_params = list(self.critic.parameters())
-        self._target_params = list(self.critic_target.parameters())
-        # Gradient buffers of the manual backward, reused by every update (self.grads: the
-        # gradients of the last update, in the optimizers' parameter order).
-        self._critic_grads = CriticGrads(self.critic)
-        self._actor_grads = ActorGrads(self.actor)
-        self.grads = {"critic": self._critic_grads.grads, "actor": self._actor_grads.grads,
-                      "log_alpha": []}
-        # Plain SAC has no actor_extra_loss: its actor gradient needs no autograd at all.
-        self._plain_actor_loss = type(self).actor_extra_loss is SACAgent.actor_extra_loss
-        self._workspaces: dict[int, tuple[ActorWorkspace, CriticWorkspace]] = {}
-        self._kernel: sac_kernel.CompiledSACUpdate | None = None  # see update_kernel()
-        self._kernel_off = self.cfg.update_kernel == "python"
+        # The gradients of the last update, in the optimizers' parameter order.
+        self.grads: dict[str, list[torch.Tensor]] = {"critic": [], "actor": [], "log_alpha": []}
+        self._fast = None  # the faster update that runs instead of autograd_update, if any
+        self._autograd = False  # update_kernel chose autograd_update (see fast_update)
         self.rng = np.random.default_rng(seed)  # replay sampling and warm-up actions
         self.buffer = self.make_buffer()
         self.env_steps = 0  # t: env steps summed over envs
@@ -271,141 +168,100 @@ class SACAgent:
         return {k: float(v) for k, v in out.items()}
 
     # ------------------------------------------------------------------ one gradient update
-    def update_kernel(self) -> sac_kernel.CompiledSACUpdate | None:
-        """The compiled update bound to this agent, or None for the Python one
-        (SACConfig.update_kernel; "auto" logs once why the compiled one does not apply)."""
-        kernel = self._kernel
-        if kernel is not None and kernel.bound(self):
-            return kernel
-        if self._kernel_off:
-            return None
-        reason = sac_kernel.unsupported_reason(self)
-        if reason is not None:
-            if self.cfg.update_kernel == "compiled":
-                raise RuntimeError(f"sac.update_kernel is 'compiled' but: {reason}")
-            log.info("SAC update: the Python one (the compiled update does not apply: %s)",
-                     reason)
-            self._kernel_off = True
-            return None
-        if self._kernel is None:  # the first binding (not a rebinding): say which update runs
-            log.info("SAC update: the compiled one (%s)", sac_kernel.LIBRARY.path())
-        self._kernel = sac_kernel.CompiledSACUpdate(self)
-        return self._kernel
+    @property
+    def has_actor_extra_loss(self) -> bool:
+        """Whether a subclass adds a term to the actor loss (eq. TotalActorLoss)."""
+        return type(self).actor_extra_loss is not SACAgent.actor_extra_loss
 
-    @torch.no_grad()
+    def fast_update(self):
+        """The faster update (fast/) that runs instead of autograd_update, bound to this agent,
+        or None: SACConfig.update_kernel, chosen on first use (fast/choice.py)."""
+        fast = self._fast
+        if fast is not None and fast.bound(self):
+            return fast
+        if self._autograd:
+            return None
+        self._fast = choose_update(self, first=fast is None)
+        self._autograd = self._fast is None
+        return self._fast
+
+    @property
+    def update_kernel_in_use(self) -> str:
+        """"autograd", "manual" or "compiled": the update that update_step runs."""
+        fast = self.fast_update()
+        return "autograd" if fast is None else fast.name
+
     def update_step(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor | float]:
-        """One update (critic, actor, temperature, Polyak) with hand-written gradients, see the
-        module docstring; self.grads holds the gradients it applied. Compiled where
-        update_kernel() applies (_compiled_update_step), else the Python update below."""
-        kernel = self.update_kernel()
-        if kernel is not None:
-            return self._compiled_update_step(kernel, batch)
-        obs, action, reward = batch["obs"], batch["action"], batch["reward"]
-        next_obs, terminated = batch["next_obs"], batch["terminated"]
-        n, p = obs.shape[0], self.action_dim
-        actor, critic = self.actor, self.critic
-        alpha = self.log_alpha.exp()
-        if n not in self._workspaces:
-            self._workspaces[n] = (ActorWorkspace(actor, 2 * n, n), CriticWorkspace(critic, n))
-        actor_ws, critic_ws = self._workspaces[n]  # critic_ws: target, critic step, actor step
+        """One update of one mini-batch, by autograd_update or the faster one that
+        fast_update() chose (the same update to float32 rounding)."""
+        fast = self.fast_update()
+        if fast is None:
+            metrics = self.autograd_update(batch)
+        else:
+            metrics = fast.step(batch)
+            self.grads = fast.grads
+        self.num_updates += 1
+        return metrics
 
-        # One actor forward for s' (the target) and s (the actor step): the actor does not
-        # change in between. The noise is drawn in the order of the two samples. Small
-        # elementwise ops are grouped between the matmuls where the data allows it (right after
-        # a large matmul each op measured ~2x slower: cold caches).
-        noise = torch.empty(2 * n, p, device=self.device)
-        noise[:n].normal_()
-        noise[n:].normal_()
-        mu_all, z_all, actor_acts = actor.forward_with_activations(torch.cat([next_obs, obs]),
-                                                                   actor_ws)
-        log_std, tanh_z = actor.squash_log_std(z_all)
-        u_all, log_pi_all, std, tanh_raw = actor.sample_given_noise(mu_all, log_std, noise)
-        s = slice(n, 2 * n)  # the rows of s
-        mu, log_pi = mu_all[s], log_pi_all[s]
-        jacobian = actor.sample_jacobian(noise[s], std[s], tanh_raw[s], tanh_z[s])
-        entropy = -log_pi.mean()
-        # Temperature loss (its step comes after the actor's): L_alpha = E[-alpha (log pi +
-        # H_bar)]; with alpha = exp(log_alpha) its gradient dL_alpha/d log_alpha is L_alpha.
-        alpha_loss = (entropy - self.target_entropy).mul_(alpha)
-        soft_next = log_pi_all[:n] * alpha.neg()  # -alpha log pi(u~'|s')
-        discount = (1.0 - terminated).mul_(self.cfg.gamma)
+    def autograd_update(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor | float]:
+        """The SAC update in plain autograd (Algorithm P2P-SAC lines 6-16, the module
+        docstring's equations): critic, actor, temperature and Polyak steps."""
+        obs, actions, rewards = batch["obs"], batch["action"], batch["reward"]
+        next_obs, dones = batch["next_obs"], batch["terminated"]
+        alpha = self.log_alpha.detach().exp()
 
-        # Critic: soft Bellman residual of both critics (Section II-E), dL_Q/dq_j = 2 (q_j - y) / B.
-        q_next = self.critic_target.forward_with_activations(next_obs, u_all[:n], critic_ws)[0]
-        y = torch.addcmul(reward, discount, soft_next.add_(q_next.amin(0)))
-        q, critic_acts = critic.forward_with_activations(obs, action, critic_ws)  # (2, B)
-        q_mean = q.mean()
-        residual = q - y
-        critic_loss = residual.pow(2).sum() / n
-        critic.backward(critic_acts, residual.mul_(2.0 / n), self._critic_grads, ws=critic_ws)
-        self.critic_opt.step(self._critic_grads.grads)
+        # Soft Bellman target, Section II-E: y = r + gamma (1 - d) (min_j Q_targ_j(s', u~')
+        # - alpha log pi(u~'|s')), u~' ~ pi(.|s').
+        with torch.no_grad():
+            next_pi, next_log_pi, _ = self.actor.sample(next_obs)
+            qf1_next_target, qf2_next_target = self.critic_target(next_obs, next_pi)
+            min_qf_next_target = torch.min(qf1_next_target, qf2_next_target) - alpha * next_log_pi
+            next_q_value = rewards + self.cfg.gamma * (1.0 - dones) * min_qf_next_target
 
-        # Actor: eq. (SACactor) / (SACLoss) through the updated, frozen critics, plus the
-        # subclass's term (eq. TotalActorLoss).
-        head_out = _PolicyHead(self, critic_ws, obs, jacobian, u_all[s], log_pi)
-        if self._plain_actor_loss:  # dL/d log pi = alpha / B, dL/dq_pi = -1 / B
-            sac_loss = torch.sub(alpha * log_pi, head_out.q_pi).mean()
-            actor_loss, metrics = sac_loss, {}
-            g_mu, g_z = head_out.backward(None, alpha / n, -1.0 / n)
-        else:  # autograd over the loss at the head outputs only, see _PolicyHead
-            with torch.enable_grad():
-                mu_leaf = mu.detach().requires_grad_(True)
-                z_leaf = z_all[s].detach().requires_grad_(True)
-                pi_action, log_pi_g, q_pi = _PolicyHeadFunction.apply(mu_leaf, z_leaf, head_out)
-                sac_loss = (alpha * log_pi_g - q_pi).mean()
-                extra, metrics = self.actor_extra_loss(batch, mu_leaf, pi_action, log_pi_g, q_pi,
-                                                       alpha)
-                actor_loss = sac_loss if extra is None else sac_loss + extra
-                g_mu, g_z = torch.autograd.grad(actor_loss, [mu_leaf, z_leaf])
-            sac_loss, actor_loss = sac_loss.detach(), actor_loss.detach()
-        actor.params_backward([a[s] for a in actor_acts], g_mu, g_z, self._actor_grads, actor_ws)
-        self.actor_opt.step(self._actor_grads.grads)
+        # Critic step: L_Q = sum_j E[(Q_j(s, u) - y)^2], both critics at once (lines 7-11).
+        qf1_a_values, qf2_a_values = self.critic(obs, actions)
+        qf1_loss = F.mse_loss(qf1_a_values, next_q_value)
+        qf2_loss = F.mse_loss(qf2_a_values, next_q_value)
+        qf_loss = qf1_loss + qf2_loss
+        self.critic_opt.zero_grad()
+        qf_loss.backward()
+        self.critic_opt.step()
 
-        # Temperature step.
+        # Actor step, eq. (SACactor) / (SACLoss) through the updated critics, plus the
+        # subclass's term: L_pi = L_SAC + actor_extra_loss (eq. TotalActorLoss, line 14). The
+        # critics are frozen here: the gradient goes to the actor's parameters only.
+        pi, log_pi, mu = self.actor.sample(obs)
+        qf1_pi, qf2_pi = self.critic(obs, pi)
+        min_qf_pi = torch.min(qf1_pi, qf2_pi)
+        sac_loss = (alpha * log_pi - min_qf_pi).mean()
+        extra, metrics = self.actor_extra_loss(batch, mu, pi, log_pi, min_qf_pi, alpha)
+        actor_loss = sac_loss if extra is None else sac_loss + extra
+        self.actor_opt.zero_grad()
+        actor_loss.backward(inputs=self.actor_opt.params)
+        self.actor_opt.step()
+
+        # Temperature step, L_alpha = E[-alpha (log pi(u~|s) + H_bar)] (line 15).
+        alpha_loss = (-self.log_alpha.exp() * (log_pi.detach() + self.target_entropy)).mean()
         if self.cfg.autotune_alpha:
-            self.grads["log_alpha"] = [alpha_loss]
-            self.alpha_opt.step([alpha_loss])
+            self.alpha_opt.zero_grad()
+            alpha_loss.backward()
+            self.alpha_opt.step()
         else:
             alpha_loss = torch.zeros((), device=self.device)
 
-        # Polyak: phi_targ <- rho phi_targ + (1 - rho) phi.
-        torch._foreach_lerp_(self._target_params, self._critic_params, 1.0 - self.cfg.polyak)
-        self.num_updates += 1
-        metrics.update({"loss/critic": critic_loss, "loss/actor": actor_loss,
-                        "loss/sac": sac_loss, "loss/alpha": alpha_loss,
-                        "alpha": alpha, "entropy": entropy, "q_mean": q_mean})
-        return metrics
+        # Polyak: phi_targ <- rho phi_targ + (1 - rho) phi (line 16).
+        with torch.no_grad():
+            for param, target_param in zip(self.critic.parameters(),
+                                           self.critic_target.parameters()):
+                target_param.lerp_(param, 1.0 - self.cfg.polyak)
 
-    def _compiled_update_step(self, kernel: sac_kernel.CompiledSACUpdate,
-                              batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor | float]:
-        """update_step through sac_update.c: the same update, the same noise draws. With a
-        subclass's actor_extra_loss, autograd runs over the loss at the four head outputs of
-        the actor step (mu, u~, log pi, q_pi as leaves) and its gradients go back to C."""
-        n = batch["obs"].shape[0]
-        noise = torch.empty(2 * n, self.action_dim, dtype=torch.float32)
-        noise[:n].normal_()
-        noise[n:].normal_()
-        if self._plain_actor_loss:
-            kernel.update(batch, noise)
-            metrics: dict = kernel.metrics()
-            metrics["loss/actor"] = metrics["loss/sac"]
-        else:
-            alpha = self.log_alpha.detach().exp()
-            heads = kernel.forward(batch, noise)
-            with torch.enable_grad():
-                leaves = [heads[k].detach().requires_grad_(True)
-                          for k in ("mu", "action", "log_pi", "q_pi")]
-                mu, pi_action, log_pi, q_pi = leaves
-                sac_loss = (alpha * log_pi - q_pi).mean()
-                extra, metrics = self.actor_extra_loss(batch, mu, pi_action, log_pi, q_pi, alpha)
-                actor_loss = sac_loss if extra is None else sac_loss + extra
-                grads = torch.autograd.grad(actor_loss, leaves, allow_unused=True)
-            kernel.backward(*grads)
-            metrics.update(kernel.metrics())
-            metrics["loss/actor"] = actor_loss.detach()
-        if self.cfg.autotune_alpha:
-            self.grads["log_alpha"] = [kernel.alpha_grad]
-        self.num_updates += 1
+        self.grads = {"critic": [p.grad for p in self.critic_opt.params],
+                      "actor": [p.grad for p in self.actor_opt.params],
+                      "log_alpha": [self.log_alpha.grad] if self.cfg.autotune_alpha else []}
+        metrics.update({"loss/critic": qf_loss.detach(), "loss/actor": actor_loss.detach(),
+                        "loss/sac": sac_loss.detach(), "loss/alpha": alpha_loss.detach(),
+                        "alpha": alpha, "entropy": -log_pi.detach().mean(),
+                        "q_mean": (qf1_a_values.mean() + qf2_a_values.mean()).detach() / 2})
         return metrics
 
     # ------------------------------------------------------------------ checkpointing
@@ -445,57 +301,6 @@ class SACAgent:
     def train_metrics(self) -> dict[str, float]:
         """Per-step quantities worth logging besides the losses."""
         return {"buffer/size": float(len(self.buffer))}
-
-
-class _PolicyHead:
-    """The actor step from the head outputs (mu, z) on: u~, log pi (already sampled) and
-    q_pi = min_j Q_j(s, u~) through the updated critics, with the backward of all three.
-
-    backward(g_action, g_log_pi, g_q_pi) -> dL/d[mu | z] for the upstream gradients of u~,
-    log pi and q_pi: dL/dq_j = g_q_pi where critic j is the minimum (the min's subgradient,
-    as torch's), back through the critics to the action only (TwinQCritic.backward with
-    input_cols), then SquashedGaussianActor.sample_backward over the sample's jacobian.
-    """
-
-    def __init__(self, agent: SACAgent, ws: CriticWorkspace, obs: torch.Tensor,
-                 jacobian: tuple[torch.Tensor, ...], action: torch.Tensor, log_pi: torch.Tensor):
-        self.agent, self.ws, self.jacobian = agent, ws, jacobian
-        self.action, self.log_pi = action, log_pi
-        q, self.critic_acts = agent.critic.forward_with_activations(obs, action, ws)
-        self.q_pi, self.argmin = q.min(0)
-
-    def backward(self, g_action, g_log_pi, g_q_pi) -> tuple[torch.Tensor, torch.Tensor]:
-        agent = self.agent
-        dq = torch.zeros((agent.critic.num_critics, self.argmin.shape[0]),
-                         device=self.argmin.device)
-        if isinstance(g_q_pi, torch.Tensor):
-            dq.scatter_(0, self.argmin.unsqueeze(0), g_q_pi.unsqueeze(0))
-        else:
-            dq.scatter_(0, self.argmin.unsqueeze(0), g_q_pi)
-        g_u = agent.critic.backward(self.critic_acts, dq, input_cols=slice(agent.obs_dim, None),
-                                    ws=self.ws)
-        if g_action is not None:
-            g_u = g_u + g_action
-        if isinstance(g_log_pi, torch.Tensor) and g_log_pi.dim() == 1:
-            g_log_pi = g_log_pi.unsqueeze(-1)
-        return agent.actor.sample_backward(self.jacobian, g_u, g_log_pi)
-
-
-class _PolicyHeadFunction(torch.autograd.Function):
-    """(mu, z) -> (u~, log pi, q_pi) as one autograd node whose backward is _PolicyHead's, for
-    subclasses' actor_extra_loss: autograd then only runs over the loss terms at the head
-    outputs (B x dim(U) tensors), never over the networks. The outputs were computed by the
-    _PolicyHead from these same (detached) mu and z."""
-
-    @staticmethod
-    def forward(ctx, mu, z, head: _PolicyHead):
-        ctx.head = head
-        return head.action.clone(), head.log_pi.clone(), head.q_pi.clone()
-
-    @staticmethod
-    def backward(ctx, g_action, g_log_pi, g_q_pi):
-        g_mu, g_z = ctx.head.backward(g_action, g_log_pi, g_q_pi)
-        return g_mu, g_z, None
 
 
 def _rng_state_to_plain(rng: np.random.Generator) -> dict:

@@ -24,20 +24,18 @@ MuJoCo version and the compiler, so a stale build never loads. Go2Config.tick ch
 from __future__ import annotations
 
 import ctypes
-import logging
-import math
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
 from pripg_core.c_library import CLibrary, arch_flags
+
+from .go2_layout import NJ, OBS_DIM, RobotStruct, robot_struct
 from .walking_policy import gemm_elu_layers
 
-log = logging.getLogger(__name__)
-
 SOURCE = Path(__file__).resolve().parent / "csrc" / "go2_tick.c"
-NJ, OBS_DIM, MAX_LAYERS, MAX_WIDTH, MAX_SENSORS = 12, 45, 8, 1024, 32  # as in go2_tick.c
+MAX_LAYERS, MAX_WIDTH = 8, 1024  # pi_ll's depth and width, as in go2_tick.c
 
 
 class PolicyStruct(ctypes.Structure):
@@ -47,27 +45,6 @@ class PolicyStruct(ctypes.Structure):
                 ("dims", ctypes.c_int * (MAX_LAYERS + 1)),
                 ("weights_t", ctypes.POINTER(ctypes.c_float) * MAX_LAYERS),
                 ("biases", ctypes.POINTER(ctypes.c_float) * MAX_LAYERS)]
-
-
-_D3 = ctypes.c_double * 3
-
-
-class RobotStruct(ctypes.Structure):
-    """go2_robot: one robot's configuration, then its controller state (Go2Sim's)."""
-
-    _fields_ = [(name, ctypes.c_int) for name in (
-        "substeps", "bq", "bv", "trunk", "track_velocity", "use_window", "n_obstacle_sensors",
-        "floor_sensor")] + [
-        ("qadr", ctypes.c_int * NJ), ("dadr", ctypes.c_int * NJ), ("act", ctypes.c_int * NJ),
-        ("obstacle_sensors", ctypes.c_int * MAX_SENSORS),
-        ("default_pose", ctypes.c_double * NJ), ("action_scale", ctypes.c_double * NJ),
-        ("vmax", _D3), ("slew", _D3), ("trim_limit", _D3), ("trim_window", _D3),
-        ("ki_dt", _D3)] + [(name, ctypes.c_double) for name in (
-            "trim_alpha", "trim_outside_gain", "ang_vel_scale", "joint_vel_scale", "yaw_gain",
-            "yaw_rate_limit", "fall_height", "min_up")] + [
-        ("command", _D3), ("measured", _D3), ("trim", _D3),
-        ("last_action", ctypes.c_double * NJ), ("yaw_ref", ctypes.c_double),
-        ("diverged", ctypes.c_int), ("collided", ctypes.c_int), ("floor_contact", ctypes.c_int)]
 
 
 # ------------------------------------------------------------------------------ build
@@ -148,15 +125,19 @@ class CompiledPolicy:
 class CompiledTick:
     """go2_step over the robots of a Go2MujocoBackend: one C call per control tick.
 
-    Each Go2Sim gets its RobotStruct (sim.attach_robot), which then holds its controller state;
-    step(u_body) returns (positions (N, 2), collided (N,), fallen (N,)).
+    Each Go2Sim (go2_mujoco.py) gets its RobotStruct, built from its public layout and
+    tick_params (go2_layout.py) and handed over with sim.attach_robot, which then holds its
+    controller state; step(u_body) writes positions (N, 2), collided (N,) and fallen (N,) into
+    self.pos, self.hit and self.fell. task: the TaskConfig of the heading hold.
     """
 
     def __init__(self, lib: ctypes.CDLL, model: mujoco.MjModel, sims: list, policy_path,
                  task) -> None:
         self.lib, self.model = lib, model
         self.policy = CompiledPolicy(policy_path)
-        self.robots = [sim.attach_robot(_robot_struct(sim, task)) for sim in sims]
+        self.robots: list[RobotStruct] = [
+            sim.attach_robot(robot_struct(sim.layout, sim.tick_params, task.yaw_hold_gain,
+                                          task.yaw_rate_limit)) for sim in sims]
         n = len(sims)
         self._datas = (ctypes.c_void_p * n)(*[sim.data._address for sim in sims])
         self._robot_ptrs = (ctypes.c_void_p * n)(*[ctypes.addressof(r) for r in self.robots])
@@ -173,38 +154,6 @@ class CompiledTick:
     def step(self, u_body: np.ndarray) -> None:
         self._u[:] = u_body
         self.lib.go2_step(*self._args)
-
-
-def _robot_struct(sim, task) -> RobotStruct:
-    """A Go2Sim's configuration as a RobotStruct (its state is written by Go2Sim.reset)."""
-    from .go2_mujoco import ACTION_SCALE, ANG_VEL_SCALE, DEFAULT_POSE, JOINT_VEL_SCALE
-
-    cfg = sim.config
-    r = RobotStruct()
-    r.substeps, r.bq, r.bv, r.trunk = sim._substeps, sim._bq, sim._bv, sim.trunk
-    r.track_velocity = int(cfg.track_velocity)
-    r.use_window = int(cfg.trim_window is not None)
-    sensors = np.arange(sim.model.nsensor)[sim._obstacle_sensors].tolist() \
-        if isinstance(sim._obstacle_sensors, slice) else sim._obstacle_sensors.tolist()
-    if len(sensors) > MAX_SENSORS:
-        raise ValueError(f"{len(sensors)} obstacle sensors, the compiled tick takes {MAX_SENSORS}")
-    r.n_obstacle_sensors = len(sensors)
-    for i, adr in enumerate(sensors):
-        r.obstacle_sensors[i] = int(adr)
-    r.floor_sensor = sim._floor_sensor
-    for j in range(NJ):
-        r.qadr[j], r.dadr[j], r.act[j] = int(sim._qadr[j]), int(sim._dadr[j]), int(sim._act[j])
-        r.default_pose[j], r.action_scale[j] = float(DEFAULT_POSE[j]), float(ACTION_SCALE[j])
-    for i in range(3):
-        r.vmax[i], r.slew[i] = sim._vmax[i], sim._slew[i]
-        r.trim_limit[i], r.ki_dt[i] = sim._trim_limit[i], sim._ki_dt[i]
-        r.trim_window[i] = 0.0 if sim._trim_window is None else sim._trim_window[i]
-    r.trim_alpha, r.trim_outside_gain = sim._trim_alpha, float(cfg.trim_outside_gain)
-    r.ang_vel_scale, r.joint_vel_scale = ANG_VEL_SCALE, JOINT_VEL_SCALE
-    r.yaw_gain, r.yaw_rate_limit = float(task.yaw_hold_gain), float(task.yaw_rate_limit)
-    r.fall_height = float(cfg.fall_height)
-    r.min_up = -2.0 if cfg.max_tilt is None else math.cos(cfg.max_tilt)
-    return r
 
 
 def main() -> None:

@@ -1,25 +1,25 @@
 """The compiled SAC update on the CPU: csrc/sac_update.c through ctypes.
 
-The Python update of sac.py (hand-written backward, no autograd) spends ~40 % of its time
-outside the matmuls on this 2-core CPU: ~530 small ATen calls (bias, activation, masks, sums,
-copies, Adam, Polyak) and the Python between them, each a few microseconds
+SACConfig.update_kernel "compiled", and "auto" on a CPU where it applies. The manual update
+(manual.py: hand-written backward, no autograd) spends ~40 % of its time outside the matmuls
+on the 2-core development CPU: ~530 small ATen calls (bias, activation, masks, sums, copies,
+Adam, Polyak) and the Python between them, each a few microseconds
 (benchmarks/bench_sac_update.py --profile). sac_update.c runs the same update, the same
 matmuls through the same MKL sgemm that torch calls (the `sgemm_` that libtorch_cpu exports),
 and everything else as fused loops over the matmul outputs, in one or two calls per update.
 
-It writes into the agent's own tensors (parameters, gradient buffers, Adam moments and step
-counters, target critics), so checkpoints, resume and the optimizers' state are those of the
-Python path and either path can continue the other's run. The noise of the two samples is
-drawn by torch as in the Python path, so a seeded run draws the same noise. Results agree with
-the Python path to float32 rounding (its sums run in another order): tests/test_sac.py runs the
-same check against plain autograd for both.
+It writes into the agent's own tensors (parameters, Adam moments and step counters, target
+critics; gradients into buffers of its own), so checkpoints, resume and the optimizers' state
+are those of the other kernels and any of them can continue the other's run. The noise of the
+two samples is drawn by torch in the same order as sac.py's autograd update, so a seeded run
+draws the same noise. Results agree with it to float32 rounding (its sums run in another
+order): tests/test_sac.py checks one update of every algorithm against the autograd update.
 
-    python -m pripg_learner_node.sac_kernel           # build (scripts/setup.sh does this), ~1 s
-    python -m pripg_learner_node.sac_kernel --check   # exit 0 if it loads
+    python -m pripg_learner_node.fast.kernel           # build (scripts/setup.sh does this), ~1 s
+    python -m pripg_learner_node.fast.kernel --check   # exit 0 if it loads
 
-SACConfig.update_kernel chooses: "auto" (the compiled update where it applies: CPU, float32,
-at most 8 hidden layers and 4 critics, and the library loads; else the Python one, logged
-once), "compiled" (an error where it does not apply) or "python".
+It applies on the CPU, in float32, with at most 8 hidden layers and 4 critics, where the
+library loads and libtorch_cpu's sgemm_ takes its calls (unsupported_reason says why not).
 """
 
 from __future__ import annotations
@@ -32,7 +32,10 @@ import torch
 
 from pripg_core.c_library import CLibrary, arch_flags
 
+from ..networks import ActorGrads, CriticGrads
+
 SOURCE = Path(__file__).resolve().parent / "csrc" / "sac_update.c"
+BUILD_COMMAND = "python -m pripg_learner_node.fast.kernel"
 MAX_HIDDEN, MAX_CRITICS = 8, 4  # as in sac_update.c
 ACTIVATIONS = {"relu": 0, "tanh": 1, "elu": 2}
 
@@ -89,7 +92,7 @@ def _configure(lib: ctypes.CDLL) -> None:
     want = (ctypes.sizeof(ModelStruct), ctypes.sizeof(CallStruct))
     if tuple(sizes) != want:
         raise OSError(f"struct sizes {tuple(sizes)} in the library, {want} here: sac_update.c "
-                      "and sac_kernel.py disagree")
+                      "and fast/kernel.py disagree")
     lib.sac_workspace_new.argtypes = [ctypes.POINTER(ModelStruct), _i]
     lib.sac_workspace_new.restype = _vp
     lib.sac_workspace_free.argtypes = [_vp]
@@ -102,8 +105,7 @@ def _configure(lib: ctypes.CDLL) -> None:
         fn.restype = _i
 
 
-LIBRARY = CLibrary("sac_update", SOURCE, _flags, "", _configure,
-                   "python -m pripg_learner_node.sac_kernel")
+LIBRARY = CLibrary("sac_update", SOURCE, _flags, "", _configure, BUILD_COMMAND)
 build, load, load_error = LIBRARY.build, LIBRARY.load, LIBRARY.load_error
 
 
@@ -157,11 +159,14 @@ def _ptr(t: torch.Tensor | None) -> int | None:
 
 
 class CompiledSACUpdate:
-    """sac_update.c bound to one SACAgent's tensors.
+    """sac_update.c bound to one SACAgent's tensors; step(batch) -> metrics, grads: the
+    gradients the last step applied (as manual.ManualSACUpdate's).
 
     bound() says whether every bound tensor still sits where it did (a parameter replaced,
     e.g. by load_state_dict(assign=True), or a deep copy of the agent: then bind again).
     """
+
+    name = "compiled"
 
     def __init__(self, agent) -> None:
         lib = load()
@@ -169,6 +174,7 @@ class CompiledSACUpdate:
             raise RuntimeError(f"the compiled SAC update: {load_error()}")
         self.lib, self.agent = lib, agent
         actor, critic = agent.actor, agent.critic
+        critic_grads, actor_grads = CriticGrads(critic), ActorGrads(actor)
         self._tensors: list[torch.Tensor] = []
         m = ModelStruct()
         linears = actor.trunk_linears()
@@ -178,9 +184,9 @@ class CompiledSACUpdate:
         for i, lin in enumerate(linears):
             m.hidden[i] = lin.out_features
         aopt, copt, lopt = agent.actor_opt, agent.critic_opt, agent.alpha_opt
-        actor_state = dict(zip(aopt.params, zip(agent._actor_grads.grads, aopt.exp_avg,
+        actor_state = dict(zip(aopt.params, zip(actor_grads.grads, aopt.exp_avg,
                                                  aopt.exp_avg_sq)))
-        critic_state = dict(zip(copt.params, zip(agent._critic_grads.grads, copt.exp_avg,
+        critic_state = dict(zip(copt.params, zip(critic_grads.grads, copt.exp_avg,
                                                   copt.exp_avg_sq)))
 
         def param(dst: ParamStruct, p: torch.Tensor, state) -> None:
@@ -205,9 +211,11 @@ class CompiledSACUpdate:
             param(m.critic_b[i], biases[i], critic_state)
             m.target_w[i], m.target_b[i] = self._keep(t_weights[i]), self._keep(t_biases[i])
         # log_alpha's gradient buffer is also the tensor that self.grads reports
-        self.alpha_grad = torch.zeros((), dtype=torch.float32)
+        alpha_grad = torch.zeros((), dtype=torch.float32)
         param(m.log_alpha, agent.log_alpha,
-              {agent.log_alpha: (self.alpha_grad, lopt.exp_avg[0], lopt.exp_avg_sq[0])})
+              {agent.log_alpha: (alpha_grad, lopt.exp_avg[0], lopt.exp_avg_sq[0])})
+        self.grads = {"critic": critic_grads.grads, "actor": actor_grads.grads,
+                      "log_alpha": [alpha_grad] if agent.cfg.autotune_alpha else []}
         m.action_scale = self._keep(actor.action_scale)
         m.action_bias = self._keep(actor.action_bias)
         m.log_std_min, m.log_std_max = actor.log_std_min, actor.log_std_max
@@ -227,6 +235,36 @@ class CompiledSACUpdate:
     def bound(self, agent) -> bool:
         return agent is self.agent and all(
             t.data_ptr() == p for t, p in zip(self._tensors, self._ptrs))
+
+    def step(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor | float]:
+        """One update through sac_update.c: the same update as sac.py's autograd_update, the
+        same noise draws. With a subclass's actor_extra_loss, autograd runs over the loss at
+        the four head outputs of the actor step (mu, u~, log pi, q_pi as leaves) and its
+        gradients go back to C."""
+        agent = self.agent
+        n = batch["obs"].shape[0]
+        noise = torch.empty(2 * n, agent.action_dim, dtype=torch.float32)
+        noise[:n].normal_()
+        noise[n:].normal_()
+        if not agent.has_actor_extra_loss:
+            self.update(batch, noise)
+            metrics: dict = self.metrics()
+            metrics["loss/actor"] = metrics["loss/sac"]
+            return metrics
+        alpha = agent.log_alpha.detach().exp()
+        heads = self.forward(batch, noise)
+        with torch.enable_grad():
+            leaves = [heads[k].detach().requires_grad_(True)
+                      for k in ("mu", "action", "log_pi", "q_pi")]
+            mu, pi_action, log_pi, q_pi = leaves
+            sac_loss = (alpha * log_pi - q_pi).mean()
+            extra, metrics = agent.actor_extra_loss(batch, mu, pi_action, log_pi, q_pi, alpha)
+            actor_loss = sac_loss if extra is None else sac_loss + extra
+            grads = torch.autograd.grad(actor_loss, leaves, allow_unused=True)
+        self.backward(*grads)
+        metrics.update(self.metrics())
+        metrics["loss/actor"] = actor_loss.detach()
+        return metrics
 
     def _workspace(self, n: int) -> tuple[int, dict[str, torch.Tensor]]:
         if n not in self._workspaces:

@@ -1,7 +1,8 @@
-/* The SAC update of sac.py (SACAgent.update_step) as compiled code: sac_kernel.py binds it.
+/* The SAC update of sac.py as compiled code, bound by fast/kernel.py (SACConfig.update_kernel
+ * "compiled"; "auto" on a CPU).
  *
- * The same math as the Python update with hand-written backward (sac.py's module docstring
- * and networks.py's per-layer rules), in two phases:
+ * The same math as the manual update (fast/manual.py: hand-written backward, its gradients
+ * written out in that module's docstring, networks.py's per-layer rules), in two phases:
  *
  *   sac_forward:  actor forward over [s'; s] and the reparameterized samples u~', u~ (noise
  *                 from the caller), the soft Bellman target y, the critic step (forward,
@@ -11,15 +12,17 @@
  *                 and mu (plain SAC: dL/dlog pi = alpha / B, dL/dq_pi = -1 / B), the actor's
  *                 Adam step, the temperature step and the Polyak step.
  *
- * Between the two, sac.py runs a subclass's actor_extra_loss (P2P-SAC's anchor) with autograd
- * over the head outputs written to the caller's tensors. Plain SAC calls sac_update (both).
+ * Between the two, fast/kernel.py runs a subclass's actor_extra_loss (P2P-SAC's anchor,
+ * Accelerated SAC's pseudo-label loss) with autograd over the head outputs written to the
+ * caller's tensors. Plain SAC calls sac_update (both).
  *
  * The matmuls go to the BLAS sgemm that torch itself uses (MKL's sgemm_ in libtorch_cpu,
  * passed in by the caller); everything else is fused loops over the matmul outputs: bias +
  * activation in one pass, activation derivative + bias gradient in one pass, one Adam pass
- * per tensor. The saving over the Python update is the ~530 separate kernel calls and the
+ * per tensor. The saving over the manual update is the ~530 separate kernel calls and the
  * Python between them, not arithmetic. All arithmetic is float32; sums run in another order
- * than torch's, so results agree to float32 rounding (tests/test_sac.py).
+ * than torch's, so results agree with sac.py's autograd update to float32 rounding
+ * (tests/test_sac.py).
  *
  * Layouts are those of the torch tensors (no copies): actor trunk and heads nn.Linear (out,
  * in) weights; critic weights (k, in, out), biases (k, 1, out); a mini-batch as rows of
@@ -98,7 +101,7 @@ typedef struct {
     float *g_u, *g_raw, *g_z;               /* (n, p) */
 } sac_workspace;
 
-/* sizeof the structs that the caller lays out (sac_kernel.py checks its ctypes copies) */
+/* sizeof the structs that the caller lays out (fast/kernel.py checks its ctypes copies) */
 void sac_struct_sizes(long *out) {
     out[0] = (long)sizeof(sac_model);
     out[1] = (long)sizeof(sac_call);
