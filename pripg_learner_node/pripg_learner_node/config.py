@@ -1,7 +1,9 @@
 """Configuration dataclasses of the learner: the paper's values as defaults (Section VI-C).
 
-Every run writes the resolved configuration (``RunConfig.to_dict()``) next to its outputs
-(``config.json`` in the run folder), and ``RunConfig.from_dict`` reads it back.
+Every run writes the resolved configuration next to its outputs (``config.json`` in the run
+folder: ``RunConfig.to_dict()``, and `train` adds the planner's ReapConfig and the task's
+TaskConfig under ``reap`` and ``task``), and ``RunConfig.from_dict`` reads it back. Files,
+overrides and checks are pripg_core.config_io's; the training protocols are config/*.yaml.
 
 Values the paper states (Section VI-C, "Compared Algorithms and Hyperparameters"):
     2 x 256 ReLU networks, Adam lr 3e-4 (all methods);
@@ -21,20 +23,27 @@ evaluated once per vector step, at the t of the first transition of that step.
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
+
+from pripg_core import config_io
 
 ALGORITHMS = ("sac", "p2p_sac", "accel_sac", "ppo")
 
 
 @dataclass
 class NetworkConfig:
-    """Actor and critic networks (paper: "two hidden layers of 256 units (ReLU)")."""
+    """Actor and critic networks (paper: "two hidden layers of 256 units (ReLU)").
+
+    Attributes:
+        hidden_sizes: units of each hidden layer (paper: 256, 256).
+        activation: "relu" | "tanh" | "elu" (paper: ReLU).
+        log_std_min, log_std_max: clamp of the actor's log standard deviation (CleanRL values).
+    """
 
     hidden_sizes: tuple[int, ...] = (256, 256)
-    activation: str = "relu"  # "relu" | "tanh" | "elu"
-    log_std_min: float = -5.0  # clamp of the actor's log standard deviation (CleanRL values)
+    activation: str = "relu"
+    log_std_min: float = -5.0
     log_std_max: float = 2.0
 
 
@@ -55,9 +64,11 @@ class SACConfig:
             then the learner's own actions are uniform random (the planner's are used as usual).
         gradient_steps: gradient updates per vector step once learning has started (the
             Stable-Baselines3 convention train_freq = 1 step, gradient_steps = 1).
-        update_kernel: "auto" (the compiled CPU update of sac_kernel.py where it applies,
-            else the Python one), "compiled" (an error where it does not apply) or "python".
-            Same math either way (tests/test_sac.py); the compiled one is the faster on a CPU.
+        update_kernel: who runs the update: "autograd" (sac.py's plain autograd update, the
+            reference), "manual" (fast/manual.py, hand-written backward), "compiled"
+            (fast/kernel.py, C; an error where it does not apply) or "auto" (compiled on a
+            CPU where it applies, else manual). "python" is the old name of "manual". Same
+            math either way (tests/test_sac.py); the compiled one is the fastest on a CPU.
     """
 
     lr: float = 3e-4
@@ -76,10 +87,17 @@ class SACConfig:
 @dataclass
 class ScheduleConfig:
     """Three-phase maturity schedule, Definition (Schedule). Paper (P2P-SAC): T_p = 1e5, T_d = 0,
-    beta_0 = beta_f = 10."""
+    beta_0 = beta_f = 10.
 
-    plateau_steps: int = 100_000  # T_p
-    anneal_steps: int = 0  # T_d (0 collapses the annealing phase)
+    Attributes:
+        plateau_steps: T_p, env steps of the plateau phase (weight beta_0).
+        anneal_steps: T_d, env steps of the annealing phase (0 collapses it).
+        beta_0: weight of the planner-guidance loss during the plateau.
+        beta_f: weight after the annealing (the maturity phase).
+    """
+
+    plateau_steps: int = 100_000
+    anneal_steps: int = 0
     beta_0: float = 10.0
     beta_f: float = 10.0
 
@@ -106,18 +124,41 @@ class P2PSACConfig:
 class AccelSACConfig:
     """Accelerated SAC (Beikmohammadi et al. 2024) as configured in Section VI-C: output-space
     pseudo-label loss, plateau-then-decay T_p = 1e5, T_d = 5e4, beta_0 = 10 decaying to 0, one
-    FIFO buffer of capacity C, behaviour substitution during the plateau."""
+    FIFO buffer of capacity C.
+
+    Attributes:
+        schedule: the plateau-then-decay weight beta_t of the pseudo-label loss.
+        substitute_during_plateau: execute the planner's action (where h = 1) during the plateau,
+            a reading of Beikmohammadi et al.'s prior-policy data collection. Off by default: the
+            paper describes the baseline as the loss and the schedule only, and behaviour
+            substitution is one of P2P-SAC's own mechanisms (`--set accel.substitute_during_plateau=true`
+            gives the variant).
+    """
 
     schedule: ScheduleConfig = field(
         default_factory=lambda: ScheduleConfig(plateau_steps=100_000, anneal_steps=50_000,
                                                beta_0=10.0, beta_f=0.0))
-    substitute_during_plateau: bool = True
+    substitute_during_plateau: bool = False
 
 
 @dataclass
 class PPOConfig:
     """PPO (Schulman et al. 2017); paper: clip 0.2. Others are the usual Stable-Baselines3
-    defaults. rollout_steps is per environment (a rollout holds rollout_steps * B transitions)."""
+    defaults.
+
+    Attributes:
+        lr: Adam learning rate of the policy and value networks.
+        rollout_steps: steps per environment of one rollout (it holds rollout_steps * B
+            transitions).
+        epochs: optimization passes over each rollout.
+        minibatch_size: transitions per gradient step.
+        gamma: discount.
+        gae_lambda: lambda of generalized advantage estimation.
+        clip_ratio: epsilon of the clipped surrogate objective (paper: 0.2).
+        value_coef: weight of the value loss.
+        entropy_coef: weight of the entropy bonus.
+        max_grad_norm: gradient-norm clip.
+    """
 
     lr: float = 3e-4
     rollout_steps: int = 256
@@ -150,6 +191,11 @@ class RunConfig:
         torch_threads: torch.set_num_threads (0 leaves torch's default).
         progress: show a tqdm progress bar.
         tensorboard: also write TensorBoard events.
+        network: the actor and critic networks.
+        sac: SAC, the base of every off-policy learner here.
+        p2p: what P2P-SAC adds (Section V).
+        accel: the Accelerated SAC baseline.
+        ppo: the PPO baseline.
     """
 
     algo: str = "p2p_sac"
@@ -177,40 +223,13 @@ class RunConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain (JSON/YAML/weights_only-safe) nested dict."""
-        return _plain(dataclasses.asdict(self))
+        return config_io.to_dict(self)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "RunConfig":
-        """Inverse of to_dict; unknown keys raise ValueError."""
-        return _from_dict(cls, data)
-
-
-def _plain(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    return value
-
-
-def _from_dict(cls: type, data: dict[str, Any]) -> Any:
-    if not isinstance(data, dict):
-        raise ValueError(f"{cls.__name__}: expected a mapping, got {type(data).__name__}")
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = set(data) - set(fields)
-    if unknown:
-        raise ValueError(f"{cls.__name__}: unknown keys {sorted(unknown)}")
-    kwargs: dict[str, Any] = {}
-    defaults = cls()
-    for name, value in data.items():
-        default = getattr(defaults, name)
-        if dataclasses.is_dataclass(default):
-            kwargs[name] = _from_dict(type(default), value)
-        elif isinstance(default, tuple):
-            kwargs[name] = tuple(value)
-        else:
-            kwargs[name] = value
-    return cls(**kwargs)
+    def from_dict(cls, data: dict[str, Any]) -> RunConfig:
+        """Inverse of to_dict (keys it leaves out keep their defaults); an unknown key or a
+        value of the wrong type raises config_io.ConfigError (a ValueError) naming the key."""
+        return config_io.from_dict(cls, data)
 
 
 def validate(cfg: RunConfig) -> None:
@@ -231,8 +250,8 @@ def validate(cfg: RunConfig) -> None:
         raise ValueError("sac.polyak and sac.gamma must be in [0, 1]")
     if s.lr <= 0 or s.init_alpha <= 0:
         raise ValueError("sac.lr and sac.init_alpha must be > 0")
-    if s.update_kernel not in ("auto", "compiled", "python"):
-        raise ValueError(f"sac.update_kernel must be auto, compiled or python, got "
+    if s.update_kernel not in ("autograd", "manual", "compiled", "auto", "python"):
+        raise ValueError(f"sac.update_kernel must be autograd, manual, compiled or auto, got "
                          f"{s.update_kernel!r}")
     p = cfg.p2p
     if cfg.algo == "p2p_sac" and not 0 < p.planner_capacity < s.buffer_capacity:

@@ -2,12 +2,13 @@
 
 Defaults are the paper's values where the paper gives them (single integrator at 50 Hz,
 N = 15, beta = 100, u_low = u_high = 0.5 m/s, goal from the Arena) and the REAP-T / authors'
-code values where the paper is silent (Q = I, R = 0.5 I; see /work/shared/FACTS.md).
+code values where the paper is silent (Q = I, R = 0.5 I, P = Q in the authors' code).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import os
+from dataclasses import dataclass, field
 
 
 @dataclass(frozen=True)
@@ -61,13 +62,19 @@ class ReapConfig:
             projection Psi.
         fraction_to_boundary: every iterate keeps c_i(u) <= (1 - tau) c_i(u_prev) < 0.
         armijo: sufficient-decrease constant of the backtracking on the barrier function.
-        backtrack: step shrink factor of the backtracking; max_backtracks candidates.
+        backtrack: step shrink factor of the backtracking.
+        max_backtracks: how many step lengths the backtracking tries at most.
         warm_start_duals: also shift the duals lambda of the previous call (else restart
             them at lambda_init; the primal warm start is always used when feasible).
     Budget:
         max_iterations: default iteration budget per plan() call.
         t_cpu: default wall-clock budget (s) per call, or None for iterations only.
         tol: an env stops iterating when its primal step and dual change are below tol.
+        kernel: "auto" (default: the compiled primitives of fast/reap_kernel.py where the
+            library loads, else numpy, logged once), "compiled" (an error where it does not
+            load) or "python" (reap.py's numpy path, the readable reference). Both give the
+            same iterates to float64 rounding; the default comes from $PRIPG_REAP_KERNEL
+            where set (it reaches node processes too).
     Recovery (inside a tightened margin but physically clear, Arena.in_collision false: the
     real robot lags the single integrator and overshoots into the margin):
         recovery: "relax_push" (default): the rows z_0 violates are relaxed as in "relax"
@@ -136,6 +143,7 @@ class ReapConfig:
     max_iterations: int = 10
     t_cpu: float | None = None
     tol: float = 1.0e-10
+    kernel: str = field(default_factory=lambda: os.environ.get("PRIPG_REAP_KERNEL", "auto"))
     recovery: str = "relax_push"
     recovery_slack: float = 1.0e-3
     recovery_gain: float = 6.0
@@ -174,5 +182,8 @@ class ReapConfig:
         if self.lag_lookahead < 0 or not 0.0 < self.lag_smoothing <= 1.0 or self.lag_jump <= 0:
             raise ValueError("ReapConfig: need lag_lookahead >= 0, 0 < lag_smoothing <= 1, "
                              "lag_jump > 0")
+        if self.kernel not in ("auto", "compiled", "python"):
+            raise ValueError(f"ReapConfig: kernel must be auto, compiled or python, got "
+                             f"{self.kernel!r}")
         if self.unsafe_action not in ("push_out", "zero"):
             raise ValueError("ReapConfig: unsafe_action must be 'push_out' or 'zero'")

@@ -1,0 +1,39 @@
+# The CPU protocol: what `train` runs without --config (`make train`). P2P-SAC on the MuJoCo Go2,
+# 8 envs, 300k env steps through all three phases of the maturity schedule (plateau T_p = 80k,
+# annealing T_d = 20k, then maturity); about 10 min on the 2-core development CPU.
+#
+# A protocol file, like every run's config.json: RunConfig fields (pripg_learner_node/config.py)
+# at the top, the planner's ReapConfig (pripg_planner_node/config.py) under reap:, the task's
+# TaskConfig (pripg_core/task.py; its Arena under task.arena:) under task:. What a file leaves
+# out keeps the dataclass default, the paper's value. Precedence: this file < train's flags <
+# `--set KEY=VALUE` (e.g. --set sac.batch_size=128 --set task.arena.goal_radius=0.25).
+total_steps: 300000
+num_envs: 8
+eval_every: 25000
+eval_episodes: 16
+torch_threads: 1          # the sim and planner nodes need the other core
+sac:
+  learning_starts: 2000
+p2p:
+  schedule:
+    plateau_steps: 80000  # T_p
+    anneal_steps: 20000   # T_d
+accel:                    # Accelerated SAC on the same plateau, T_d / T_p = 0.5 as in the paper
+  schedule:
+    plateau_steps: 80000
+    anneal_steps: 40000
+reap: {}
+task: {}
+
+# scripts/reproduce_results.py --protocol cpu (Table I on this CPU): these seeds, each Table I
+# policy evaluated on table_episodes fresh spawns, every run trained with the protocol above
+# plus the `set` overrides (shorter, so that 12 runs fit in about an hour on 2 cores; P2P-SAC
+# still passes through all three phases: T_p + T_d = 60k). `train` ignores this section.
+reproduce:
+  seeds: [0, 1, 2]
+  table_episodes: 32
+  set:
+    total_steps: 150000
+    p2p.schedule.plateau_steps: 40000
+    accel.schedule.plateau_steps: 40000
+    accel.schedule.anneal_steps: 20000

@@ -1,0 +1,19 @@
+# `ros2 run pripg_sim_node go2_standin --ros-args --params-file config/go2_standin.yaml`: the
+# simulated Go2 behind the sport interface, with an OptiTrack-like pose stream (for deployment
+# tests without the robot); every parameter with its default (`ros2 param describe /go2_standin
+# <name>`). A parameter overrides the flag of the same name; all are read at start-up.
+/**/go2_standin:
+  ros__parameters:
+    backend: mujoco               # mujoco | kinematic
+    x: 0.0
+    y: -1.2
+    yaw: 1.5707963267948966
+    empty_arena: false            # true: no cylinders or walls
+    pose_topic: /vrpn_mocap/go2/pose
+    pose_rate: 120.0
+    frame_id: world
+    up_axis: z                    # z | y (Motive's default)
+    noise: 0.0
+    dropout: 0.0
+    move_timeout: 0.5
+    seed: 0
