@@ -24,7 +24,8 @@ setup(
     zip_safe=False,
     maintainer="PriPG-RL maintainers",
     maintainer_email="maintainers@pripg-rl.org",
-    description="Deployment of a trained PriPG-RL policy on the Unitree Go2: OptiTrack PoseStamped in, sport-API velocity commands out at 50 Hz, with safety stops.",
+    description="Deployment of a trained PriPG-RL policy on the Unitree Go2: OptiTrack PoseStamped in, "
+    "sport-API velocity commands out at 50 Hz, with safety stops.",
     license="BSD-3-Clause",
     python_requires=">=3.11",
 )

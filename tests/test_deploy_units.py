@@ -9,8 +9,15 @@ import numpy as np
 import pytest
 import torch
 
-from pripg_deploy_node.command import (API_ID_MOVE, API_ID_STOP_MOVE, CommandConfig, CommandShaper,
-                                       fill_sport_request, fill_twist, parse_sport_request)
+from pripg_deploy_node.command import (
+    API_ID_MOVE,
+    API_ID_STOP_MOVE,
+    CommandConfig,
+    CommandShaper,
+    fill_sport_request,
+    fill_twist,
+    parse_sport_request,
+)
 from pripg_deploy_node.demo_policy import goal_seeking_actor, write_demo_policy
 from pripg_deploy_node.policy import PolicyLoadError, PolicySpec, load_deploy_policy
 from pripg_deploy_node.pose_input import PlanarPose, PoseConfig, observation, planar_pose
@@ -128,6 +135,31 @@ def test_untrusted_pickle_is_not_executed(tmp_path):
     with pytest.raises(PolicyLoadError):
         load_deploy_policy(path)
     assert not marker.exists()
+
+
+def test_a_file_that_is_not_a_checkpoint_gets_no_unsafe_advice(tmp_path):
+    """torch's own error for such a file suggests weights_only=False, which would run the
+    file's code: the error names the file and the reason only."""
+    import pickle
+
+    plain = tmp_path / "plain.pkl"
+    plain.write_bytes(pickle.dumps({"format": "pripg-policy-v1"}))
+    objects = tmp_path / "objects.pt"
+    torch.save({"format": "pripg-policy-v1", "x": _Unsafe()}, objects, pickle_module=pickle)
+    text = tmp_path / "notes.txt"
+    text.write_text("hello\n")
+    for path, reason in ((plain, "not a torch.save archive"), (objects, "objects other than tensors"),
+                         (text, "not a torch.save archive")):
+        with pytest.raises(PolicyLoadError) as err:
+            load_deploy_policy(path)
+        msg = str(err.value)
+        assert msg.startswith(f"{path} is not a PriPG-RL checkpoint (") and reason in msg, msg
+        assert "weights_only" not in msg and "\n" not in msg, msg
+
+
+class _Unsafe:
+    def __reduce__(self):
+        return (print, ("unpickled",))
 
 
 def test_spec_dimensions_are_checked(good_policy):
@@ -387,9 +419,9 @@ def test_heading_compensation_keeps_the_world_velocity():
 
 def test_sport_requests_and_twist():
     from geometry_msgs.msg import Twist
-    from unitree_api.msg import Request
 
     from pripg_deploy_node.command import VelocityCommand
+    from unitree_api.msg import Request
 
     move = fill_sport_request(Request(), VelocityCommand(0.3, -0.1, 0.25))
     assert move.header.identity.api_id == API_ID_MOVE == 1008
@@ -424,3 +456,37 @@ def test_standin_sport_state_and_kinematic_robot():
         robot.tick(np.array([0.4, 0.0, 0.0]))
     pos, _ = robot.pose()
     assert pos[0] == pytest.approx(0.0, abs=1e-9) and 1.8 < pos[1] < 2.0
+
+
+def test_senders_publish_moves_and_stops_and_know_their_answers(ros):
+    """The deploy node's two outputs (senders.py): sport Move/StopMove with request ids and the
+    robot's Response to them, Twist with its number (a Twist is never answered)."""
+    from geometry_msgs.msg import Twist
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from pripg_deploy_node.command import VelocityCommand
+    from pripg_deploy_node.senders import SENDERS, SportSender, TwistSender
+    from unitree_api.msg import Request, Response
+
+    assert SENDERS == {"sport": SportSender, "twist": TwistSender}
+    reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    requests = ros.collect(Request, "/test/sport", reliable)
+    twists = ros.collect(Twist, "/test/cmd_vel", reliable)
+    sport, twist = SportSender(ros.node, "/test/sport"), TwistSender(ros.node, "/test/cmd_vel")
+    ros.wait_for_subscriber(sport.publisher)
+    ros.wait_for_subscriber(twist.publisher)
+    move_id, stop_id = sport.send(VelocityCommand(0.3, 0.0, 0.1)), sport.send(None)
+    assert (twist.send(VelocityCommand(0.3, -0.1, 0.2)), twist.send(None)) == (1, 2)
+    ros.spin_until(lambda: len(requests) == 2 and len(twists) == 2, 5.0, "the commands")
+    assert [(r.header.identity.id, r.header.identity.api_id) for r in requests] == \
+        [(move_id, API_ID_MOVE), (stop_id, API_ID_STOP_MOVE)]
+    assert (twists[0].linear.x, twists[0].angular.z, twists[1].linear.x) == (0.3, 0.2, 0.0)
+
+    answer = ros.node.create_publisher(Response, "/api/sport/response", reliable)
+    ros.spin_until(lambda: answer.get_subscription_count() > 0, 5.0, "the sender's response subscription")
+    assert not sport.answered(stop_id)
+    response = Response()
+    response.header.identity.id = stop_id
+    answer.publish(response)
+    ros.spin_until(lambda: sport.answered(stop_id), 5.0, "the Response to the StopMove")
+    assert not sport.answered(move_id) and not twist.answered(2)

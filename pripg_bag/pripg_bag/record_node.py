@@ -17,21 +17,22 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
-import sys
 from collections.abc import Sequence
 from functools import partial
 from typing import Any
 
-import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.utilities import remove_ros_args
+
+from pripg_ros import entry, parameters
 
 from .bag_io import DEFAULT_CHUNK_BYTES, BagError, BagWriter, qos_dict
-from pripg_ros.entry import init_stoppable
 
 EXCLUDED = ("/rosout", "/parameter_events")
+# The flags that are also ROS parameters (read-only; the node name is the flag's alone).
+PARAMETERS = ["dir", "topics", "flush_period", "chunk_bytes", "meta", "stop_with_parent"]
+RANGES = {"flush_period": (0.0, None), "chunk_bytes": (1, None)}
 
 
 # ------------------------------------------------------------------ types and QoS (rclpy)
@@ -95,6 +96,7 @@ def subscription_qos(offered: Sequence[QoSProfile], depth: int = 100) -> QoSProf
 class RecordNode(Node):
     def __init__(self, flags: argparse.Namespace) -> None:
         super().__init__(flags.node_name)
+        parameters.declare_flags(self, flags, build_parser(), PARAMETERS, ranges=RANGES)
         custom = {}
         for item in flags.meta:
             key, sep, value = item.partition("=")
@@ -102,6 +104,7 @@ class RecordNode(Node):
                 raise ValueError(f"--meta needs KEY=VALUE, got {item!r}")
             custom[key] = value
         self.writer = BagWriter(flags.dir, chunk_bytes=flags.chunk_bytes, custom_data=custom)
+        self.stop_with_parent = flags.stop_with_parent
         self.wanted = {self.resolve_topic_name(t) for t in flags.topics} if flags.topics else None
         self.subscriptions_by_topic: dict[str, Any] = {}
         self.skipped: set[str] = set()
@@ -139,25 +142,41 @@ class RecordNode(Node):
     def on_message(self, topic: str, data: bytes) -> None:
         self.writer.write(topic, self.get_clock().now().nanoseconds, data)
 
-    def close(self) -> None:
+    def run(self, stop: list[str]) -> int:
+        """Record until SIGINT/SIGTERM (or, with --stop-with-parent, the parent's death); 0."""
+        executor = SingleThreadedExecutor()
+        executor.add_node(self)
+        parent = os.getppid()
+        while not stop:
+            executor.spin_once(timeout_sec=0.05)
+            if self.stop_with_parent and os.getppid() != parent:
+                stop.append("parent process exited")
+        self.get_logger().info(f"{stop[0]}: closing the bag")
+        return 0
+
+    def destroy_node(self) -> None:
+        """Close the bag completely (summary, footer, metadata.yaml), then the node."""
         self.writer.close()
         counts = ", ".join(f"{t}: {n}" for t, n in self.writer.counts.items()) or "nothing"
         self.get_logger().info(f"bag {self.writer.path} closed ({counts})")
+        super().destroy_node()
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ros2 run pripg_bag record",
-        description="Record topics into a rosbag2 bag (MCAP storage, CDR). SIGINT/SIGTERM closes it.")
+        description="Record topics into a rosbag2 bag (MCAP storage, CDR). SIGINT/SIGTERM closes it.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     parser.add_argument("dir", help="bag directory to create (must not exist)")
     parser.add_argument("--topics", nargs="+", default=[], metavar="TOPIC",
                         help="topics to record (relative names resolve in the node's namespace); default all")
     parser.add_argument("--flush-period", dest="flush_period", type=float, default=1.0,
                         help="seconds between chunk flushes, what a SIGKILL can lose (0: only by size)")
-    parser.add_argument("--chunk-bytes", dest="chunk_bytes", type=int, default=DEFAULT_CHUNK_BYTES)
+    parser.add_argument("--chunk-bytes", dest="chunk_bytes", type=int, default=DEFAULT_CHUNK_BYTES,
+                        help="MCAP chunk size: a chunk is written out when it is this large")
     parser.add_argument("--meta", action="append", default=[], metavar="KEY=VALUE",
                         help="custom_data entry of metadata.yaml (repeatable)")
-    parser.add_argument("--node-name", dest="node_name", default="pripg_recorder")
+    parser.add_argument("--node-name", dest="node_name", default="pripg_recorder", help="the recorder's node name")
     parser.add_argument("--stop-with-parent", dest="stop_with_parent", action="store_true",
                         help="close the bag and exit when the parent process dies (a recorder started "
                         "by another node)")
@@ -165,28 +184,4 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    argv = list(sys.argv if argv is None else argv)
-    flags = build_parser().parse_args(remove_ros_args(argv)[1:])
-    stop = init_stoppable(argv)
-    node = None
-    try:
-        try:
-            node = RecordNode(flags)
-        except (BagError, ValueError) as err:
-            print(f"record: error: {str(err).splitlines()[0]}", file=sys.stderr)
-            return 2
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        parent = os.getppid()
-        while not stop:
-            executor.spin_once(timeout_sec=0.05)
-            if flags.stop_with_parent and os.getppid() != parent:
-                stop.append("parent process exited")
-        node.get_logger().info(f"{stop[0]}: closing the bag")
-        return 0
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+    return entry.run_node("record", RecordNode, build_parser(), argv, (BagError, ValueError), loop=RecordNode.run)

@@ -23,11 +23,14 @@ import math
 import time
 from dataclasses import dataclass
 
+from pripg_core import sport_api
+from pripg_core.frames import HEADING_REF
+from pripg_core.task import ACTION_LIMIT
+
 from .pose_input import wrap_angle
 
-API_ID_STOP_MOVE = 1003
-API_ID_MOVE = 1008
-SPORT_REQUEST_TOPIC = "/api/sport/request"
+API_ID_STOP_MOVE = sport_api.STOP_MOVE
+API_ID_MOVE = sport_api.MOVE
 
 
 @dataclass(frozen=True)
@@ -35,12 +38,12 @@ class CommandConfig:
     """Robot limits (m/s, rad/s), smoothing time constant (s; 0 = off), yaw hold gain
     (0 = off), heading reference psi_ref = training heading psi_0 (rad), heading compensation."""
 
-    max_vx: float = 0.7
-    max_vy: float = 0.7
+    max_vx: float = ACTION_LIMIT
+    max_vy: float = ACTION_LIMIT
     max_wz: float = 0.6
     smoothing_tau: float = 0.2
     yaw_hold_gain: float = 1.5
-    yaw_ref: float = math.pi / 2
+    yaw_ref: float = HEADING_REF
     heading_compensation: bool = True
 
     def __post_init__(self) -> None:

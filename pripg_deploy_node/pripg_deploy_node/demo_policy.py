@@ -18,12 +18,14 @@ import os
 import numpy as np
 import torch
 
+from pripg_core.frames import HEADING_REF
+from pripg_core.task import ACTION_LIMIT
 from pripg_learner_node.checkpoint import save_policy
 from pripg_learner_node.networks import SquashedGaussianActor
 
 
-def goal_seeking_actor(gain: float = 1.5, yaw0: float = math.pi / 2,
-                       hidden_sizes: tuple[int, ...] = (256, 256), bound: float = 0.7) -> SquashedGaussianActor:
+def goal_seeking_actor(gain: float = 1.5, yaw0: float = HEADING_REF,
+                       hidden_sizes: tuple[int, ...] = (256, 256), bound: float = ACTION_LIMIT) -> SquashedGaussianActor:
     """Actor with mean k R(yaw0)^T (s[2:4] - s[0:2]) (body frame of a robot at heading yaw0)."""
     if len(hidden_sizes) < 1 or min(hidden_sizes) < 4:
         raise ValueError("goal_seeking_actor needs at least one hidden layer of >= 4 units")
@@ -49,7 +51,7 @@ def write_demo_policy(path: str | os.PathLike, gain: float = 1.5, random: bool =
     """Save the goal-seeking test policy (or a randomly initialized 2x256 actor)."""
     if random:
         torch.manual_seed(seed)
-        actor = SquashedGaussianActor(4, 2, [-0.7, -0.7], [0.7, 0.7], (256, 256), "relu")
+        actor = SquashedGaussianActor(4, 2, [-ACTION_LIMIT] * 2, [ACTION_LIMIT] * 2, (256, 256), "relu")
         algo = "random_init_test_policy"
     else:
         actor, algo = goal_seeking_actor(gain), "goal_seeking_test_policy"

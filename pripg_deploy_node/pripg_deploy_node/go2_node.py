@@ -2,7 +2,9 @@
 
 OptiTrack PoseStamped (sensor-data QoS) -> s_t (eq. sObs) -> deterministic policy action ->
 command shaping -> sport Move on /api/sport/request (or Twist on cmd_vel) every 20 ms, with the
-stops of safety.py. The logic lives in the ROS-free modules policy, pose_input, safety, command.
+stops of safety.py. The logic lives in the ROS-free modules policy, pose_input, safety, command;
+this node wires them to the topics (senders.py: the two outputs), and runtime.py runs it (the
+stop guard, the recorder, the control loop, the final StopMove).
 Latency: on the timer a pose waits up to one pose interval plus the cycle phase for its
 command; following the pose stream (`--trigger auto`, the default, does so when the mocap rate
 is a multiple of the control rate; trigger.py) the cycle runs on the pose's arrival at once;
@@ -11,165 +13,144 @@ is a multiple of the control rate; trigger.py) the cycle runs on the pose's arri
 
 Ctrl-Z (SIGTSTP) sends StopMove before the process suspends itself.
 Exit codes: 0 goal reached or stopped by SIGINT/SIGTERM, 1 an error in the control loop, 2 bad
-policy file or arguments (one line on stderr, nothing sent), 3 geofence breached. On every
-exit the last message sent is a StopMove (zero Twist), published reliably; the node then waits
-(<= stop_ack_timeout) for the sport Response to it or the subscribers' DDS acknowledgement.
-A death the node cannot handle (SIGKILL, the OOM killer, a crash), or a control loop that stops
-running (hang_timeout), is covered by the stop guard (stop_guard.py), a second process armed
-before the first command, which then sends the StopMove.
+policy file, arguments or parameters (one line on stderr, nothing sent), 3 geofence breached.
+On every exit the last message sent is a StopMove (zero Twist), published reliably; the node
+then waits (<= stop_ack_timeout) for the sport Response to it or the subscribers' DDS
+acknowledgement. A death the node cannot handle (SIGKILL, the OOM killer, a crash), or a control
+loop that stops running (hang_timeout), is covered by the stop guard (stop_guard.py), a second
+process armed before the first command, which then sends the StopMove.
 """
 
 from __future__ import annotations
 
 import argparse
-import gc
 import json
 import math
-import os
-import signal
-import sys
 import time
+from dataclasses import dataclass
+from typing import Any
 
-import rclpy
-import rclpy.executors
-from geometry_msgs.msg import PoseStamped, Twist
-from rclpy.duration import Duration
+from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from rclpy.signals import SignalHandlerOptions
-from rclpy.utilities import remove_ros_args
 from std_msgs.msg import Float64MultiArray, String
 
-from .command import SPORT_REQUEST_TOPIC, CommandConfig, CommandShaper, fill_sport_request, fill_twist
+from pripg_core import topics
+from pripg_core.arena import PAPER_GOAL
+from pripg_core.frames import HEADING_REF, body_to_world
+from pripg_core.task import ACTION_LIMIT
+from pripg_ros import entry, markers, parameters
+from pripg_ros.live_viz import LiveMarkers
+
+from . import runtime
+from .command import CommandConfig, CommandShaper, VelocityCommand
 from .policy import PolicyLoadError, load_deploy_policy
 from .pose_input import PoseConfig, observation, planar_pose, stamp_seconds
 from .safety import Decision, SafetyConfig, SafetyMonitor
+from .senders import SENDERS
 from .stop_guard import StopGuard
 from .trigger import MODES as TRIGGER_MODES
 from .trigger import CycleTrigger, TriggerConfig
 
 EXIT_CODES = {Decision.GOAL: 0, Decision.GEOFENCE: 3}
-PARAMS = {  # ROS parameter name -> (argparse flag default, help)
-    "policy": ("", "policy file (pripg-policy-v1)"),
-    "goal": ([0.0, 2.8], "goal X Y (m)"),
-    "pose_topic": ("/vrpn_mocap/go2/pose", "PoseStamped topic"),
-    "rate": (50.0, "control rate (Hz)"),
-    "output": ("sport", "sport (unitree_api Request) | twist (geometry_msgs/Twist)"),
-    "command_topic": ("", "default /api/sport/request (sport) or cmd_vel (twist)"),
-    "dry_run": (False, "compute and report commands, send nothing"),
-    "trigger": ("auto", "timer: a cycle every 1/rate s on the latest pose; pose: a cycle on the "
-                        "arrival of a pose once 1/rate - half a pose interval has passed (50 or "
-                        "100 Hz mocap: 50 Hz, 120 Hz: 60 Hz); auto: pose while the mocap rate is "
-                        "a multiple of the rate (within 2 percent), else timer. The timer always "
-                        "catches stale poses"),
-    "up_axis": ("z", "mocap up axis: z | y (Motive default)"),
-    "pose_frame": ("", "accept only poses whose header.frame_id is this, e.g. world (empty: any)"),
-    "origin": ([0.0, 0.0], "arena coordinates X Y of the mocap origin (m), added to every position"),
-    "yaw_offset": (0.0, "added to the measured heading (rad): for a rigid body whose x axis is "
-                        "not the Go2's forward direction"),
-    "pose_timeout": (0.1, "stop when the last good pose is older (s)"),
-    "max_jump": (0.25, "reject a pose farther than this (+ 1 m/s * min(dt, 0.5 s)) from the last (m)"),
-    "geofence": ([-2.2, 2.0, -2.0, 3.5], "X_MIN X_MAX Y_MIN Y_MAX (m)"),
-    "goal_radius": (0.3, "goal reached within (m)"),
-    "max_vx": (0.7, "robot limit (m/s)"), "max_vy": (0.7, "robot limit (m/s)"),
-    "max_wz": (0.6, "robot limit (rad/s)"),
-    "smoothing_tau": (0.2, "command smoothing time constant (s), 0 = off"),
-    "yaw_hold_gain": (1.5, "yaw hold gain, 0 = off"),
-    "yaw_ref": (math.pi / 2, "heading held and trained at (rad)"),
-    "status_period": (1.0, "status topic / log line period (s)"),
-    "stop_ack_timeout": (3.5, "wait this long for the final StopMove to be acknowledged (s)"),
-    "stop_guard": (True, "run the stop guard: a second process that sends StopMove if this one "
-                         "is killed (SIGKILL, OOM, a crash) or its loop stops; --no-stop-guard: none"),
-    "hang_timeout": (0.3, "the stop guard sends StopMove when the control loop has not run for "
-                          "this long (s), 0 = only on death"),
-    "executor": ("single", "single (SingleThreadedExecutor) | events (rclpy EventsExecutor)"),
-    "realtime_priority": (0, "SCHED_FIFO priority of the node's threads (command line only; "
-                             "needs CAP_SYS_NICE or an rtprio limit), 0 = normal scheduling"),
-    "trace": (False, "publish [id >> 32, id & 0xffffffff, pose stamp, pose arrival, tick, publish] (wall s)"),
+STATUS_TOPIC = "/" + topics.DEPLOY_STATUS
+TRACE_TOPIC = "/pripg/deploy/trace"
+
+
+@dataclass(frozen=True)
+class Param:
+    """A deploy parameter (also a --flag of the same name): its default, its description, and
+    its range (inclusive) or the only values a string may take, for its descriptor. Every one
+    is read once at the start (read-only). The configs' own checks (e.g. pose_timeout > 0)
+    still apply inside a range."""
+
+    default: Any
+    description: str
+    range: tuple[float, float] | None = None
+    choices: tuple[str, ...] | None = None
+
+
+TWO_PI = 2 * math.pi
+PARAMS: dict[str, Param] = {
+    "policy": Param("", "policy file (pripg-policy-v1)"),
+    "goal": Param(list(PAPER_GOAL), "goal X Y (m)"),
+    "pose_topic": Param(topics.POSE, "PoseStamped topic"),
+    "rate": Param(50.0, "control rate (Hz)", (1.0, 1000.0)),
+    "output": Param("sport", "sport (unitree_api Request) | twist (geometry_msgs/Twist)", choices=tuple(SENDERS)),
+    "command_topic": Param("", "default /api/sport/request (sport) or cmd_vel (twist)"),
+    "dry_run": Param(False, "compute and report commands, send nothing"),
+    "trigger": Param("auto", "timer: a cycle every 1/rate s on the latest pose; pose: a cycle on the "
+                     "arrival of a pose once 1/rate - half a pose interval has passed (50 or 100 Hz mocap: "
+                     "50 Hz, 120 Hz: 60 Hz); auto: pose while the mocap rate is a multiple of the rate "
+                     "(within 2 percent), else timer. The timer always catches stale poses",
+                     choices=tuple(TRIGGER_MODES)),
+    "up_axis": Param("z", "mocap up axis: z | y (Motive default)", choices=("z", "y")),
+    "pose_frame": Param("", "accept only poses whose header.frame_id is this, e.g. world (empty: any)"),
+    "origin": Param([0.0, 0.0], "arena coordinates X Y of the mocap origin (m), added to every position"),
+    "yaw_offset": Param(0.0, "added to the measured heading (rad): for a rigid body whose x axis is not "
+                        "the Go2's forward direction", (-TWO_PI, TWO_PI)),
+    "pose_timeout": Param(0.1, "stop when the last good pose is older (s, > 0)", (0.0, 10.0)),
+    "max_jump": Param(0.25, "reject a pose farther than this (+ 1 m/s * min(dt, 0.5 s)) from the last "
+                      "(m, > 0)", (0.0, 10.0)),
+    "geofence": Param([-2.2, 2.0, -2.0, 3.5], "X_MIN X_MAX Y_MIN Y_MAX (m)"),
+    "goal_radius": Param(0.3, "goal reached within (m, > 0)", (0.0, 5.0)),
+    "max_vx": Param(ACTION_LIMIT, "robot limit (m/s, > 0)", (0.0, 1.5)),
+    "max_vy": Param(ACTION_LIMIT, "robot limit (m/s, > 0)", (0.0, 1.5)),
+    "max_wz": Param(0.6, "robot limit (rad/s)", (0.0, 3.0)),
+    "smoothing_tau": Param(0.2, "command smoothing time constant (s), 0 = off", (0.0, 5.0)),
+    "yaw_hold_gain": Param(1.5, "yaw hold gain, 0 = off", (0.0, 10.0)),
+    "yaw_ref": Param(HEADING_REF, "heading held and trained at (rad)", (-TWO_PI, TWO_PI)),
+    "status_period": Param(1.0, "status topic / log line period (s)", (0.05, 60.0)),
+    "stop_ack_timeout": Param(3.5, "wait this long for the final StopMove to be acknowledged (s)", (0.0, 30.0)),
+    "stop_guard": Param(True, "run the stop guard: a second process that sends StopMove if this one is "
+                        "killed (SIGKILL, OOM, a crash) or its loop stops; --no-stop-guard: none"),
+    "hang_timeout": Param(0.3, "the stop guard sends StopMove when the control loop has not run for this "
+                          "long (s), 0 = only on death", (0.0, 10.0)),
+    "executor": Param("single", "single (SingleThreadedExecutor) | events (rclpy EventsExecutor)",
+                      choices=("single", "events")),
+    "realtime_priority": Param(0, "SCHED_FIFO priority of the node's threads (command line only; needs "
+                               "CAP_SYS_NICE or an rtprio limit), 0 = normal scheduling", (0, 99)),
+    "viz_rate": Param(5.0, f"Hz of the live markers on /{topics.VIZ} (path, goal, geofence, commanded "
+                      "velocity; built only while someone subscribes), 0 = off", (0.0, 50.0)),
+    "trace": Param(False, "publish [id >> 32, id & 0xffffffff, pose stamp, pose arrival, tick, publish] "
+                   "(wall s)"),
 }
 
 
-CHOICES = {"output": ["sport", "twist"], "trigger": list(TRIGGER_MODES), "up_axis": ["z", "y"],
-           "executor": ["single", "events"]}
-
-
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="go2", description=__doc__.splitlines()[0])
-    for name, (default, help_) in PARAMS.items():
-        flag = "--" + name.replace("_", "-")
+    p = argparse.ArgumentParser(prog="go2", description=__doc__.splitlines()[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    for name, param in PARAMS.items():
+        flag, default = "--" + name.replace("_", "-"), param.default
         if isinstance(default, bool):
             p.add_argument(flag, action=argparse.BooleanOptionalAction if default else "store_true",
-                           default=default, help=help_)
+                           default=default, help=param.description)
         elif isinstance(default, list):
-            p.add_argument(flag, type=float, nargs=len(default), default=default, help=help_)
+            p.add_argument(flag, type=float, nargs=len(default), default=default, help=param.description)
         else:
-            p.add_argument(flag, type=type(default), default=default, help=help_,
-                           choices=CHOICES.get(name))
+            p.add_argument(flag, type=type(default), default=default, help=param.description,
+                           choices=param.choices)
     p.add_argument("--record", nargs="?", const="", default=None, metavar="DIR",
                    help="record poses, commands and status to a rosbag2 MCAP bag by a recorder "
-                   "process (default DIR: bags/go2-<time>); it is stopped after the final StopMove")
+                   "process (DIR without a value: bags/go2-<time>); it is stopped after the final StopMove")
     return p
 
 
-def start_recording(node: "Go2DeployNode", directory: str):
-    """Start the recorder (own process group: a Ctrl-C reaches this node first, so the final
-    StopMove is recorded before the bag closes) and wait, before the control loop runs, until
-    it listens to every topic that has a publisher and our command publisher has matched it
-    (so the first command, and the poses it came from, are in the bag)."""
-    import subprocess
-
-    from pripg_bag.bag_io import record_command
-
-    bag = directory or time.strftime("bags/go2-%Y%m%d-%H%M%S")
-    if os.path.exists(bag):
-        raise ValueError(f"--record {bag}: already exists (a bag is never overwritten)")
-    topics = [node.resolve_topic_name(node.cfg["pose_topic"]), "/pripg/deploy/status"]
-    if node.pub is not None:
-        topics.append(node.pub.topic_name)
-    watched = node.pub if node.pub is not None else node.status_pub
-    proc = subprocess.Popen(record_command(bag, topics, stop_with_parent=True), stdin=subprocess.DEVNULL,
-                            start_new_session=True)
-
-    def recorder_listens(topic: str) -> bool:
-        return any(i.node_name == "pripg_recorder" for i in node.get_subscriptions_info_by_topic(topic))
-
-    def matched() -> bool:
-        # the recorder subscribes to every topic that has a publisher now (ours, and the pose
-        # stream too, so a short run is not over before its poses are recorded), and our
-        # command publisher has matched every subscriber
-        return (all(recorder_listens(t) for t in topics if node.count_publishers(t) > 0)
-                and watched.get_subscription_count() >= node.count_subscribers(watched.topic_name))
-
-    deadline = time.monotonic() + 30.0
-    while not matched():  # no spinning meanwhile: no command goes out before the bag listens
-        if proc.poll() is not None or time.monotonic() > deadline:
-            proc.kill()
-            raise ValueError(f"--record {bag}: the recorder did not start")
-        time.sleep(0.05)
-    node.get_logger().info(f"recording {', '.join(topics)} to {bag}")
-    return proc
-
-
-def stop_recording(proc) -> None:
-    from pripg_bag.bag_io import stop_recorder
-
-    stop_recorder(proc)
-
-
 class Go2DeployNode(Node):
+    """Poses in, the policy's shaped commands out, one control cycle per tick()."""
+
     def __init__(self, args: argparse.Namespace) -> None:
         super().__init__("pripg_go2_deploy")
-        cfg = {k: self.declare_parameter(k, getattr(args, k)).value for k in PARAMS}
+        cfg = {name: parameters.declare(self, name, getattr(args, name),
+                                        Parameter.Type.from_parameter_value(p.default), p.description,
+                                        value_range=p.range, choices=p.choices)
+               for name, p in PARAMS.items()}
         self.cfg = cfg
+        self.record: str | None = args.record  # command line only, like realtime_priority
         if not cfg["policy"]:
             raise ValueError("no policy file given (--policy PATH or -p policy:=PATH)")
         self.policy = load_deploy_policy(cfg["policy"])  # PolicyLoadError before any publisher
-        if not cfg["hang_timeout"] >= 0:
-            raise ValueError(f"hang_timeout {cfg['hang_timeout']}: need >= 0 (0 = off)")
-        if cfg["output"] not in ("sport", "twist") or not cfg["rate"] > 0 or \
-                cfg["executor"] not in ("single", "events") or cfg["trigger"] not in TRIGGER_MODES:
-            raise ValueError("need output sport|twist, rate > 0, executor single|events, "
-                             "trigger auto|timer|pose")
         self.trigger = CycleTrigger(TriggerConfig(mode=cfg["trigger"], rate=cfg["rate"]))
         goal = tuple(float(v) for v in cfg["goal"])
         self.goal = goal
@@ -182,43 +163,35 @@ class Go2DeployNode(Node):
                                                   cfg["smoothing_tau"], cfg["yaw_hold_gain"],
                                                   cfg["yaw_ref"]))
         self.period = 1.0 / cfg["rate"]
-        sport = cfg["output"] == "sport"
-        topic = cfg["command_topic"] or (SPORT_REQUEST_TOPIC if sport else "cmd_vel")
+        sender_class = SENDERS[cfg["output"]]
+        topic = cfg["command_topic"] or sender_class.default_topic
+        self.sender = None if cfg["dry_run"] else sender_class(self, topic)
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        self.pub = None
-        self.last_response_id: int | None = None
-        if not cfg["dry_run"]:
-            if sport:
-                from unitree_api.msg import Request
-                self._msg, self._fill = Request, fill_sport_request
-            else:
-                self._msg, self._fill = Twist, lambda m, c: fill_twist(m, c)
-            self.pub = self.create_publisher(self._msg, topic, reliable)
-            self._out = self._msg()
-            if sport:
-                from unitree_api.msg import Response
-                self.create_subscription(Response, "/api/sport/response",
-                                         self.on_response, reliable)
-        self.status_pub = self.create_publisher(String, "/pripg/deploy/status", reliable)
-        self.trace_pub = self.create_publisher(Float64MultiArray, "/pripg/deploy/trace", reliable) \
-            if cfg["trace"] else None
+        self.status_pub = self.create_publisher(String, STATUS_TOPIC, reliable)
+        self.trace_pub = self.create_publisher(Float64MultiArray, TRACE_TOPIC, reliable) if cfg["trace"] else None
         self.create_subscription(PoseStamped, cfg["pose_topic"], self.on_pose, qos_profile_sensor_data)
         self.create_timer(self.period, self.on_timer)
+        # the pose deadline, restarted by every accepted pose: a stale pose stops the robot
+        # pose_timeout after its arrival, not up to one control period later (measured across
+        # hosts: StopMove at the robot 103-121 ms after the last pose on the 20 ms timer alone)
+        self.pose_deadline = self.create_timer(cfg["pose_timeout"] + 0.001, self.on_pose_deadline)
         self.create_timer(cfg["status_period"], self.on_status)
+        self.path = markers.RecentPaths(1, length=300, stride=1, min_step=0.02)  # poses sampled at viz_rate
+        self.viz = LiveMarkers(self, "/" + topics.VIZ, cfg["viz_rate"], self.viz_markers)
         self.exit_code: int | None = None
         self.decision = Decision.WAIT
         self.last_cmd = "none"
         self.last_stop = -math.inf
         self.ticks = self.sent = 0
-        self.status_ticks, self.status_t = 0, time.monotonic()
+        self.status_ticks, self.status_accepted, self.status_t = 0, 0, time.monotonic()
         self.following = self.trigger.following
-        self.guard: StopGuard | None = None
+        self.guard: StopGuard | None = None  # runtime.start arms it before the first cycle
         self.guard_lost = False
         self.guard_ok = False  # see guard_matched
         self.pose_wall = self.tick_wall = 0.0
         self.get_logger().info(f"policy {cfg['policy']} ({self.policy.meta.get('algo')}, "
                                f"{self.policy.meta.get('env_steps')} steps), goal {goal}, "
-                               f"pose {cfg['pose_topic']}, output {topic if self.pub else 'dry-run'}")
+                               f"pose {cfg['pose_topic']}, output {topic if self.sender else 'dry-run'}")
 
     # ------------------------------------------------------------------ callbacks
     def on_pose(self, msg: PoseStamped) -> None:
@@ -233,19 +206,23 @@ class Go2DeployNode(Node):
             self.get_logger().warning(f"pose rejected ({reason}): {what}", throttle_duration_sec=1.0)
             return
         self.pose_wall = time.time()
+        self.pose_deadline.reset()
         run = self.trigger.on_pose(now)
         self.log_trigger()
         if run:
             self.tick(now)
-
-    def on_response(self, msg) -> None:
-        self.last_response_id = msg.header.identity.id
 
     def on_timer(self) -> None:
         now = time.monotonic()
         run = self.trigger.on_timer(now)
         self.log_trigger()
         if run:
+            self.tick(now)
+
+    def on_pose_deadline(self) -> None:
+        """No pose accepted for pose_timeout: run a cycle now, which sends the StopMove."""
+        now = time.monotonic()
+        if self.decision is Decision.RUN and self.safety.age(now) > self.cfg["pose_timeout"]:
             self.tick(now)
 
     def log_trigger(self) -> None:
@@ -257,6 +234,7 @@ class Go2DeployNode(Node):
                                    f" ({stream}, control {self.cfg['rate']:g} Hz)")
 
     def tick(self, now: float) -> None:
+        """One control cycle: the safety decision, then a Move (RUN) or a StopMove (a stop)."""
         if self.exit_code is not None:
             return
         self.trigger.cycle(now)
@@ -292,7 +270,7 @@ class Go2DeployNode(Node):
         not stall the loop."""
         if self.guard is None or self.guard_ok:
             return True
-        ours = self.pub.get_subscription_count()
+        ours = self.sender.publisher.get_subscription_count()
         if self.guard.matched() < ours:
             return False
         if ours > 0:
@@ -300,28 +278,44 @@ class Go2DeployNode(Node):
             self.get_logger().info(f"stop guard armed: it reaches the {ours} subscriber(s) we do")
         return True
 
-    def send(self, cmd):
-        if self.pub is None:
+    def send(self, cmd: VelocityCommand | None) -> int | None:
+        """Publish a command (None: the stop); returns its id (sport request id, or the Twist's
+        number), None in a dry run."""
+        if self.sender is None:
             return None
-        msg = self._fill(self._out, cmd)  # one reused message: publish() serializes at once
-        self.pub.publish(msg)
+        rid = self.sender.send(cmd)
         self.sent += 1
         if self.trace_pub is not None:
-            rid = msg.header.identity.id if hasattr(msg, "header") else self.sent
             self.trace_pub.publish(Float64MultiArray(data=[float(rid >> 32), float(rid & 0xFFFFFFFF),
                                                            self.safety.stamp, self.pose_wall,
                                                            self.tick_wall, time.time()]))
-        return msg
+        return rid
+
+    def viz_markers(self) -> list:
+        """Live markers: goal, geofence, and the robot's heading, path and commanded velocity."""
+        out = [markers.goal_marker(self.goal, self.cfg["goal_radius"]), markers.geofence_marker(self.cfg["geofence"])]
+        pose = self.safety.pose
+        if pose is None:
+            return out
+        self.path.append([(pose.x, pose.y)], [False])
+        moving = isinstance(self.last_cmd, list)  # body-frame (vx, vy, wz) of the last Move
+        v_world = body_to_world(self.last_cmd[:2], pose.yaw) if moving else None
+        return out + markers.robot_markers([(pose.x, pose.y)], [pose.yaw]) + \
+            markers.path_markers(self.path.paths()) + [markers.velocity_marker((pose.x, pose.y), v_world)]
 
     def on_status(self) -> None:
         now = time.monotonic()
         rate = (self.ticks - self.status_ticks) / max(now - self.status_t, 1e-9)
-        self.status_ticks, self.status_t = self.ticks, now
+        # poses accepted per second since the last status: what really arrives (pose_rate_hz is
+        # the stream's own rate as the trigger estimates it, blind to dropped poses by design)
+        arrivals = (self.safety.accepted - self.status_accepted) / max(now - self.status_t, 1e-9)
+        self.status_ticks, self.status_accepted, self.status_t = self.ticks, self.safety.accepted, now
         age = self.safety.age(now)
         pose_rate = self.trigger.pose_rate()
         status = {"state": self.decision.value, "loop_rate_hz": round(rate, 2),
                   "trigger": self.trigger.current,
                   "pose_rate_hz": None if pose_rate is None else round(pose_rate, 1),
+                  "pose_arrivals_hz": round(arrivals, 1),
                   "pose_age_ms": round(1e3 * age, 1) if math.isfinite(age) else None,
                   "last_command": self.last_cmd, "commands_sent": self.sent,
                   "pose": None if self.safety.pose is None else
@@ -335,112 +329,10 @@ class Go2DeployNode(Node):
                                     "would no longer send StopMove")
         self.get_logger().info("status " + json.dumps(status))
 
-    def suspend(self) -> None:
-        """Ctrl-Z (SIGTSTP): StopMove, acknowledged (<= 0.5 s), then the process stops itself.
-        After SIGCONT (`fg`) the loop goes on; the last pose is stale by then, so the robot
-        stays stopped until fresh poses arrive."""
-        self.get_logger().warning("SIGTSTP: StopMove, then suspended (fg or SIGCONT resumes)")
-        self.shaper.reset()
-        if self.pub is not None:
-            self.send(None)
-            self.last_stop, self.last_cmd = time.monotonic(), "stop"
-            self.pub.wait_for_all_acked(Duration(nanoseconds=500_000_000))
-        os.kill(os.getpid(), signal.SIGSTOP)
-        self.get_logger().info("resumed: moving again once the poses are fresh")
-
-    def final_stop(self, executor) -> None:
-        """StopMove as the last message, delivered: wait (<= stop_ack_timeout) for the robot's
-        Response to it or, failing that, for every subscriber's DDS acknowledgement (Fast DDS
-        acknowledges on its heartbeat, every ~3 s by default)."""
-        if self.pub is None:
-            return
-        msg = self.send(None)
-        self.last_cmd = "stop"
-        rid = getattr(getattr(msg, "header", None), "identity", None)
-        deadline = time.monotonic() + self.cfg["stop_ack_timeout"]
-        while time.monotonic() < deadline:
-            if (rid is not None and rid.id == self.last_response_id) or \
-                    self.pub.wait_for_all_acked(Duration(nanoseconds=1_000_000)):
-                return
-            executor.spin_once(timeout_sec=0.01)
-        self.get_logger().warning("final StopMove not acknowledged within "
-                                  f"{self.cfg['stop_ack_timeout']} s")
-
 
 def main(argv: list[str] | None = None) -> int:
-    argv = list(sys.argv if argv is None else argv)
-    args = build_parser().parse_args(remove_ros_args(argv)[1:])
-    if args.realtime_priority > 0:  # before rclpy.init: the DDS threads inherit it
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.realtime_priority))
-        except (OSError, AttributeError) as exc:
-            print(f"go2: warning: SCHED_FIFO {args.realtime_priority} not set ({exc}); normal "
-                  "scheduling (grant CAP_SYS_NICE or an rtprio limit)", file=sys.stderr)
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    node = recorder = None
-    try:
-        try:
-            node = Go2DeployNode(args)
-        except (PolicyLoadError, ValueError) as exc:
-            print(f"go2: error: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}",
-                  file=sys.stderr)
-            return 2
-        stop, suspend = [], []
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda s, _f: stop.append(signal.Signals(s).name))
-        signal.signal(signal.SIGTSTP, lambda _s, _f: suspend.append(True))  # Ctrl-Z
-        if node.cfg["executor"] == "events":  # spin_once with a finite timeout only (FACTS.md)
-            from rclpy.experimental import EventsExecutor
-            executor = EventsExecutor()
-        else:
-            executor = rclpy.executors.SingleThreadedExecutor()
-        try:
-            if node.pub is not None and node.cfg["stop_guard"]:
-                node.guard = StopGuard(node.cfg["output"], node.pub.topic_name,
-                                       node.cfg["stop_ack_timeout"], node.cfg["hang_timeout"])
-            if args.record is not None:
-                recorder = start_recording(node, args.record)
-            if node.guard is not None:
-                node.guard.wait_armed()
-        except ValueError as exc:  # nothing was sent: release the guard, so it sends nothing
-            print(f"go2: error: {exc}", file=sys.stderr)
-            if node.guard is not None:
-                node.guard.release()
-            if recorder is not None:
-                stop_recording(recorder)
-            return 2
-        executor.add_node(node)
-        # The start-up objects (torch, rclpy: ~180k) go to the permanent generation. A full
-        # collection over them takes 70-130 ms here, longer than the pose timeout; the loop
-        # allocates too little to trigger one in runs of minutes (measured: the first came in
-        # the teardown), but after freeze() one would scan only what the loop allocated.
-        gc.collect()
-        gc.freeze()
-        try:
-            while node.exit_code is None and not stop:
-                executor.spin_once(timeout_sec=0.05)
-                if suspend and not stop:
-                    suspend.clear()
-                    node.suspend()
-        except Exception as exc:  # never leave the robot moving: stop, then report
-            node.get_logger().error(f"control loop failed: {exc!r}; stopping")
-            node.exit_code = 1
-        if stop:
-            node.get_logger().info(f"{stop[0]}: stopping")
-            node.exit_code = 0
-        if node.guard is not None:
-            node.guard.stopping()
-        node.final_stop(executor)
-        if node.guard is not None:  # only now: a death before this line leaves it to the guard
-            node.guard.release()
-        if recorder is not None:
-            stop_recording(recorder)
-        return node.exit_code
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+    return entry.run_node("go2", Go2DeployNode, build_parser(), argv, (PolicyLoadError, ValueError),
+                          loop=runtime.run, before_init=runtime.set_realtime_priority)
 
 
 if __name__ == "__main__":

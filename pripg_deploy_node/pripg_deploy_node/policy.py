@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from pripg_core.task import ACTION_LIMIT
 from pripg_learner_node.checkpoint import CheckpointError, load_policy
 
 
@@ -42,7 +43,7 @@ class PolicySpec:
 
     obs_dim: int = 4
     action_dim: int = 2
-    max_abs_action: float = 0.7
+    max_abs_action: float = ACTION_LIMIT
 
 
 _NP_ACTIVATIONS = {

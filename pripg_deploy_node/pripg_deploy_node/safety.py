@@ -30,6 +30,8 @@ import enum
 import math
 from dataclasses import dataclass, field
 
+from pripg_core.arena import PAPER_GOAL
+
 from .pose_input import PlanarPose
 
 
@@ -61,7 +63,7 @@ class SafetyConfig:
     max_speed: float = 1.0
     max_gap: float = 0.5
     geofence: tuple[float, float, float, float] = (-2.2, 2.0, -2.0, 3.5)
-    goal: tuple[float, float] = (0.0, 2.8)
+    goal: tuple[float, float] = PAPER_GOAL
     goal_radius: float = 0.3
     frame_id: str = ""
 

@@ -1,10 +1,11 @@
 """The stop guard: a StopMove even when the deploy node is killed (SIGKILL, OOM, segfault) or
 its control loop stops running (a hang, SIGSTOP).
 
-The node (go2_node.py) starts this process (`StopGuard`) before its control loop. It holds the
-write end of a pipe on the guard's stdin and bumps a heartbeat counter (8 bytes of a shared
-mapping, no system call) every control cycle. The guard creates its own publisher on the command
-topic (same type and reliable QoS as the node's), reports "armed" on stdout, and then watches:
+The deploy node's run (runtime.py) starts this process (`StopGuard`) before its control loop.
+It holds the write end of a pipe on the guard's stdin and bumps a heartbeat counter (8 bytes of
+a shared mapping, no system call) every control cycle. The guard creates its own publisher on
+the command topic (the node's sender class, so the same type and reliable QoS; senders.py),
+reports "armed" on stdout, and then watches:
 
 - the node ends cleanly (goal, geofence, Ctrl-C, SIGTERM, an error it caught): it sends its own
   final StopMove, writes "done" and closes the pipe; the guard exits and sends nothing;
@@ -178,10 +179,13 @@ def watch(parent: int, heartbeat: Heartbeat | None, hang_timeout: float, on_hang
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="stop_guard", description=__doc__.splitlines()[0])
-    p.add_argument("--output", choices=["sport", "twist"], required=True)
-    p.add_argument("--topic", required=True)
-    p.add_argument("--stop-ack-timeout", type=float, default=3.5)
+    p = argparse.ArgumentParser(prog="stop_guard", description=__doc__.splitlines()[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--output", choices=["sport", "twist"], required=True,
+                   help="the node's output (senders.SENDERS): sport Request or Twist")
+    p.add_argument("--topic", required=True, help="the node's command topic")
+    p.add_argument("--stop-ack-timeout", type=float, default=3.5,
+                   help="wait this long for the subscribers to acknowledge the StopMove (s)")
     p.add_argument("--heartbeat", help="the node's heartbeat mapping (a path)")
     p.add_argument("--hang-timeout", type=float, default=0.3, help="0: no hang check")
     a = p.parse_args(argv)
@@ -192,21 +196,15 @@ def main(argv: list[str] | None = None) -> int:
 
     import rclpy
     from rclpy.duration import Duration
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
     from rclpy.signals import SignalHandlerOptions
 
-    from .command import fill_sport_request, fill_twist
+    from .senders import SENDERS
 
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)  # keep SIG_IGN
     node = rclpy.create_node("pripg_go2_stop_guard")
     log = node.get_logger()
-    if a.output == "sport":
-        from unitree_api.msg import Request as Msg
-        fill = fill_sport_request
-    else:
-        from geometry_msgs.msg import Twist as Msg
-        fill = fill_twist
-    pub = node.create_publisher(Msg, a.topic, QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    sender = SENDERS[a.output](node, a.topic, responses=False)  # the node's type and reliable QoS
+    pub = sender.publisher
 
     def send_stops(ack_timeout: float) -> bool:
         deadline = time.monotonic() + ack_timeout
@@ -215,7 +213,7 @@ def main(argv: list[str] | None = None) -> int:
         for k in range(REPEATS):
             if k:
                 time.sleep(REPEAT_GAP)
-            pub.publish(fill(Msg(), None))
+            sender.send(None)
         left = max(deadline - time.monotonic(), 0.0)
         return pub.wait_for_all_acked(Duration(nanoseconds=int(1e9 * left)))
 

@@ -5,7 +5,7 @@ same folder + os.replace) and read with torch.load(weights_only=True): a checkpo
 untrusted input. Every problem on loading (missing file, corrupt bytes, wrong format, shapes
 that do not match) is a CheckpointError with a one-line message.
 
-Policy file (INTERFACES.md), format "pripg-policy-v1":
+Policy file (what the deploy node loads), format "pripg-policy-v1":
     {"format", "actor": state_dict, "obs_dim", "action_dim", "action_low", "action_high",
      "hidden_sizes", "activation", "algo", "env_steps", "config"}
 Resume checkpoint, format "pripg-resume-v1":
@@ -17,8 +17,11 @@ Resume checkpoint, format "pripg-resume-v1":
 from __future__ import annotations
 
 import os
+import pickle
 import random
 import tempfile
+import warnings
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -53,14 +56,25 @@ def atomic_torch_save(obj: Any, path: str | os.PathLike) -> None:
 
 
 def safe_torch_load(path: str | os.PathLike, map_location: str | torch.device = "cpu") -> Any:
+    """torch.load(weights_only=True) of an untrusted file. A file that is not a checkpoint is
+    a one-line CheckpointError that says why, never torch's own text: that suggests retrying
+    with weights_only=False, which would run whatever code the file holds."""
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"checkpoint not found: {path}")
+    if not zipfile.is_zipfile(path):  # torch.save writes a zip archive; its end is its index
+        raise CheckpointError(f"{path} is not a PriPG-RL checkpoint (not a torch.save archive, "
+                              "or cut short)")
     try:
-        return torch.load(path, map_location=map_location, weights_only=True)
-    except Exception as exc:  # corrupt, truncated, or holding non-plain objects
+        with warnings.catch_warnings():  # e.g. an unusual pickle protocol: the error says enough
+            warnings.simplefilter("ignore")
+            return torch.load(path, map_location=map_location, weights_only=True)
+    except pickle.UnpicklingError:  # objects other than tensors and plain data: never unpickled
+        raise CheckpointError(f"{path} is not a PriPG-RL checkpoint (it holds objects other than "
+                              "tensors and plain data, which are not loaded)") from None
+    except Exception as exc:  # a corrupt archive
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise CheckpointError(f"cannot read checkpoint {path}: {msg[:200]}") from None
+        raise CheckpointError(f"{path} is not a PriPG-RL checkpoint ({msg[:200]})") from None
 
 
 # ---------------------------------------------------------------------- policy file
