@@ -11,9 +11,9 @@ toward the prior policy's action with a quadratic pseudo-label loss whose weight
   * L_pi = L_SAC + E_B[beta_t h ell_out], no advantage gate; h = 0 samples carry no loss;
   * beta_t from the same schedule object as P2P-SAC with beta_f = 0 (schedule.py);
   * one FIFO buffer of capacity C (no planner buffer);
-  * behaviour substitution (u = u_dagger where h = 1) while t <= T_p (the plateau), the
-    prior-policy data collection of Beikmohammadi et al.; from the decay phase on the agent
-    executes its own actions.
+  * the agent executes its own actions. Optionally (AccelSACConfig.substitute_during_plateau,
+    off by default, not in the paper's description) behaviour substitution u = u_dagger where
+    h = 1 while t <= T_p, a reading of Beikmohammadi et al.'s prior-policy data collection.
 """
 
 from __future__ import annotations
