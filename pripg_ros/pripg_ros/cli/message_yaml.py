@@ -1,0 +1,88 @@
+"""Messages as ros2cli prints them: a type by name, and a message as YAML.
+
+rosidl_runtime_py (where ros2cli gets message_to_yaml and get_message) is not on PyPI, so this
+is the same conversion written for the pip route (to_plain, then to_yaml): fields in declaration order; nested
+messages as mappings; arrays as lists, cut after `truncate_length` items with a last item
+'...'; strings cut after `truncate_length` characters with '...'; bytes as characters;
+`no_arr` / `no_str` print a placeholder instead of the array or string.
+"""
+
+from __future__ import annotations
+
+import array
+import importlib
+import sys
+from typing import Any
+
+import numpy as np
+import yaml
+
+DEFAULT_TRUNCATE_LENGTH = 128
+
+
+def message_class(type_name: str) -> Any:
+    """The Python class of 'pkg/msg/Type' (also 'pkg/Type'); ValueError with a one-line reason."""
+    parts = type_name.strip("/").split("/")
+    if len(parts) == 2:
+        parts = [parts[0], "msg", parts[1]]
+    if len(parts) != 3 or not all(parts):
+        raise ValueError(f"the message type '{type_name}' is invalid (expected pkg/msg/Type)")
+    pkg, kind, name = parts
+    try:
+        cls = getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+    except (ImportError, AttributeError):
+        raise ValueError(f"the message type '{type_name}' is invalid (no {pkg}.{kind}.{name} installed)") from None
+    if not hasattr(cls, "get_fields_and_field_types"):
+        raise ValueError(f"the message type '{type_name}' is invalid (not a message)")
+    return cls
+
+
+def _type_name(name: str) -> str:
+    """'visualization_msgs/Marker' -> 'visualization_msgs/msg/Marker'; basic types unchanged."""
+    parts = name.strip().split("/")
+    return f"{parts[0]}/msg/{parts[1]}" if len(parts) == 2 else name.strip()
+
+
+def _sequence_placeholder(value: Any, field_type: str) -> str:
+    """ros2cli's --no-arr text for an array field, from its type string ('float[4]',
+    'sequence<double>', 'sequence<int32, 8>', 'sequence<geometry_msgs/Point>')."""
+    if field_type.startswith("sequence<"):
+        item, _, bound = field_type[len("sequence<"):-1].partition(",")
+        if bound:
+            return f"<sequence type: {_type_name(item)}[{bound.strip()}], length: {len(value)}>"
+        return f"<sequence type: {_type_name(item)}, length: {len(value)}>"
+    item, _, size = field_type.rstrip("]").partition("[")
+    return f"<array type: {_type_name(item)}[{size}]>"
+
+
+def to_plain(value: Any, field_type: str | None = None, truncate_length: int | None = DEFAULT_TRUNCATE_LENGTH,
+             no_arr: bool = False, no_str: bool = False) -> Any:
+    """A message (or field value) as plain Python data: dicts, lists, str, int, float, bool.
+    field_type: the field's type string (get_fields_and_field_types()), for no_arr."""
+    cut = truncate_length
+    if isinstance(value, bytes):
+        text = "".join(chr(c) for c in (value if cut is None else value[:cut]))
+        return text + "..." if cut is not None and len(value) > cut else text
+    if isinstance(value, str):
+        if no_str:
+            return f"<string length: <{len(value)}>>"
+        return value[:cut] + "..." if cut is not None and len(value) > cut else value
+    if isinstance(value, (list, tuple, array.array, np.ndarray)):
+        if no_arr and field_type is not None:
+            return _sequence_placeholder(value, field_type)
+        items = list(value) if cut is None else list(value[:cut])
+        out = [to_plain(v, None, cut, no_arr, no_str) for v in items]
+        return out + ["..."] if cut is not None and len(value) > cut else out
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, (bool, int, float)) or value is None:
+        return value
+    return {name: to_plain(getattr(value, name), field, cut, no_arr, no_str)  # a message
+            for name, field in value.get_fields_and_field_types().items()}
+
+
+def to_yaml(data: Any, flow_style: bool = False) -> str:
+    """YAML text of plain data (block style unless flow_style), keys in their order."""
+    return yaml.safe_dump(data, allow_unicode=True, width=sys.maxsize, default_flow_style=flow_style,
+                          sort_keys=False)
+
