@@ -111,6 +111,7 @@ def measure(mode: str, executor: str, policy: Path, duration: float, warmup: flo
     from rclpy.experimental import EventsExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64MultiArray, String
+
     from unitree_api.msg import Request
 
     total = duration + warmup + 30.0  # the publisher outlives node start-up
@@ -182,6 +183,19 @@ def measure(mode: str, executor: str, policy: Path, duration: float, warmup: flo
     rows = [(recv[i], *traces[i]) for t, i in order if t >= t_cut and i in traces]
     if len(rows) < 10:
         raise RuntimeError(f"too few traced commands ({len(rows)})")
+    return {
+        "mode": mode, "executor": executor, "standins_realtime_priority": realtime,
+        "node_realtime_priority": "node default (0)" if node_realtime is None else node_realtime,
+        "pose_rate_hz": pose_rate, "node_args": list(node_args), "commands": len(rows),
+        "node_trigger": status[-1].get("trigger") if status else None,
+        "node_trigger_switches": switches,  # the node's log lines, warm-up included
+        **command_stats(rows),
+    }
+
+
+def command_stats(rows: list) -> dict:
+    """Latency and jitter (ms) of traced commands: rows of (receipt, pose stamp, pose arrival,
+    cycle start, publish), wall clock s, in the order received (see the module docstring)."""
     r = np.array(rows)  # receipt, pose stamp, pose arrival, cycle start, publish
     intervals = np.diff(r[:, 0]) * 1e3
     cycles = np.diff(r[:, 3]) * 1e3
@@ -189,11 +203,6 @@ def measure(mode: str, executor: str, policy: Path, duration: float, warmup: flo
     e2e = (r[:, 0] - r[:, 1]) * 1e3
     stamp_intervals = np.diff(r[:, 1]) * 1e3
     return {
-        "mode": mode, "executor": executor, "standins_realtime_priority": realtime,
-        "node_realtime_priority": "node default (0)" if node_realtime is None else node_realtime,
-        "pose_rate_hz": pose_rate, "node_args": list(node_args), "commands": len(rows),
-        "node_trigger": status[-1].get("trigger") if status else None,
-        "node_trigger_switches": switches,  # the node's log lines, warm-up included
         "loop_rate_hz": round(1e3 / float(np.mean(intervals)), 2),
         "pose_to_command_ms": {"p50": pct(e2e, 50), "p99": pct(e2e, 99), "max": pct(e2e, 100)},
         "sample_wait_ms": {"p50": pct((r[:, 3] - r[:, 2]) * 1e3, 50), "p99": pct((r[:, 3] - r[:, 2]) * 1e3, 99)},

@@ -12,6 +12,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ArenaGeometry.msg"
   "msg/TrainingMetrics.msg"
   "srv/Plan.srv"
+  "srv/SimState.srv"
   DEPENDENCIES std_msgs
 )
 
