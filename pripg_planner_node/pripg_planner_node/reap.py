@@ -36,14 +36,23 @@ feasible (model mismatch), u = 0 linearized at z_0, which is strictly feasible w
 the robot is strictly inside the tightened set. Otherwise the env is unsafe: valid = False
 and a defined safe action (a checked push-out, or zero). The first input of the last iterate
 is the planner agent's action u_dagger.
+
+Kernel (ReapConfig.kernel): the hot parts of plan() are the feasible start (_feasible_start),
+the iterations of eq. (REAP) (_iterate) and the recovery push (_recovery_push), on the
+linearization of eq. (TightenedSets) and the rows of eq. (Constraintall) (MpcProblem). These
+numpy methods are the readable reference; fast/reap_kernel.py has the same compiled (one C
+call for the whole iteration budget), which at the training batch of 8 envs removes most of a
+call's time: the per-operation overhead of ~40 numpy calls per iteration and ~150 around
+them. The rest of plan() (lag compensation, warm-start storage, the unsafe action, the body
+frame) is this file's numpy either way.
 """
 
 from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -55,6 +64,7 @@ from .lag_compensation import LagCompensator
 from .mpc_problem import LinearizedConstraints, MpcProblem, _as_positions
 
 log = logging.getLogger(__name__)
+_fallback_logged = False
 
 # Every iterate keeps eta_i^T u + g_i <= -STRICT_MARGIN (m/s), so that rounding differences
 # between evaluations of eq. (Constraintall) can never make a reported iterate infeasible.
@@ -67,7 +77,7 @@ IterateCallback = Callable[[int, np.ndarray, np.ndarray, LinearizedConstraints, 
 
 @dataclass
 class PlanResult:
-    """Output of ReapPlanner.plan (INTERFACES.md), plus the full sequence for diagnostics."""
+    """Output of ReapPlanner.plan (u_dagger and h_t per env), plus the full sequence."""
 
     u_world: np.ndarray  # (B, 2) first input u_dagger, world frame
     u_body: np.ndarray  # (B, 2) world_to_body(u_world, yaw)
@@ -80,10 +90,13 @@ class PlanResult:
 class ReapPlanner:
     """Batched REAP planner: plan(position, yaw) -> PlanResult, with per-env warm starts."""
 
-    def __init__(self, arena: Arena, config: ReapConfig = ReapConfig()) -> None:
+    def __init__(self, arena: Arena, config: ReapConfig | None = None) -> None:
+        config = ReapConfig() if config is None else config
         self.config = config
         self.arena = arena
         self.problem = MpcProblem(arena, config)
+        self.kernel = _compiled_kernel(self.problem, config)  # None: the numpy reference
+        self._linearize = self.problem.linearize if self.kernel is None else self.kernel.linearize
         self._u_warm: np.ndarray | None = None
         self._lam_warm: np.ndarray | None = None
         self._has_warm: np.ndarray | None = None
@@ -200,7 +213,6 @@ class ReapPlanner:
         iters = np.zeros(b, dtype=np.int64)
         active = np.ones(b, dtype=bool)
         inv_omega = 1.0 / cfg.omega
-        alphas_rel = cfg.backtrack ** np.arange(cfg.max_backtracks + 1)
         if callback is not None:
             callback(0, u, z0, lc, env_index)
         for k in range(max_iter):
@@ -264,6 +276,65 @@ class ReapPlanner:
                 break
         return u, lam, iters
 
+    def _iterate_compiled(self, z0: np.ndarray, u: np.ndarray, lam: np.ndarray,
+                          lc: LinearizedConstraints, max_iter: int, deadline: float | None,
+                          env_index: np.ndarray, callback: IterateCallback | None
+                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """_iterate through the compiled kernel: the whole budget in one call, or one call per
+        iteration when a callback watches the iterates."""
+        b = u.shape[0]
+        u = np.array(u, dtype=np.float64, order="C")
+        lam = np.array(lam, dtype=np.float64, order="C")
+        f = self.problem.linear_cost(z0)
+        iters = np.zeros(b, dtype=np.int64)
+        active = np.ones(b, dtype=bool)
+        if callback is None:
+            self.kernel.iterate(z0, f, u, lam, lc, max_iter, deadline, iters, active)
+            return u, lam, iters
+        callback(0, u.copy(), z0, lc, env_index)
+        for k in range(max_iter):
+            if self.kernel.iterate(z0, f, u, lam, lc, 1, deadline, iters, active) == 0:
+                break  # the deadline
+            callback(k + 1, u.copy(), z0, lc, env_index)
+            if not active.any():
+                break
+        return u, lam, iters
+
+    # ------------------------------------------------------------------ feasible start
+    def _feasible_start(self, z0: np.ndarray
+                        ) -> tuple[np.ndarray, np.ndarray, LinearizedConstraints, np.ndarray,
+                                   np.ndarray]:
+        """(u, lam, rows, feasible, recovering) that plan() iterates from (module docstring)."""
+        cfg, pr = self.config, self.problem
+        bsz = len(z0)
+        # feasible start: warm start re-linearized around its own prediction ...
+        u = np.where(self._has_warm[:, None], self._u_warm, 0.0)
+        lam = np.where(self._has_warm[:, None] & cfg.warm_start_duals, self._lam_warm,
+                       cfg.lambda_init)
+        lc = pr.linearize(pr.predict(z0, u))
+        feasible = pr.constraint_values(z0, u, lc).max(axis=1) < -STRICT_MARGIN
+        # ... else u = 0 linearized at z_0
+        cold = ~feasible
+        if cold.any():
+            u[cold] = 0.0
+            lam[cold] = cfg.lambda_init
+            lc0 = pr.linearize_at_rest(z0[cold])
+            lc.a[cold], lc.b[cold] = lc0.a, lc0.b
+            feasible[cold] = pr.constraint_values(z0[cold], u[cold], lc0).max(axis=1) < -STRICT_MARGIN
+        # ... else, inside a tightened margin but physically clear (model mismatch: the real
+        # robot lags the single integrator): recovery start, see _relax_violated
+        recovering = np.zeros(bsz, dtype=bool)
+        if cfg.recovery in ("relax", "relax_push") and (~feasible).any():
+            rec = np.nonzero(~feasible & ~self.arena.in_collision(z0))[0]
+            if rec.size:
+                lc.b[rec] = self._relax_violated(z0[rec], lc.a[rec], lc.b[rec])
+                u[rec] = 0.0
+                lam[rec] = cfg.lambda_init
+                ok = pr.constraint_values(z0[rec], u[rec], lc.take(rec)).max(axis=1) < 0.0
+                feasible[rec] = ok
+                recovering[rec] = ok
+        return u, lam, lc, feasible, recovering
+
     # ------------------------------------------------------------------ recovery
     def _relax_violated(self, z0: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Offsets b' of the halfspaces a^T z + b <= 0 (linearized at rest, every z_k = z_0)
@@ -293,7 +364,7 @@ class ReapPlanner:
         wall_depth = z0 @ pr.wall_a.T + pr.wall_b  # (b, walls), > 0 inside a wall margin
         push -= np.maximum(wall_depth, 0.0) @ pr.wall_a
         u = np.clip(u_plan + cfg.recovery_gain * push, -cfg.u_max, cfg.u_max)
-        lc = pr.linearize_at_rest(z0)
+        lc = pr.linearize(z0[:, None, :])  # at rest, first stage: z_1 linearized at z_0
         ok = self._step_is_checked(z0, u, lc.a[:, 0], lc.b[:, 0])
         return np.where(ok[:, None], u, u_plan)
 
@@ -314,8 +385,8 @@ class ReapPlanner:
     # ------------------------------------------------------------------ unsafe action
     def _push_out(self, z0: np.ndarray) -> np.ndarray:
         """One-step move away from the violated tightened constraints, checked; else zero."""
-        pr, cfg = self.problem, self.config
-        lc = pr.linearize_at_rest(z0)
+        cfg = self.config
+        lc = self._linearize(z0[:, None, :])  # at rest, first stage: z_1 linearized at z_0
         a, bb = lc.a[:, 0], lc.b[:, 0]  # (b, n_s, 2), (b, n_s): unrotated enough at z0
         val = (a * z0[:, None, :]).sum(-1) + bb
         viol = val >= 0.0
@@ -359,43 +430,26 @@ class ReapPlanner:
             self._u_warm = np.zeros((bsz, pr.n_u))
             self._lam_warm = np.full((bsz, pr.n_rows), cfg.lambda_init)
             self._has_warm = np.zeros(bsz, dtype=bool)
-        # feasible start: warm start re-linearized around its own prediction ...
-        u = np.where(self._has_warm[:, None], self._u_warm, 0.0)
-        lam = np.where(self._has_warm[:, None] & cfg.warm_start_duals, self._lam_warm,
-                       cfg.lambda_init)
-        lc = pr.linearize(pr.predict(z0, u))
-        feasible = pr.constraint_values(z0, u, lc).max(axis=1) < -STRICT_MARGIN
-        # ... else u = 0 linearized at z_0
-        cold = ~feasible
-        if cold.any():
-            u[cold] = 0.0
-            lam[cold] = cfg.lambda_init
-            lc0 = pr.linearize_at_rest(z0[cold])
-            lc.a[cold], lc.b[cold] = lc0.a, lc0.b
-            feasible[cold] = pr.constraint_values(z0[cold], u[cold], lc0).max(axis=1) < -STRICT_MARGIN
-        # ... else, inside a tightened margin but physically clear (model mismatch: the real
-        # robot lags the single integrator): recovery start, see _relax_violated
-        recovering = np.zeros(bsz, dtype=bool)
-        if cfg.recovery in ("relax", "relax_push") and (~feasible).any():
-            rec = np.nonzero(~feasible & ~self.arena.in_collision(z0))[0]
-            if rec.size:
-                lc.b[rec] = self._relax_violated(z0[rec], lc.a[rec], lc.b[rec])
-                u[rec] = 0.0
-                lam[rec] = cfg.lambda_init
-                ok = pr.constraint_values(z0[rec], u[rec], lc.take(rec)).max(axis=1) < 0.0
-                feasible[rec] = ok
-                recovering[rec] = ok
+        if self.kernel is None:
+            u, lam, lc, feasible, recovering = self._feasible_start(z0)
+        else:
+            clear = (~self.arena.in_collision(z0) if cfg.recovery in ("relax", "relax_push")
+                     else np.zeros(bsz, dtype=bool))
+            u, lam, lc, feasible, recovering = self.kernel.feasible_start(
+                z0, self._u_warm, self._lam_warm, self._has_warm, clear)
         idx = np.nonzero(feasible)[0]
         iters = np.zeros(bsz, dtype=np.int64)
         u_out = np.zeros((bsz, pr.n_u))
         lam_out = np.full((bsz, pr.n_rows), cfg.lambda_init)
         if idx.size:
-            uv, lv, it = self._iterate(z0[idx], u[idx], lam[idx], lc.take(idx), max_iter,
-                                       deadline, idx, callback)
+            iterate = self._iterate if self.kernel is None else self._iterate_compiled
+            uv, lv, it = iterate(z0[idx], u[idx], lam[idx], lc.take(idx), max_iter, deadline,
+                                 idx, callback)
             u_out[idx], lam_out[idx], iters[idx] = uv, lv, it
         u_world = u_out[:, :2].copy()
         if cfg.recovery == "relax_push" and recovering.any():
-            u_world[recovering] = self._recovery_push(z0[recovering], u_world[recovering])
+            push = self._recovery_push if self.kernel is None else self.kernel.recovery_push
+            u_world[recovering] = push(z0[recovering], u_world[recovering])
         bad = ~feasible
         valid = feasible.copy()
         if bad.any():
@@ -411,3 +465,24 @@ class ReapPlanner:
         return PlanResult(u_world=u_world, u_body=world_to_body(u_world, yaw), valid=valid,
                           iterations=iters, compute_time_s=time.perf_counter() - t0,
                           u_sequence=u_out)
+
+
+def _compiled_kernel(problem: MpcProblem, config: ReapConfig):
+    """fast/reap_kernel.ReapKernel as config.kernel asks, or None for the numpy primitives."""
+    global _fallback_logged
+    if config.kernel == "python":
+        return None
+    from .fast import reap_kernel
+
+    lib, why = reap_kernel.load(), reap_kernel.load_error()
+    if lib is not None:
+        try:
+            return reap_kernel.ReapKernel(lib, problem, config)
+        except ValueError as exc:  # a problem the kernel does not take
+            why = str(exc)
+    if config.kernel == "compiled":
+        raise RuntimeError(f"the compiled REAP kernel: {why}")
+    if not _fallback_logged:
+        _fallback_logged = True
+        log.warning("compiled REAP kernel unavailable (%s); REAP runs its numpy path", why)
+    return None

@@ -1,0 +1,238 @@
+"""Training throughput against what two cores allow: the parts of a vector step, their two-core
+bound, and `train` (in-process and through the graph) as a ratio to it, all in one run.
+
+1. Parts, in this process on one thread, per vector step of --num-envs envs: the Runner of
+   `train --in-process` (same configuration, MuJoCo backend by default) runs --warmup-steps
+   env steps (past learning_starts, so updates run), then --parts-steps more with each part
+   timed inside Runner.step: the planner (reap_planner_fn: REAP at the default ReapConfig),
+   the update of the chosen algorithm (default p2p_sac), the env step, act. Medians; their
+   sum; the whole Runner.step.
+2. Two-core bound: max(sum / 2, update, env step, planner) per vector step: with the planner,
+   the sim and the learner in separate processes on two cores, no schedule is faster.
+3. `train --in-process` and `train` through the graph (node processes started by train), short
+   runs of --train-steps env steps; the rate is measured from train.csv over the intervals
+   after learning_starts (start-up and the update-free collection excluded). Each as a ratio
+   to the bound: in_process_vs_bound (one core: about sum/2 over sum), graph_vs_bound.
+4. reap_vs_sim_step (planner ms / env step ms) and p2p_update_vs_sac (the P2P-SAC update over
+   a plain SAC update on the same replay contents, timed alternately in this run).
+
+The load average (os.getloadavg) at the start and the end is part of the JSON: on a shared
+machine the ratios, taken side by side, mean more than the absolute times.
+
+    .venv/bin/python benchmarks/bench_train_throughput.py --out results/bench/train_throughput.json
+    .venv/bin/python benchmarks/bench_train_throughput.py --smoke     # ~1 min, small sizes
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import platform
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_graph_cost import run_train  # noqa: E402  (the same `train` invocation)
+
+GOALS = {"reap_vs_sim_step": ("<=", 0.5), "p2p_update_vs_sac": ("<=", 1.1),
+         "graph_vs_bound": (">=", 0.8)}
+
+
+def train_flags(args: argparse.Namespace, out: Path) -> list[str]:
+    return ["--backend", args.backend, "--num-envs", str(args.num_envs), "--seed", "0",
+            "--algo", args.algo, "--out", str(out), "--no-progress", "--in-process"]
+
+
+class Timed:
+    """Wraps a callable and keeps the wall time of every call while `on`."""
+
+    def __init__(self, fn) -> None:
+        self.fn, self.times, self.on = fn, [], False
+
+    def __call__(self, *a, **kw):
+        if not self.on:
+            return self.fn(*a, **kw)
+        t0 = time.perf_counter()
+        out = self.fn(*a, **kw)
+        self.times.append(time.perf_counter() - t0)
+        return out
+
+    def median_ms(self) -> float:
+        return 1e3 * statistics.median(self.times)
+
+
+def time_parts(args: argparse.Namespace, run_dir: Path) -> tuple[dict, dict]:
+    """Runner.step of `train --in-process` with its parts timed (see the module docstring):
+    (ms per vector step of each part, their sum, the whole step, the alternating update
+    timings; what ran: kernels, step counts)."""
+    from pripg_learner_node import train_node
+    from pripg_learner_node.runner import make_agent
+
+    flags = train_node.build_parser().parse_args(train_flags(args, run_dir))
+    configs = train_node.resolve_configs(flags)
+    runner = train_node._in_process(configs, flags)  # the Runner that `train --in-process` runs
+    config = runner.config
+    runner.obs, _ = runner.env.reset(seed=config.seed)
+    agent, env = runner.agent, runner.env
+    parts = {"planner": Timed(runner.planner_fn), "update": Timed(agent.update),
+             "env_step": Timed(env.step), "act": Timed(agent.act)}
+    runner.planner_fn, agent.update, env.step, agent.act = (
+        parts["planner"], parts["update"], parts["env_step"], parts["act"])
+    observed = []
+    observe = agent.observe
+    agent.observe = lambda batch: (observed.append(batch), observe(batch))[1]
+    warmup = max(args.warmup_steps, config.sac.learning_starts + 100 * runner.num_envs)
+    while runner.env_steps < warmup:
+        runner.step()
+    steps = []
+    for t in parts.values():
+        t.on = True
+    for _ in range(args.parts_steps):
+        t0 = time.perf_counter()
+        runner.step()
+        steps.append(time.perf_counter() - t0)
+    for t in parts.values():
+        t.on = False
+    result = {name: t.median_ms() for name, t in parts.items()}
+    result["sum"] = sum(result[k] for k in parts)
+    result["runner_step"] = 1e3 * statistics.median(steps)
+    from pripg_planner_node.reap import ReapPlanner
+
+    reap_kernel = ("python" if ReapPlanner(env.arena, configs.sections["reap"]).kernel is None
+                   else "compiled")
+    # plain SAC's update on the same replay contents, alternating with the chosen algorithm's
+    sac_config = type(config).from_dict({**config.to_dict(), "algo": "sac"})
+    sac = make_agent(sac_config, runner.obs_dim, runner.action_dim, env.single_action_space.low,
+                     env.single_action_space.high, runner.num_envs)
+    for batch in observed:
+        sac.observe(batch)
+    chosen, plain = [], []
+    for _ in range(args.update_rounds):
+        for agent_, out in ((agent, chosen), (sac, plain)):
+            fn = parts["update"].fn if agent_ is agent else agent_.update
+            t0 = time.perf_counter()
+            for _ in range(args.updates_per_round):
+                fn()
+            out.append((time.perf_counter() - t0) / args.updates_per_round)
+    result["update_alternating"] = 1e3 * statistics.median(chosen)
+    result["sac_update_alternating"] = 1e3 * statistics.median(plain)
+    info = {"reap_kernel": reap_kernel, "update_kernel": getattr(agent, "update_kernel_in_use", None),
+            "env_steps_before_timing": int(warmup), "learning_starts": int(config.sac.learning_starts),
+            "timed_vector_steps": int(args.parts_steps)}
+    env.close()
+    return result, info
+
+
+def rate_after_learning_starts(run_dir: Path, learning_starts: int) -> dict:
+    """Env steps/s over the train.csv intervals that lie wholly after learning_starts."""
+    with open(run_dir / "train.csv", newline="") as f:
+        rows = [(int(r["env_steps"]), float(r["rate/env_steps_per_s"])) for r in csv.DictReader(f)
+                if r.get("rate/env_steps_per_s")]
+    steps = time_s = 0.0
+    prev = 0
+    for env_steps, rate in rows:
+        if prev >= learning_starts and rate > 0:
+            steps += env_steps - prev
+            time_s += (env_steps - prev) / rate
+        prev = env_steps
+    if steps == 0:
+        raise RuntimeError(f"{run_dir}: no train.csv interval after learning_starts "
+                           f"{learning_starts}: use more --train-steps")
+    return {"env_steps_measured": int(steps), "env_steps_per_s": steps / time_s}
+
+
+def time_training(args: argparse.Namespace, tmp: Path, learning_starts: int, domain: int) -> dict:
+    """`train --in-process` and `train` through the graph, --train-steps each, --rounds times
+    (alternating which goes first)."""
+    out: dict[str, list] = {"in_process": [], "graph": []}
+    run_args = argparse.Namespace(backend=args.backend, num_envs=args.num_envs,
+                                  steps=args.train_steps)
+    for r in range(args.rounds):
+        order = ["in_process", "graph"] if r % 2 == 0 else ["graph", "in_process"]
+        for mode in order:
+            run_dir = tmp / f"{mode}-{r}"
+            summary = run_train(mode, run_args, run_dir, domain)
+            rate = rate_after_learning_starts(run_dir, learning_starts)
+            out[mode].append({**rate, "whole_run_env_steps_per_s": summary["env_steps_per_s"]})
+            print(f"[bench_train_throughput] {mode} round {r}: "
+                  f"{rate['env_steps_per_s']:.0f} env steps/s", file=sys.stderr, flush=True)
+    return out
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--backend", default="mujoco", choices=["mujoco", "kinematic"])
+    p.add_argument("--num-envs", type=int, default=8)
+    p.add_argument("--algo", default="p2p_sac", help="the learner whose update is timed")
+    p.add_argument("--warmup-steps", type=int, default=3200,
+                   help="env steps before the parts are timed (at least learning_starts + 100 vector steps)")
+    p.add_argument("--parts-steps", type=int, default=300, help="vector steps with the parts timed")
+    p.add_argument("--update-rounds", type=int, default=5, help="alternating rounds, P2P-SAC vs SAC update")
+    p.add_argument("--updates-per-round", type=int, default=40)
+    p.add_argument("--train-steps", type=int, default=10_000,
+                   help="env steps of each `train` run (learning_starts of them without updates)")
+    p.add_argument("--rounds", type=int, default=1, help="`train` runs per mode")
+    p.add_argument("--no-train", action="store_true", help="only the parts and the bound")
+    p.add_argument("--smoke", action="store_true",
+                   help="small sizes: 60 timed vector steps, 2 update rounds, 4000-step runs")
+    p.add_argument("--domain", type=int, default=None,
+                   help="ROS_DOMAIN_ID of the graph runs (default: a free one, reserved)")
+    p.add_argument("--out", default=None, help="also write the JSON to this file")
+    args = p.parse_args()
+    if args.smoke:
+        args.parts_steps, args.update_rounds, args.updates_per_round = 60, 2, 20
+        args.train_steps = 4000
+    import torch
+
+    torch.set_num_threads(1)  # as `train` (--torch-threads default): the parts on one core
+    load_start = os.getloadavg()
+    t_start = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="pripg-throughput-") as tmp:
+        tmp = Path(tmp)
+        parts, info = time_parts(args, tmp / "parts")
+        print(f"[bench_train_throughput] parts done at {time.perf_counter() - t_start:.0f} s",
+              file=sys.stderr, flush=True)
+        bound_ms = max(parts["sum"] / 2, parts["update"], parts["env_step"], parts["planner"])
+        bound_rate = args.num_envs / (bound_ms / 1e3)
+        result = {
+            "benchmark": "train_throughput",
+            "settings": vars(args),
+            "machine": platform.processor() or platform.machine(),
+            "cpu_count": os.cpu_count(),
+            "parts_ms_per_vector_step": parts,
+            "parts_info": info,
+            "two_core_bound_ms": bound_ms,
+            "two_core_bound_env_steps_per_s": bound_rate,
+            "reap_vs_sim_step": parts["planner"] / parts["env_step"],
+            "p2p_update_vs_sac": parts["update_alternating"] / parts["sac_update_alternating"],
+        }
+        if not args.no_train:
+            from pripg_ros.graph_harness import reserve_domain_id
+
+            learning_starts = info["learning_starts"]
+            domain = reserve_domain_id() if args.domain is None else args.domain
+            runs = time_training(args, tmp, learning_starts, domain)
+            for mode, rows in runs.items():
+                rate = statistics.median(r["env_steps_per_s"] for r in rows)
+                result[mode] = {"env_steps_per_s": rate, "runs": rows}
+                result[f"{mode}_vs_bound"] = rate / bound_rate
+    result["goals"] = {f"{key} {op} {value}": (result[key] <= value if op == "<=" else result[key] >= value)
+                       for key, (op, value) in GOALS.items() if key in result}
+    result["load_average_start"] = list(load_start)
+    result["load_average_end"] = list(os.getloadavg())
+    result["wall_time_s"] = time.perf_counter() - t_start
+    text = json.dumps(result, indent=1)
+    print(text)
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(text + "\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,142 @@
+"""RosPlanner, the learner's planner_fn over the plan service, in the pipelined training step:
+the request for s_{t+1} goes out before the update, its answer is collected at the next step.
+A fake plan service stands in for the planner node (graph tests: test_train_graph.py)."""
+
+from __future__ import annotations
+
+import types
+
+import numpy as np
+
+from pripg_learner_node.ros_vector_env import RosPlanner
+from pripg_ros import codecs
+
+B = 3
+
+
+class _Future:
+    def __init__(self) -> None:
+        self.response, self.cancelled = None, False
+
+    def done(self) -> bool:
+        return self.response is not None or self.cancelled
+
+    def result(self):
+        return self.response
+
+    def cancel(self) -> None:
+        self.cancelled = True
+
+
+class _PlanService:
+    """The planner node as RosPlanner sees it: the answer of a step whose state has arrived is
+    that step's plan (u = step, valid); a request that waited longer than the node's
+    state_timeout for its state gets h = 0 ("late"). `late` decides which early requests the
+    node lets time out (a sim slower than the timeout)."""
+
+    def __init__(self) -> None:
+        self.states: set[int] = set()
+        self.asked: list[int] = []
+        self.open: list[tuple[int, _Future]] = []
+        self.late: set[int] = set()
+
+    def service_is_ready(self) -> bool:
+        return True
+
+    def call_async(self, request) -> _Future:
+        future = _Future()
+        self.asked.append(int(request.step))
+        self.open.append((int(request.step), future))
+        return future
+
+    def serve(self) -> None:
+        from pripg_msgs.srv import Plan
+
+        still = []
+        for step, future in self.open:
+            if future.cancelled:
+                continue
+            late = step in self.late and step not in self.states
+            if step not in self.states and not late:
+                still.append((step, future))
+                continue
+            res = Plan.Response(step=step, num_envs=B, action_dim=2)
+            res.u_dagger = codecs.f32(np.full(2 * B, 0.0 if late else float(step)))
+            res.valid = [not late] * B
+            future.response = res
+            if late:
+                self.late.discard(step)  # it timed out once; the state comes after all
+        self.open = still
+
+
+class _Env:
+    """RosVectorEnv's surface that RosPlanner uses: sims (step, num_envs, client), _spin_until."""
+
+    def __init__(self, service: _PlanService) -> None:
+        self.service = service
+        self.sims = [types.SimpleNamespace(step=0, num_envs=B, client=service)]
+
+    def _spin_until(self, done, what, timeout) -> bool:
+        self.service.serve()
+        return done()
+
+    def sim_publishes(self, step: int) -> None:  # the sim's privileged state of `step`
+        self.service.states.add(step)
+
+    def step_wait(self) -> None:  # the observation of the step: the state came before it
+        self.sims[0].step += 1
+        self.sim_publishes(self.sims[0].step)
+
+
+def test_early_request_is_collected_at_the_next_step_without_another_call() -> None:
+    service = _PlanService()
+    env, planner = _Env(service), RosPlanner(None, timeout=0.5)
+    env.sim_publishes(0)
+    u, h = planner(env)  # the first step: nothing asked early, asked now
+    assert h.all() and (u == 0.0).all() and service.asked == [0]
+    for t in range(1, 6):
+        planner.request(env)  # right after step_async: the plan of s_t
+        assert service.asked[-1] == t
+        env.step_wait()  # meanwhile the learner updates; the sim steps, the planner plans
+        u, h = planner(env)
+        assert h.all() and (u == float(t)).all()  # the plan of the state it is the step of
+    assert service.asked == [0, 1, 2, 3, 4, 5]  # one request per step: no round trip after it
+
+
+def test_an_early_answer_that_timed_out_is_asked_again() -> None:
+    """A sim slower than the node's state_timeout: the early request is answered h = 0 before
+    the state arrives; once the observation is in, the state is there, and one more request
+    gets the real plan (as without pipelining)."""
+    service = _PlanService()
+    env, planner = _Env(service), RosPlanner(None, timeout=0.5)
+    env.sim_publishes(0)
+    planner(env)
+    service.late.add(1)
+    planner.request(env)
+    service.serve()  # the node times the request out while the sim is still stepping
+    env.step_wait()
+    u, h = planner(env)
+    assert h.all() and (u == 1.0).all()
+    assert service.asked == [0, 1, 1] and planner.unanswered_steps == 0
+
+
+def test_a_reset_drops_the_early_request() -> None:
+    service = _PlanService()
+    env, planner = _Env(service), RosPlanner(None, timeout=0.5)
+    env.sim_publishes(0)
+    planner(env)
+    planner.request(env)  # for step 1 ...
+    early = service.open[-1][1]
+    env.sims[0].step = 0  # ... but the env was reset: the sims start again at step 0
+    u, h = planner(env)
+    assert early.cancelled and service.asked == [0, 1, 0] and h.all()
+
+
+def test_no_answer_in_time_is_h_zero() -> None:
+    service = _PlanService()
+    env, planner = _Env(service), RosPlanner(None, timeout=0.01)
+    planner.request(env)  # step 1's state never comes, and the node never answers
+    env.sims[0].step = 1
+    u, h = planner(env)
+    assert not h.any() and (u == 0.0).all() and planner.unanswered_steps == 1
+    assert service.asked == [1]  # no answer at all: nothing to ask again
