@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Regenerate the paper's Table I and training-curve figure on this machine.
+"""Regenerate the paper's Table I and training-curve figure, on this machine or a Ray cluster.
 
 Trains every (algorithm, seed) of the protocol with `ros2 run pripg_learner_node train
 --in-process` (the same learner as the graph, without ROS, so several runs share the cores),
@@ -21,19 +21,35 @@ and writes into --out:
     protocol.json                what was run, on which machine, and how long each invocation
                                  took (earlier invocations are kept: a rerun takes seconds)
 
+The protocols are config/<protocol>.yaml, the files `train --config` reads: every run trains
+with that file plus the overrides of its `reproduce.set` section, which also gives the seeds and
+the evaluation episodes of each Table I policy (`reproduce.table_episodes`).
+
     .venv/bin/python scripts/reproduce_results.py --protocol cpu      # this 2-core CPU
     .venv/bin/python scripts/reproduce_results.py --protocol paper    # 1M steps, 5 seeds
     .venv/bin/python scripts/reproduce_results.py --protocol smoke    # minutes: checks the pipeline
+
+Every training run and every evaluation is a Ray task, collected as it finishes. By default Ray
+runs embedded in this process on this machine (nothing to set up); --address runs the same
+protocol on an existing cluster. A training task runs train as a child process that dies with
+its worker; Ray starts a task whose worker died again (--max-retries), and the new attempt
+resumes the run from its last checkpoint (train --resume), so a lost machine costs at most one
+checkpoint interval (`checkpoint_every`) of that run.
 """
 
 from __future__ import annotations
 
 import argparse
-import concurrent.futures
 import csv
+import ctypes
 import json
+import logging
 import os
 import platform
+import re
+import shlex
+import shutil
+import signal
 import statistics
 import subprocess
 import sys
@@ -41,16 +57,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-PROTOCOLS = {
-    # steps per run, seeds, evaluation episodes per run, plateau/anneal (P2P-SAC)
-    "smoke": dict(steps=6_000, seeds=[0], episodes=8, plateau=3_000, anneal=1_000, eval_every=3_000),
-    # sized to a 2-core CPU: 12 runs of 150k steps, two at a time (44-57 min there, plus ~5 min
-    # for the planner benchmark); P2P-SAC still passes through all three phases of the
-    # maturity schedule (T_p + T_d = 60k)
-    "cpu": dict(steps=150_000, seeds=[0, 1, 2], episodes=32, plateau=40_000, anneal=20_000, eval_every=25_000),
-    "paper": dict(steps=1_000_000, seeds=[0, 1, 2, 3, 4], episodes=100, plateau=100_000, anneal=0,
-                  eval_every=50_000),
-}
+CONFIG = ROOT / "config"
+PROTOCOLS = ("smoke", "cpu", "paper")  # config/<name>.yaml, each with a `reproduce` section
 ALGOS = ["p2p_sac", "accel_sac", "sac", "ppo"]
 METRICS = ["success_rate", "crash_rate", "path_optimality", "runtime_s", "average_velocity"]
 LABELS = {"p2p_sac": "P2P-SAC", "accel_sac": "Accelerated SAC", "sac": "SAC", "ppo": "PPO", "reap": "REAP"}
@@ -58,31 +66,116 @@ PAPER = {"p2p_sac": "100 / 0 / 1.060", "accel_sac": "35 / 65 / 1.100", "reap": "
          "sac": "0 / - / -", "ppo": "0 / - / -"}
 
 
-def train_run(algo: str, seed: int, proto: dict, out: Path, backend: str) -> dict:
+def load_protocol(name: str) -> dict:
+    """The `reproduce` section of config/<name>.yaml: seeds, table_episodes and the `set`
+    overrides (dotted keys, as train's --set) of every Table I run."""
+    from pripg_core import config_io
+
+    path = CONFIG / f"{name}.yaml"
+    section = config_io.load_yaml(path).get("reproduce")
+    if not isinstance(section, dict) or not {"seeds", "table_episodes"} <= set(section):
+        raise SystemExit(f"reproduce_results: error: {path} has no reproduce section with seeds and table_episodes")
+    return {"file": str(path), "seeds": list(section["seeds"]), "episodes": int(section["table_episodes"]),
+            "set": dict(section.get("set") or {})}
+
+
+# ------------------------------------------------------------ the tasks (each in a Ray worker)
+TRAIN_LOG = "train.log"  # a run's train stderr, every attempt appended (why a lost one stopped)
+RESUMED = re.compile(r"resumed from \S+ at (\d+) env steps")  # the Runner's log line on resume
+
+
+def _train_process(cmd: list[str], log: Path) -> tuple[int, str]:
+    """Run `cmd` (train) in a process group of its own, stderr appended to `log`; returns its
+    exit status and stdout. The process gets SIGKILL when the worker that started it dies, by
+    any signal (Linux PR_SET_PDEATHSIG, kept across the exec of `ros2 run`), and its group gets
+    SIGKILL when the task ends any other way (cancelled, failed): a run never outlives its
+    task, so a retry never trains beside a lost attempt."""
+    parent = os.getpid()
+    prctl = ctypes.CDLL(None, use_errno=True).prctl if sys.platform == "linux" else None
+
+    def die_with_parent() -> None:  # in the child, between fork and exec
+        if prctl is not None:
+            prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+        if os.getppid() != parent:  # the worker died before prctl took hold
+            os._exit(1)
+
+    with open(log, "a") as f:
+        f.write(f"=== {time.strftime('%Y-%m-%dT%H:%M:%S')} on {platform.node()}: {shlex.join(cmd)}\n")
+        f.flush()
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=f, text=True, start_new_session=True,
+                                preexec_fn=die_with_parent)
+        try:
+            stdout, _ = proc.communicate()
+        finally:
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+    return proc.returncode, stdout
+
+
+def _clear_run(run: Path) -> None:
+    """Empty a run folder that has no resume checkpoint (an attempt lost before its first
+    one), keeping train.log: the fresh start must not append to the lost attempt's metrics."""
+    for child in run.iterdir():
+        if child.name != TRAIN_LOG:
+            shutil.rmtree(child) if child.is_dir() else child.unlink()
+
+
+def train_run(algo: str, seed: int, proto: dict, out: Path, backend: str, device: str | None,
+              threads: int) -> dict:
+    """One training run of the protocol, out/runs/<algo>-s<seed>, with train --in-process; its
+    summary (summary.json: train's, plus wall_s of this attempt, host, resumed_at_steps).
+    A folder with a resume checkpoint (an attempt lost with its worker, an invocation stopped)
+    continues exactly (train --resume); one without starts afresh; a finished one is skipped.
+    Raises ChildProcessError, which Ray retries, when train was killed or interrupted, and
+    RuntimeError, which it does not, when train failed."""
     run = out / "runs" / f"{algo}-s{seed}"
     done = run / "summary.json"
     if done.exists():
         return json.loads(done.read_text())
-    if run.exists():  # an unfinished run: resume it exactly
+    run.mkdir(parents=True, exist_ok=True)
+    if (run / "checkpoints" / "last.pt").exists():
         argv = ["--resume", str(run)]
     else:
-        argv = ["--algo", algo, "--seed", str(seed), "--backend", backend, "--steps", str(proto["steps"]),
-                "--plateau-steps", str(proto["plateau"]), "--anneal-steps", str(proto["anneal"]),
-                "--eval-every", str(proto["eval_every"]), "--out", str(run)]
+        _clear_run(run)
+        overrides = [arg for key, value in proto["set"].items() for arg in ("--set", f"{key}={json.dumps(value)}")]
+        argv = ["--config", proto["file"], "--algo", algo, "--seed", str(seed), *overrides, "--out", str(run),
+                *(["--device", device] if device else [])]
     ros2 = Path(sys.prefix) / "bin" / "ros2"
     cmd = [str(ros2) if ros2.exists() else "ros2", "run", "pripg_learner_node", "train", "--in-process",
-           "--no-progress", "--torch-threads", "1", *argv]
+           "--no-progress", "--backend", backend, "--torch-threads", str(threads), *argv]
     t0 = time.time()
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    lines = [line for line in proc.stdout.splitlines() if line.startswith("{")]
-    if proc.returncode != 0 or not lines:
-        raise RuntimeError(f"{algo} seed {seed} failed: {proc.stderr.strip().splitlines()[-1:]}")
-    summary = json.loads(lines[-1]) | {"wall_s": time.time() - t0}
+    status, stdout = _train_process(cmd, run / TRAIN_LOG)
+    lines = [line for line in stdout.splitlines() if line.startswith("{")]
+    summary = json.loads(lines[-1]) if lines else None
+    if status < 0 or (status == 0 and summary is not None and summary.get("interrupted")):
+        how = f"killed by {signal.Signals(-status).name}" if status < 0 else "interrupted"
+        raise ChildProcessError(f"train was {how} (a new attempt resumes it from its last checkpoint)")
+    if status != 0 or summary is None:
+        log = (run / TRAIN_LOG).read_text().strip().splitlines()
+        raise RuntimeError(f"train failed (exit status {status}): {log[-1] if log else ''} "
+                           f"(see {run / TRAIN_LOG})")
+    resumed = [int(step) for step in RESUMED.findall((run / TRAIN_LOG).read_text())]
+    summary |= {"wall_s": round(time.time() - t0, 1), "host": platform.node(), "resumed_at_steps": resumed}
     done.write_text(json.dumps(summary, indent=2))
     return summary
 
 
-def evaluate_policy(path: Path, episodes: int, seed: int, backend: str) -> dict:
+def protocol_configs(proto: dict) -> tuple:
+    """(TaskConfig, ReapConfig) of the protocol's runs: its file's task and reap sections with
+    the reproduce.set overrides, the arena and planner Table I evaluates on."""
+    from pripg_core import config_io
+    from pripg_learner_node.train_node import REPRODUCE_SECTION, default_configs
+
+    data = config_io.load_yaml(proto["file"])
+    data.pop(REPRODUCE_SECTION, None)
+    configs = default_configs().merge(data)
+    for key, value in proto["set"].items():
+        configs = configs.override(key, value)
+    return configs.sections["task"], configs.sections["reap"]
+
+
+def evaluate_policy(path: Path, episodes: int, seed: int, backend: str, task) -> dict:
     import torch
 
     from pripg_learner_node.checkpoint import load_policy
@@ -90,7 +183,7 @@ def evaluate_policy(path: Path, episodes: int, seed: int, backend: str) -> dict:
     from pripg_sim_node.vector_env import make_vector_env
 
     actor, _ = load_policy(path)
-    env = make_vector_env(backend, 8, seed=seed)
+    env = make_vector_env(backend, 8, seed=seed, config=task)
 
     def act(obs):
         with torch.no_grad():
@@ -98,13 +191,13 @@ def evaluate_policy(path: Path, episodes: int, seed: int, backend: str) -> dict:
     return evaluate(act, env, episodes, seed=seed).summary()
 
 
-def evaluate_reap(episodes: int, seed: int, backend: str) -> dict:
+def evaluate_reap(episodes: int, seed: int, backend: str, task, reap) -> dict:
     from pripg_learner_node.evaluation import evaluate_planner
     from pripg_planner_node.reap import ReapPlanner
     from pripg_sim_node.vector_env import make_vector_env
 
-    env = make_vector_env(backend, 8, seed=seed)
-    return evaluate_planner(ReapPlanner(env.arena), env, episodes, seed=seed).summary()
+    env = make_vector_env(backend, 8, seed=seed, config=task)
+    return evaluate_planner(ReapPlanner(env.arena, reap), env, episodes, seed=seed).summary()
 
 
 DIGITS = {"success_rate": 1, "crash_rate": 1, "path_optimality": 3, "runtime_s": 2, "average_velocity": 3,
@@ -141,6 +234,29 @@ def final_eval_success(run: Path) -> float:
     return float(rows[-1]["success_rate"]) if rows else float("nan")
 
 
+def evaluate_run(algo: str, seed: int, proto: dict, out: Path, backend: str, task, configs_key: dict) -> dict:
+    """Table I's row of one trained run (a task): its best policy (else its last) on the
+    protocol's table_episodes fresh spawns, cached in the run's table1_eval.json."""
+    run = out / "runs" / f"{algo}-s{seed}"
+    policy = run / "checkpoints" / "policy_best.pt"
+    if not policy.exists():
+        policy = policy.with_name("policy_last.pt")
+    key = {"policy": str(policy), "mtime": policy.stat().st_mtime, "episodes": proto["episodes"],
+           "seed": 50_000 + seed, "backend": backend, **configs_key}
+    result = cached(run / "table1_eval.json", key,
+                    lambda: evaluate_policy(policy, proto["episodes"], 50_000 + seed, backend, task))
+    return result | {"seed": seed, "final_eval_success": final_eval_success(run)}
+
+
+def evaluate_reap_run(seed: int, proto: dict, out: Path, backend: str, task, reap, configs_key: dict) -> dict:
+    """Table I's REAP row for one seed (a task): the planner alone on that seed's spawns,
+    cached in runs/reap_eval_s<seed>.json."""
+    key = {"episodes": proto["episodes"], "seed": 50_000 + seed, "backend": backend, **configs_key}
+    result = cached(out / "runs" / f"reap_eval_s{seed}.json", key,
+                    lambda: evaluate_reap(proto["episodes"], 50_000 + seed, backend, task, reap))
+    return result | {"seed": seed}
+
+
 def mean_std(values: list[float], digits: int) -> str:
     vals = [v for v in values if v == v]  # NaN where no episode succeeded
     if not vals:
@@ -169,91 +285,208 @@ def write_table(rows: dict[str, list[dict]], out: Path) -> None:
 
 
 def plot_curves(out: Path, algos: list[str], seeds: list[int]) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
+    from pripg_learner_node.plotting import plot_training_curves
 
-    fig, (ax_r, ax_s) = plt.subplots(1, 2, figsize=(11, 4))
-    for algo in algos:
-        for ax, group, column in ((ax_r, "train", "episode/return"), (ax_s, "eval", "success_rate")):
-            curves = []
-            for seed in seeds:
-                path = out / "runs" / f"{algo}-s{seed}" / f"{group}.csv"
-                if path.exists():
-                    with open(path) as f:
-                        data = [(float(r["env_steps"]), float(r[column])) for r in csv.DictReader(f)
-                                if r.get(column) not in (None, "", "nan")]
-                    if data:
-                        curves.append(np.array(data))
-            if not curves:
+    plot_training_curves({LABELS[a]: [out / "runs" / f"{a}-s{s}" for s in seeds] for a in algos},
+                         out / "training_curves.png")
+
+
+# ------------------------------------------------------------------- scheduling (Ray)
+def start_ray(args: argparse.Namespace):
+    """The ray module, connected to the cluster at --address or to a Ray started embedded on
+    this machine with --jobs CPUs. Imported here: its ~1.5 s are not paid by --help."""
+    import ray
+
+    try:
+        if args.address:
+            ray.init(address=args.address, logging_level=logging.WARNING)
+        else:
+            os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # a local run reports nowhere
+            ray.init(num_cpus=args.jobs, include_dashboard=False, logging_level=logging.WARNING,
+                     _temp_dir=str(Path(args.ray_temp_dir).resolve()) if args.ray_temp_dir else None)
+    except (ConnectionError, OSError, RuntimeError, ValueError) as err:
+        where = args.address or "embedded on this machine"
+        raise SystemExit(f"reproduce_results: error: cannot start Ray ({where}): {' '.join(str(err).split())}") \
+            from None
+    if args.device == "cuda" and ray.cluster_resources().get("GPU", 0) < 1:
+        ray.shutdown()
+        raise SystemExit("reproduce_results: error: --device cuda, but the Ray cluster has no GPU")
+    return ray
+
+
+def _task_error(err: Exception) -> str:
+    """One line for a task that failed: its own exception (RayTaskError.cause), or the
+    scheduler's (a worker lost more than --max-retries times)."""
+    cause = getattr(err, "cause", None) or err
+    text = str(cause).strip().splitlines()
+    return text[0] if text else type(cause).__name__
+
+
+def run_protocol(ray, args: argparse.Namespace, proto: dict, out: Path, seeds: list[int], task, reap,
+                 configs_key: dict) -> dict:
+    """Every training run, then its evaluation, and every REAP evaluation as Ray tasks,
+    collected as they finish (ray.wait): one line per finished task above a total bar.
+    Returns {"summaries", "rows"} keyed by (algo, seed), "failures" (one line each), and
+    "train_s" / "eval_s": until the last run finished, and from then until the last evaluation."""
+    from tqdm import tqdm
+
+    train = ray.remote(train_run).options(
+        num_cpus=args.cpus_per_run, num_gpus=1 if args.device == "cuda" else 0,
+        max_retries=args.max_retries, retry_exceptions=[ChildProcessError])  # killed or interrupted
+    evaluation = ray.remote(evaluate_run).options(num_cpus=1, max_retries=args.max_retries)
+    reap_evaluation = ray.remote(evaluate_reap_run).options(num_cpus=1, max_retries=args.max_retries)
+    t0 = time.time()
+    pending = {train.remote(a, s, proto, out, args.backend, args.device, args.cpus_per_run): ("train", a, s)
+               for a in args.algos for s in seeds}  # submitted first: the long tasks start first
+    pending |= {reap_evaluation.remote(s, proto, out, args.backend, task, reap, configs_key): ("eval", "reap", s)
+                for s in seeds}
+    result = {"summaries": {}, "rows": {}, "failures": [], "train_s": 0.0}
+    bar = tqdm(total=len(pending) + len(args.algos) * len(seeds), desc=f"{args.protocol} protocol",
+               unit="task", file=sys.stderr, dynamic_ncols=True)
+    say = lambda line: bar.write(line, file=sys.stderr)  # above the bar, beside it on stderr
+    try:
+        while pending:
+            [ref], _ = ray.wait(list(pending), num_returns=1)
+            kind, algo, seed = pending.pop(ref)
+            bar.update(1)
+            try:
+                value = ray.get(ref)
+            except ray.exceptions.RayError as err:
+                result["failures"].append(f"{kind} {algo} seed {seed}: {_task_error(err)}")
+                say(f"FAILED {kind} {LABELS[algo]} seed {seed}: {_task_error(err)}")
+                bar.update(1 if kind == "train" else 0)  # its evaluation never runs
                 continue
-            grid = np.unique(np.concatenate([c[:, 0] for c in curves]))
-            ys = np.array([np.interp(grid, c[:, 0], c[:, 1]) for c in curves])
-            m, s = ys.mean(0), ys.std(0)
-            ax.plot(grid, m, label=LABELS[algo])
-            ax.fill_between(grid, m - s, m + s, alpha=0.2)
-    ax_r.set(xlabel="env steps", ylabel="episodic reward (last 100 episodes)")
-    ax_s.set(xlabel="env steps", ylabel="deterministic eval success (%)", ylim=(-5, 105))
-    ax_s.legend()
-    fig.tight_layout()
-    fig.savefig(out / "training_curves.png", dpi=120)
+            if kind == "train":
+                result["summaries"][(algo, seed)] = value
+                result["train_s"] = time.time() - t0
+                resumed = value.get("resumed_at_steps") or []
+                say(f"trained {LABELS[algo]} seed {seed}: {value['env_steps']} steps, best eval "
+                    f"{(value.get('best_eval') or {}).get('success_rate')} % success, "
+                    f"{value.get('wall_s', float('nan')):.0f} s"
+                    + (f" (resumed at step {', '.join(map(str, resumed))})" if resumed else ""))
+                pending[evaluation.remote(algo, seed, proto, out, args.backend, task, configs_key)] = \
+                    ("eval", algo, seed)
+            else:
+                result["rows"][(algo, seed)] = value
+                say(f"evaluated {LABELS[algo]} seed {seed}: {value['success_rate']:.1f} % success")
+    finally:
+        bar.close()
+    result["eval_s"] = time.time() - t0 - result["train_s"]
+    return result
+
+
+def ray_record(ray, args: argparse.Namespace) -> dict:
+    """Where the tasks ran, for protocol.json: Ray's version, the cluster and its resources."""
+    resources = ray.cluster_resources()
+    return {"ray": ray.__version__, "address": args.address or "embedded",
+            "nodes": sorted(n["NodeManagerHostname"] for n in ray.nodes() if n.get("Alive")),
+            "cpus": resources.get("CPU", 0), "gpus": resources.get("GPU", 0),
+            "cpus_per_run": args.cpus_per_run, "device": args.device, "max_retries": args.max_retries}
+
+
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Each flag's default, and the epilog's lines as written."""
+
+
+CLUSTER_HELP = """\
+On a Ray cluster: every node has this repository at the same path, set up with
+`bash scripts/setup.sh`, and --out is a folder every node (and this one) shares at the same
+path (NFS or the like: the runs write their folders there, this process reads them back).
+Start the cluster with `.venv/bin/ray start --head` on one node and `.venv/bin/ray start
+--address HEAD:6379` on the others, then run the same protocol from any machine with
+  .venv/bin/python scripts/reproduce_results.py --protocol paper \\
+      --address ray://HEAD:10001 --out /shared/results/paper
+(or --address auto from a node of the cluster)."""
 
 
 def main() -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--protocol", choices=sorted(PROTOCOLS), default="cpu")
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0], epilog=CLUSTER_HELP,
+                                formatter_class=_HelpFormatter)
+    p.add_argument("--protocol", choices=PROTOCOLS, default="cpu", help="config/<protocol>.yaml")
     p.add_argument("--algos", nargs="*", choices=ALGOS, default=ALGOS,
                    help="learners to train and evaluate (none: evaluate REAP alone)")
-    p.add_argument("--seeds", nargs="+", type=int, default=None, help="override the protocol's seeds")
+    p.add_argument("--seeds", nargs="+", type=int, default=None,
+                   help="seeds to run (None: the protocol's reproduce.seeds)")
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
-                   help="training runs in parallel (default: one per core)")
-    p.add_argument("--backend", choices=["mujoco", "kinematic"], default="mujoco")
-    p.add_argument("--out", default=None, help="default results/<protocol>")
+                   help="CPUs of the embedded Ray: tasks in parallel, at --cpus-per-run per training run "
+                   "(the default is this machine's core count; with --address the cluster's CPUs count)")
+    p.add_argument("--backend", choices=["mujoco", "kinematic"], default="mujoco", help="the simulator of every run")
+    p.add_argument("--out", default=None,
+                   help="results folder (None: results/<protocol>); on a cluster, one that every node shares")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a field of every run after the protocol's reproduce.set, as train --set "
+                   "(e.g. total_steps=20000); a run that resumes keeps its own config.json; repeatable")
+    p.add_argument("--address", default=None,
+                   help="an existing Ray cluster: ray://HOST:PORT (Ray Client, from any machine) or auto "
+                   "(from one of its nodes); None: Ray embedded on this machine (see below)")
+    p.add_argument("--cpus-per-run", type=int, default=1, help="CPUs each training task declares (its torch threads)")
+    p.add_argument("--device", choices=["cpu", "cuda", "auto"], default=None,
+                   help="the learner's device (None: the protocol's); cuda: each training task also declares a GPU")
+    p.add_argument("--max-retries", type=int, default=3,
+                   help="times a task whose worker died (a lost machine, a killed process) starts again; "
+                   "a training run then resumes from its last checkpoint")
+    p.add_argument("--ray-temp-dir", default=None,
+                   help="the embedded Ray's session folder (None: Ray's default, /tmp/ray; its socket paths "
+                   "must stay under 107 bytes)")
+    p.add_argument("--no-planner-benchmark", action="store_true",
+                   help="skip benchmarks/bench_planner.py (the planner/ folder)")
     args = p.parse_args()
-    proto = dict(PROTOCOLS[args.protocol])
+    if args.cpus_per_run < 1 or args.jobs < 1 or args.max_retries < 0:
+        p.error("--cpus-per-run and --jobs must be at least 1, --max-retries at least 0")
+    proto = load_protocol(args.protocol)
+    from pripg_core import config_io
+
+    for text in args.overrides:
+        try:
+            key, value = config_io.parse_override(text)
+        except config_io.ConfigError as err:
+            p.error(f"--set {text}: {err}")
+        proto["set"][key] = value
+    try:
+        task, reap = protocol_configs(proto)
+    except config_io.ConfigError as err:
+        p.error(f"--set: {err}")
+    # evaluations are cached per key; a protocol that changes the task or planner adds them
+    from pripg_core.task import TaskConfig
+    from pripg_planner_node.config import ReapConfig
+
+    configs_key = {} if (task, reap) == (TaskConfig(), ReapConfig()) else \
+        {"task": config_io.to_dict(task), "reap": config_io.to_dict(reap)}
     seeds = args.seeds if args.seeds is not None else proto["seeds"]
-    out = Path(args.out or f"results/{args.protocol}")
+    out = Path(args.out or f"results/{args.protocol}").resolve()  # absolute: the workers' paths too
     (out / "runs").mkdir(parents=True, exist_ok=True)
     t0 = time.time()
-    jobs = [(a, s) for a in args.algos for s in seeds]
-    run_wall: dict[str, float] = {}  # each run's own training wall time (from its summary)
-    with concurrent.futures.ThreadPoolExecutor(max_workers=args.jobs) as pool:
-        futures = {pool.submit(train_run, a, s, proto, out, args.backend): (a, s) for a, s in jobs}
-        for future in concurrent.futures.as_completed(futures):
-            a, s = futures[future]
-            summary = future.result()
-            run_wall[f"{a}-s{s}"] = round(summary["wall_s"], 1)
-            print(f"trained {a} seed {s}: {summary['env_steps']} steps, best eval "
-                  f"{(summary.get('best_eval') or {}).get('success_rate')} % success", file=sys.stderr)
-    train_s = time.time() - t0
-    rows: dict[str, list[dict]] = {}
-    for a in args.algos:
-        for s in seeds:
-            run = out / "runs" / f"{a}-s{s}"
-            policy = run / "checkpoints" / "policy_best.pt"
-            if not policy.exists():
-                policy = policy.with_name("policy_last.pt")
-            key = {"policy": str(policy), "mtime": policy.stat().st_mtime, "episodes": proto["episodes"],
-                   "seed": 50_000 + s, "backend": args.backend}
-            result = cached(run / "table1_eval.json", key,
-                            lambda: evaluate_policy(policy, proto["episodes"], 50_000 + s, args.backend))
-            rows.setdefault(a, []).append(result | {"seed": s, "final_eval_success": final_eval_success(run)})
-    rows["reap"] = []
-    for s in seeds:
-        key = {"episodes": proto["episodes"], "seed": 50_000 + s, "backend": args.backend}
-        result = cached(out / "runs" / f"reap_eval_s{s}.json", key,
-                        lambda: evaluate_reap(proto["episodes"], 50_000 + s, args.backend))
-        rows["reap"].append(result | {"seed": s})
+    ray = start_ray(args)
+    try:
+        done = run_protocol(ray, args, proto, out, seeds, task, reap, configs_key)
+        scheduler = ray_record(ray, args)
+    except KeyboardInterrupt:
+        print("reproduce_results: interrupted; the same command resumes every unfinished run from its "
+              "last checkpoint", file=sys.stderr)
+        return 130
+    finally:
+        ray.shutdown()
+    if done["failures"]:
+        for line in done["failures"]:
+            print(f"reproduce_results: error: {line}", file=sys.stderr)
+        return 1
+    train_s, eval_s = done["train_s"], done["eval_s"]
+    # each run's own training time (cached runs: as trained), and the runs that were resumed
+    run_wall = {f"{a}-s{s}": summary.get("wall_s") for (a, s), summary in sorted(done["summaries"].items())}
+    resumed = {f"{a}-s{s}": summary["resumed_at_steps"] for (a, s), summary in sorted(done["summaries"].items())
+               if summary.get("resumed_at_steps")}
+    rows: dict[str, list[dict]] = {a: [done["rows"][(a, s)] for s in seeds] for a in args.algos}
+    rows["reap"] = [done["rows"][("reap", s)] for s in seeds]
     write_table(rows, out)
     if args.algos:
         plot_curves(out, args.algos, seeds)
-    eval_s = time.time() - t0 - train_s
-    planner_s = planner_benchmark(out / "planner", quick=args.protocol == "smoke")
+    planner_s = None if args.no_planner_benchmark else \
+        planner_benchmark(out / "planner", quick=args.protocol == "smoke")
     record = {"started": time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(t0)),
+              # training until the last run finished; evaluations from then on (they overlap it)
               "train_wall_s": round(train_s, 1), "eval_wall_s": round(eval_s, 1),
               "planner_benchmark_wall_s": planner_s, "total_wall_s": round(time.time() - t0, 1),
-              "run_wall_s": run_wall}  # each run's own training time (cached runs: as trained)
+              "run_wall_s": run_wall, "resumed_at_steps": resumed, "scheduler": scheduler}
     path = out / "protocol.json"
     previous = json.loads(path.read_text()).get("invocations", []) if path.exists() else []
     path.write_text(json.dumps({
