@@ -37,6 +37,7 @@ def _qos():
 def run_subscriber(seconds: float) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
     from unitree_api.msg import Request
 
     rclpy.init()
@@ -82,6 +83,7 @@ def main(argv: list[str] | None = None) -> int:
         return run_subscriber(a.seconds)
     _isolate(a.transport)  # the subscriber inherits the domain and the transports
     import rclpy
+
     from unitree_api.msg import Request
 
     sub = subprocess.Popen([sys.executable, __file__, "--role", "subscriber", "--seconds",

@@ -21,7 +21,8 @@ ENV DEBIAN_FRONTEND=noninteractive \
 RUN apt-get update && apt-get install -y --no-install-recommends \
       python3-pip python3-numpy python3-scipy python3-yaml python3-matplotlib python3-pytest \
       python3-colcon-common-extensions \
-      ros-jazzy-rmw-cyclonedds-cpp ros-jazzy-geometry-msgs ros-jazzy-std-msgs \
+      ros-jazzy-rmw-cyclonedds-cpp ros-jazzy-geometry-msgs ros-jazzy-std-msgs ros-jazzy-visualization-msgs \
+      libegl1 libgl1-mesa-dri \
       ros-jazzy-rosidl-default-generators ros-jazzy-rosidl-default-runtime \
     && rm -rf /var/lib/apt/lists/*
 COPY docker/requirements-docker.txt /tmp/requirements-docker.txt
@@ -37,7 +38,8 @@ RUN . /opt/ros/jazzy/setup.sh \
     && rm -rf build log \
     && . install/setup.sh \
     && python3 -m pripg_sim_node.go2_tick \
-    && python3 -m pripg_learner_node.sac_kernel
+    && python3 -m pripg_learner_node.fast.kernel \
+    && python3 -m pripg_planner_node.fast.reap_kernel
 
 COPY docker/entrypoint.sh /entrypoint.sh
 ENTRYPOINT ["/entrypoint.sh"]

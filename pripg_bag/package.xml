@@ -3,7 +3,7 @@
 <package format="3">
   <name>pripg_bag</name>
   <version>0.1.0</version>
-  <description>rosbag2 MCAP recording, replay and reading for PriPG-RL (rosbags): ros2 run pripg_bag record|replay.</description>
+  <description>rosbag2 MCAP recording, replay and reading for PriPG-RL (rosbags): ros2 run pripg_bag record|replay, and the pip route's ros2 bag info|record|play.</description>
   <maintainer email="maintainers@pripg-rl.org">PriPG-RL maintainers</maintainer>
   <license>BSD-3-Clause</license>
 

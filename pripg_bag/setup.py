@@ -24,7 +24,8 @@ setup(
     zip_safe=False,
     maintainer="PriPG-RL maintainers",
     maintainer_email="maintainers@pripg-rl.org",
-    description="rosbag2 MCAP recording, replay and reading for PriPG-RL (rosbags): ros2 run pripg_bag record|replay.",
+    description="rosbag2 MCAP recording, replay and reading for PriPG-RL (rosbags): ros2 run pripg_bag "
+    "record|replay, and the pip route's ros2 bag info|record|play.",
     license="BSD-3-Clause",
     python_requires=">=3.11",
 )

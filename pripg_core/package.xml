@@ -11,6 +11,7 @@
        onnxruntime, osqp, gymnasium, rosbags, tqdm: from PyPI (requirements.txt,
        docker/requirements-docker.txt); they have no rosdep keys on Ubuntu 24.04. -->
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -17,6 +17,7 @@
   <exec_depend>pripg_bag</exec_depend>
   <exec_depend>pripg_sim_node</exec_depend>
   <exec_depend>pripg_planner_node</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
 

@@ -15,11 +15,14 @@ setup(
     name=package_name,
     version="0.1.0",
     packages=find_packages(exclude=["test", "tests"]),
-    package_data={package_name: ["csrc/*.c"]},  # the compiled SAC update's source (sac_kernel.py)
+    package_data={package_name: ["fast/csrc/*.c"]},  # the compiled SAC update's source (fast/kernel.py)
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
         ("lib/" + package_name, sorted(glob("scripts/*"))),
+        # the repository's config/ (node parameter files, training protocols): train finds the
+        # protocols here, and `--params-file $(ros2 pkg prefix ...)/share/.../config/sim.yaml`
+        ("share/" + package_name + "/config", sorted(glob("../config/*.yaml"))),
     ],
     install_requires=["setuptools"],
     zip_safe=False,

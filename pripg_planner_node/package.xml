@@ -14,6 +14,7 @@
   <exec_depend>pripg_msgs</exec_depend>
   <exec_depend>pripg_core</exec_depend>
   <exec_depend>pripg_ros</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
 

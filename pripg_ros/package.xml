@@ -3,7 +3,7 @@
 <package format="3">
   <name>pripg_ros</name>
   <version>0.1.0</version>
-  <description>The rclpy glue every PriPG-RL node shares: QoS profiles from pripg_core's specs, numpy/pripg_msgs batch codecs, the entry-point run helper and parameter descriptors.</description>
+  <description>The rclpy glue every PriPG-RL node shares: QoS profiles from pripg_core's specs, numpy/pripg_msgs batch codecs, the entry-point run helper and parameter descriptors, the live markers (visualization_msgs), and the pip route's ros2 topic|node|param commands.</description>
   <maintainer email="maintainers@pripg-rl.org">PriPG-RL maintainers</maintainer>
   <license>BSD-3-Clause</license>
 
@@ -11,9 +11,15 @@
        onnxruntime, osqp, gymnasium, rosbags, tqdm: from PyPI (requirements.txt,
        docker/requirements-docker.txt); they have no rosdep keys on Ubuntu 24.04. -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>pripg_core</exec_depend>
   <exec_depend>pripg_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -103,6 +103,12 @@ for pkg in "${PY_PACKAGES[@]}"; do
     stamp_set "py-$pkg" "$h"
   fi
 done
+# and config/ (the nodes' parameter files and the training protocols), which colcon installs
+# into share/pripg_learner_node/config from that package's setup.py: here a link to the repo's
+# folder, editable like the code (`train --config cpu` and --params-file paths work from any cwd)
+cfg=$VENV/share/pripg_learner_node/config
+[[ -L $cfg || ! -e $cfg ]] || rm -rf "$cfg"
+ln -sfn "$ROOT/config" "$cfg"
 
 # ------------------------------------------------- 6. the compiled Go2 control tick
 # C against the mujoco wheel's headers (pripg_sim_node/go2_tick.py); ~2 s, skipped when this
@@ -110,9 +116,13 @@ done
 "$PY" -m pripg_sim_node.go2_tick >/dev/null || die "building the compiled Go2 tick failed (see above)"
 
 # ------------------------------------------------- 6b. the compiled SAC update
-# C calling the sgemm that torch uses (pripg_learner_node/sac_kernel.py); ~1 s, skipped when
+# C calling the sgemm that torch uses (pripg_learner_node/fast/kernel.py); ~1 s, skipped when
 # this exact build exists.
-"$PY" -m pripg_learner_node.sac_kernel >/dev/null || die "building the compiled SAC update failed (see above)"
+"$PY" -m pripg_learner_node.fast.kernel >/dev/null || die "building the compiled SAC update failed (see above)"
+
+# ------------------------------------------------- 6c. the compiled REAP kernel
+# plain C (pripg_planner_node/fast/reap_kernel.py); ~1 s, skipped when this exact build exists.
+"$PY" -m pripg_planner_node.fast.reap_kernel >/dev/null || die "building the compiled REAP kernel failed (see above)"
 
 # ------------------------------------------------------------------------- 7. `ros2`
 install -m 0755 "$ROOT/scripts/ros2" "$VENV/bin/ros2"

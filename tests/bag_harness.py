@@ -14,7 +14,6 @@ from typing import Any
 
 from pripg_bag.bag_io import BagMessage, BagReader
 from pripg_bag.record_node import message_class, qos_from_dicts
-
 from pripg_ros.graph_harness import RosClient
 
 

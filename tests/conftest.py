@@ -10,6 +10,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from netns_fixture import lan_factory  # noqa: F401  (network-namespace hosts of the multi-host tests)
 
 from pripg_ros.graph_harness import ProcessManager, RosClient, isolate_ros_environment, reserve_domain_id
 

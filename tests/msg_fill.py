@@ -53,7 +53,9 @@ def _many(t: str, n: int, rng: np.random.Generator) -> Any:
     if t in ("double", "float64"):
         return array.array("d", (rng.normal(size=n) * 1e6).tobytes())
     if t in ("uint8", "octet", "byte"):
-        return bytes(rng.integers(0, 256, size=n, dtype=np.uint8)) if t != "uint8" else [int(v) for v in rng.integers(0, 256, size=n)]
+        if t != "uint8":
+            return bytes(rng.integers(0, 256, size=n, dtype=np.uint8))
+        return [int(v) for v in rng.integers(0, 256, size=n)]
     return [_scalar(t, rng) for _ in range(n)]
 
 

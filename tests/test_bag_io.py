@@ -75,6 +75,7 @@ def test_fixture_bag_reads_back_with_rosbags_and_mcap(name):
 
 def _write_chunked(path: Path, n: int = 300, chunk_bytes: int = 4096) -> list:
     from geometry_msgs.msg import PoseStamped
+
     from pripg_msgs.msg import ActionBatch
 
     written = []

@@ -9,6 +9,7 @@ import signal
 import time
 
 import pytest
+from bag_harness import wait_for_recorder
 from geometry_msgs.msg import PoseStamped
 from mcap.reader import make_reader
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -16,7 +17,6 @@ from rclpy.serialization import deserialize_message
 from rosbags.rosbag2 import Reader as RosbagsReader
 from std_msgs.msg import String
 
-from bag_harness import wait_for_recorder
 from pripg_bag.bag_io import BagReader, record_command
 
 pytestmark = pytest.mark.graph

@@ -19,10 +19,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from bag_harness import BagFeeder, command_stream
 from geometry_msgs.msg import PoseStamped
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from bag_harness import BagFeeder, command_stream
 from pripg_bag.bag_io import BagReader, project_typestore, replay_command
 
 pytestmark = pytest.mark.graph
@@ -75,10 +75,9 @@ def test_recorded_rollout_replayed_into_reap_reproduces_the_recorded_plans(proce
 
 def test_rollout_replayed_by_the_replay_command_gives_reap_the_same_plans(processes, ros):
     """The same through the `replay` command, with the recorded timing, into a live graph."""
+    from pripg_core import topics
     from pripg_msgs.msg import ArenaGeometry, PrivilegedStateBatch
     from pripg_msgs.srv import Plan
-
-    from pripg_core import topics
     from pripg_ros import qos
 
     bag = DATA / "rollout_bag"
@@ -120,9 +119,9 @@ def test_rollout_replayed_by_the_replay_command_gives_reap_the_same_plans(proces
                     reason="pripg_deploy_node/scripts/go2 does not exist yet (deploy node not written)")
 def test_recorded_deployment_replayed_into_go2_reproduces_the_command_stream(processes, ros, tmp_path):
     from std_msgs.msg import Float64MultiArray
-    from unitree_api.msg import Request
 
     from pripg_deploy_node.demo_policy import write_demo_policy
+    from unitree_api.msg import Request
 
     bag = DATA / "deploy_bag"
     reader = BagReader(bag)

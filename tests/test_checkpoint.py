@@ -6,9 +6,16 @@ import numpy as np
 import pytest
 import torch
 
-from pripg_learner_node.checkpoint import (CheckpointError, load_checkpoint, load_policy,
-                                           restore_agent, rng_states, save_checkpoint,
-                                           save_policy, set_rng_states)
+from pripg_learner_node.checkpoint import (
+    CheckpointError,
+    load_checkpoint,
+    load_policy,
+    restore_agent,
+    rng_states,
+    save_checkpoint,
+    save_policy,
+    set_rng_states,
+)
 from pripg_learner_node.config import RunConfig
 from pripg_learner_node.networks import SquashedGaussianActor
 from pripg_learner_node.p2p_sac import P2PSACAgent

@@ -13,7 +13,8 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-PY_PACKAGES = ["pripg_core", "pripg_ros", "pripg_bag", "pripg_sim_node", "pripg_planner_node", "pripg_learner_node", "pripg_deploy_node"]
+PY_PACKAGES = ["pripg_core", "pripg_ros", "pripg_bag", "pripg_sim_node", "pripg_planner_node", "pripg_learner_node",
+               "pripg_deploy_node"]
 COLCON = shutil.which("colcon", path=str(Path(sys.prefix) / "bin")) or shutil.which("colcon")
 
 
@@ -44,12 +45,18 @@ def test_colcon_build_then_ros2_run(tmp_path):
     for pkg in PY_PACKAGES:
         assert (install / pkg / "share/ament_index/resource_index/packages" / pkg).is_file()
         assert (install / pkg / "share" / pkg / "package.xml").is_file()
-    for pkg, source in (("pripg_sim_node", "go2_tick.c"), ("pripg_learner_node", "sac_update.c")):
+    # config/ (node parameter files, training protocols), where `train --config NAME` finds them
+    assert {p.name for p in (REPO / "config").glob("*.yaml")} == \
+        {p.name for p in (install / "pripg_learner_node/share/pripg_learner_node/config").glob("*.yaml")}
+    for pkg, source in (("pripg_sim_node", "csrc/go2_tick.c"),
+                        ("pripg_learner_node", "fast/csrc/sac_update.c"),
+                        ("pripg_planner_node", "fast/csrc/reap.c")):
         # the compiled helpers build from the installed source (c_library.py)
-        assert list((install / pkg).glob(f"lib/python3*/site-packages/{pkg}/csrc/{source}")), \
-            f"{pkg}: csrc/{source} is not installed"
+        assert list((install / pkg).glob(f"lib/python3*/site-packages/{pkg}/{source}")), \
+            f"{pkg}: {source} is not installed"
     script = (f"source {install}/setup.bash && cd {tmp_path} && "
-              "for e in $(ros2 pkg executables | grep -E '^pripg_(bag|sim_node|planner_node|learner_node|deploy_node) ' | tr ' ' ':'); do "
+              "for e in $(ros2 pkg executables | grep -E '^pripg_(bag|sim_node|planner_node|learner_node|deploy_node) '"
+              " | tr ' ' ':'); do "
               "ros2 run ${e%%:*} ${e##*:} --help >/dev/null || { echo FAILED $e; exit 1; }; echo OK $e; done")
     run = subprocess.run(["bash", "-c", script], env=env, capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stdout + run.stderr

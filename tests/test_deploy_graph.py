@@ -18,9 +18,9 @@ import torch
 from geometry_msgs.msg import PoseStamped, Twist
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from std_msgs.msg import String
-from unitree_api.msg import Request
 
 from pripg_deploy_node.demo_policy import goal_seeking_actor, write_demo_policy
+from unitree_api.msg import Request
 
 POSE_TOPIC = "/vrpn_mocap/go2/pose"
 RELIABLE = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
@@ -198,7 +198,8 @@ def test_a_frozen_control_loop_gets_the_guards_stop_and_moves_again_after(proces
     proc.popen.send_signal(signal.SIGSTOP)
     rig.stream(1.0, 0.0)  # poses keep coming
     stops = [t for t, m in rig.commands if t > t_freeze and is_stop(m)]
-    assert stops, ("no StopMove from the guard while the node was frozen", [(round(t - t_freeze, 3), m.header.identity.api_id) for t, m in rig.commands[-30:]])
+    assert stops, ("no StopMove from the guard while the node was frozen",
+                   [(round(t - t_freeze, 3), m.header.identity.api_id) for t, m in rig.commands[-30:]])
     assert 0.25 < stops[0] - t_freeze < 0.3 + 0.25, stops[0] - t_freeze
     assert not any(is_move(m) for t, m in rig.commands if t > stops[0])
     n = len(rig.commands)

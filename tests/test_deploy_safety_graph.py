@@ -9,8 +9,9 @@ import math
 import time
 
 import pytest
+from test_deploy_graph import Rig, deploy, is_move, is_stop
+from test_deploy_graph import policy as policy  # noqa: F401 (the fixture)
 
-from test_deploy_graph import Rig, deploy, is_move, is_stop, policy  # noqa: F401 (fixture)
 
 @pytest.mark.parametrize("trigger", ["auto", "timer", "pose"])
 def test_stale_pose_stops_within_one_cycle_and_stays_stopped_until_fresh_poses(processes, ros, policy,

@@ -8,10 +8,10 @@ import pytest
 mujoco = pytest.importorskip("mujoco")
 ort = pytest.importorskip("onnxruntime")
 
-from pripg_sim_node import go2_assets  # noqa: E402
 from pripg_core.arena import Arena  # noqa: E402
-from pripg_sim_node.go2_assets import Go2AssetsError, find_go2_assets  # noqa: E402
 from pripg_core.task import Outcome, TaskConfig  # noqa: E402
+from pripg_sim_node import go2_assets  # noqa: E402
+from pripg_sim_node.go2_assets import Go2AssetsError, find_go2_assets  # noqa: E402
 from pripg_sim_node.vector_env import make_vector_env  # noqa: E402
 
 try:

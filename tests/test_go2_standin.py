@@ -12,6 +12,7 @@ import pytest
 from geometry_msgs.msg import PoseStamped
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from std_msgs.msg import String
+
 from unitree_api.msg import Request, Response
 
 POSE_TOPIC = "/vrpn_mocap/go2/pose"

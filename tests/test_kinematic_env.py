@@ -3,10 +3,9 @@
 import numpy as np
 import pytest
 
-from pripg_core.arena import Arena
-from pripg_sim_node.kinematic import KinematicBackend, KinematicFit
 from pripg_core.privileged import PrivilegedState
 from pripg_core.task import Outcome, TaskConfig
+from pripg_sim_node.kinematic import KinematicBackend, KinematicFit
 from pripg_sim_node.vector_env import make_vector_env
 
 
@@ -117,7 +116,7 @@ def test_success_with_planner_like_detour():
     env._spawn[0] = [-0.65, -1.0]
     waypoints = [np.array([-0.65, 2.2]), np.array([0.0, 2.8])]
     k = 0
-    for t in range(2000):
+    for _ in range(2000):
         p = env.privileged()
         d = waypoints[k] - p.position[0]
         if np.linalg.norm(d) < 0.1 and k == 0:

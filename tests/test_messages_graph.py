@@ -7,9 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from rclpy.qos import QoSProfile, ReliabilityPolicy
-
 from msg_fill import fill, message_class, to_plain
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 HELPERS = Path(__file__).parent / "graph_helpers"
 TYPES = [

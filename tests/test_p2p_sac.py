@@ -8,9 +8,16 @@ import torch
 from pripg_learner_node.accel_sac import pseudo_label_loss
 from pripg_learner_node.config import RunConfig
 from pripg_learner_node.networks import SquashedGaussianActor
-from pripg_learner_node.p2p_sac import (P2PSACAgent, advantage_gate, anchor_loss,
-                                        behavior_substitution, composite_gate, imitation_loss,
-                                        planner_logit, sigmoid_gate)
+from pripg_learner_node.p2p_sac import (
+    P2PSACAgent,
+    advantage_gate,
+    anchor_loss,
+    behavior_substitution,
+    composite_gate,
+    imitation_loss,
+    planner_logit,
+    sigmoid_gate,
+)
 from pripg_learner_node.replay import TransitionBatch
 
 LOW, HIGH = torch.tensor([-0.7, -0.7]), torch.tensor([0.7, 0.7])
@@ -161,7 +168,7 @@ def test_agent_update_logs_gate_and_uses_anchor():
 
 def test_anchor_pulls_policy_mean_to_planner_logit():
     torch.manual_seed(0)
-    agent, rng = _agent(plateau=10_000), np.random.default_rng(2)
+    agent = _agent(plateau=10_000)
     agent.cfg.lr = 1e-3
     obs = np.tile(np.array([[0.5, -0.5, 0.0, 2.8]], np.float32), (64, 1))
     u_dagger = np.tile(np.array([[0.69, -0.69]], np.float32), (64, 1))  # near the bound

@@ -50,7 +50,7 @@ def test_learner_client_gets_plans_for_the_batch(graph, ros):
     sim, reap = graph
     pub, obs = _reset_and_wait(ros, sim)
     # the reset answer may reach the planner before its arena subscription: step once more
-    for attempt in range(20):
+    for _attempt in range(20):
         step = obs[-1].step
         response = _plan(ros, step)
         if all(response.valid):
@@ -88,3 +88,32 @@ def test_planner_without_sim_answers_invalid(processes, ros):
     response = _plan(ros, step=0, num_envs=3)
     assert list(response.valid) == [False] * 3
     assert "no arena" in response.message
+
+
+def test_request_before_its_state_is_answered_once_the_state_is_planned(graph, ros):
+    """The pipelined learner asks for step k + 1 right after it sends step k's actions, before
+    the sim has stepped: the node holds the request, plans the state as soon as it arrives
+    and answers with that step's plan (not h = 0 at the state timeout)."""
+    from pripg_msgs.msg import ActionBatch
+    from pripg_msgs.srv import Plan
+
+    sim, reap = graph
+    pub, obs = _reset_and_wait(ros, sim)
+    _plan(ros, obs[-1].step)  # matches the client with the service (see RosClient.call)
+    client = ros._clients[(Plan, topics.PLAN)]
+    for _ in range(10):  # the first states may precede the planner's arena
+        step = obs[-1].step
+        obs.clear()
+        future = client.call_async(Plan.Request(step=step + 1, num_envs=B))
+        ros.spin_for(0.05)  # the request waits at the node: the state of step + 1 is not sent
+        assert not future.done()
+        msg = ActionBatch(step=step, num_envs=B, action_dim=2)
+        msg.action = codecs.f32(np.zeros(2 * B))
+        pub.publish(msg)
+        ros.spin_until(future.done, 10, "the early request's answer")
+        response = future.result()
+        ros.spin_until(lambda: bool(obs), 10, "the observation")
+        if all(response.valid):
+            break
+    assert response.step == step + 1 and all(response.valid), (response.message, reap.output())
+    assert max(response.iterations) > 0 and response.compute_time_s > 0

@@ -6,9 +6,9 @@ import math
 
 import numpy as np
 
+from pripg_bag.bag_io import BagReader
 from pripg_deploy_node.demo_policy import write_demo_policy
 from pripg_ros import codecs
-from pripg_bag.bag_io import BagReader
 
 
 def _counts(bag) -> dict[str, tuple[str, int]]:
@@ -73,6 +73,7 @@ def test_go2_records_poses_and_commands_up_to_the_final_stop(processes, ros, tmp
     assert counts["/vrpn_mocap/go2/pose"][0] == "geometry_msgs/msg/PoseStamped"
     assert counts["/api/sport/request"][0] == "unitree_api/msg/Request"
     from rclpy.serialization import deserialize_message
+
     from unitree_api.msg import Request
 
     with BagReader(bag) as reader:

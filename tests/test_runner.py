@@ -12,6 +12,7 @@ import torch
 
 from pripg_learner_node.checkpoint import load_policy
 from pripg_learner_node.config import RunConfig
+from pripg_learner_node.metrics import MetricsWriter
 from pripg_learner_node.runner import Runner, make_gym_vector_env
 
 torch.set_num_threads(1)  # small networks: threads only add overhead
@@ -153,6 +154,23 @@ def test_exact_resume(tmp_path, algo):
         torch.testing.assert_close(a["buffer"], b["buffer"], rtol=0, atol=0)
     np.testing.assert_array_equal(straight.obs, resumed.obs)
     assert straight.recent == resumed.recent
+    # the CSV logs of the resumed run read like the straight run's: no row twice
+    for group in ("train", "eval"):
+        steps = [r["env_steps"] for r in MetricsWriter(tmp_path / "b", tensorboard=False).read(group)]
+        expected = [r["env_steps"] for r in MetricsWriter(tmp_path / "a", tensorboard=False).read(group)]
+        assert steps == expected, group
+
+
+def test_resume_drops_the_rows_a_lost_attempt_logged_after_the_checkpoint(tmp_path):
+    cfg = tiny_config(tmp_path, "sac", total=200)  # ends with last.pt at 200 env steps
+    Runner(cfg, StatefulPendulum()).train()
+    writer = MetricsWriter(cfg.run_dir, tensorboard=False)
+    ckpt_steps = 200
+    writer.write("train", ckpt_steps + 50, {"loss/critic": 1.0})  # logged by an attempt that died
+    cfg.total_steps = 300
+    Runner(cfg, StatefulPendulum()).train(resume=True)
+    steps = [int(r["env_steps"]) for r in writer.read("train")]
+    assert steps == sorted(set(steps)) and ckpt_steps + 50 not in steps
 
 
 def test_ctrl_c_saves_and_resume_finishes(tmp_path):
@@ -258,3 +276,46 @@ def test_off_policy_update_runs_while_the_env_steps(tmp_path, algo):
         ["step", "observe", "update"]
     assert len(steps) == 100 and all(s == want for s in steps), steps[:3]
     assert agent.num_updates > 0
+
+
+class _PipelinedPlanner:
+    """A planner_fn with request(env), like ros_vector_env.RosPlanner: the Runner asks for the
+    next state's plan right after step_async and collects it at the start of the next step.
+    Records what each call returned, to check the transitions against it."""
+
+    def __init__(self, log):
+        self.log, self.answers = log, []
+
+    def request(self, env):
+        self.log.append("request")
+
+    def __call__(self, env):
+        self.log.append("plan")
+        u, h = synthetic_planner(env)  # the state the env is in now: s_t of this step
+        self.answers.append((u.copy(), h.copy()))
+        return u, h
+
+
+def test_pipelined_plan_request_goes_out_before_the_update(tmp_path):
+    """With step_async and a planner_fn.request, one vector step is: plan (collect s_t's),
+    act, step_async, request (s_{t+1}'s, computed while we update), update, step_wait,
+    observe; the stored transition keeps the u_dagger and h planned for its own s_t."""
+    log = []
+    planner = _PipelinedPlanner(log)
+    runner = Runner(tiny_config(tmp_path, "p2p_sac", total=200), _AsyncRecorder(log),
+                    planner_fn=planner)
+    agent = runner.agent
+    stored = []
+    observe = agent.observe
+    agent.observe = lambda batch: (log.append("observe"), stored.append(batch), observe(batch))[2]
+    update = agent.update
+    agent.update = lambda: (log.append("update"), update())[1]
+    runner.train()
+    steps = [log[i:i + 6] for i in range(0, len(log), 6)]
+    want = ["plan", "step_async", "request", "update", "step_wait", "observe"]
+    assert len(steps) == 100 and all(s == want for s in steps), steps[:3]
+    assert len(stored) == len(planner.answers) == 100
+    for batch, (u, h) in zip(stored, planner.answers):
+        np.testing.assert_array_equal(batch.planner_valid, h)
+        np.testing.assert_array_equal(batch.planner_action, np.where(h[:, None], u, 0.0))
+    assert any(b.planner_valid.any() for b in stored) and not all(b.planner_valid.all() for b in stored)

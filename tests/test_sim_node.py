@@ -47,6 +47,11 @@ def _connect(ros, sim):
     return pub, obs, states
 
 
+def _stepped(msgs: list) -> list:
+    """The messages of steps > 0 (not answers to a reset)."""
+    return [m for m in msgs if m.step > 0]
+
+
 def test_lockstep_steps_publish_public_and_privileged_batches(sim, ros):
     pub, obs, states = _connect(ros, sim)
     first = obs[-1]
@@ -60,9 +65,10 @@ def test_lockstep_steps_publish_public_and_privileged_batches(sim, ros):
 
     obs.clear(), states.clear()
     pub.publish(_action(0, np.tile([0.5, 0.0], (B, 1))))  # forward in the body frame = +y
-    ros.spin_until(lambda: bool(obs) and bool(states), 10, "step 1")
-    one = obs[-1]
-    assert one.step == 1 and states[-1].step == 1
+    # (a late answer to one of _connect's resets, step 0, may still arrive first)
+    ros.spin_until(lambda: _stepped(obs) and _stepped(states), 10, "step 1")
+    (one,) = _stepped(obs)
+    assert one.step == 1 and [m.step for m in _stepped(states)] == [1]
     s1 = codecs.read_f32(one.observation, (B, 4))
     assert (s1[:, 1] > s0[:, 1]).all(), "robots facing +y must move towards +y"
     np.testing.assert_allclose(codecs.read_f32(one.reward, (B,)), -1 - 0.02 * 0.25, rtol=1e-5)
@@ -89,11 +95,11 @@ def test_bad_action_batches_are_logged_and_do_not_step(sim, ros, bad):
         msg = _action(5)
     pub.publish(msg)
     ros.spin_for(1.0)
-    assert not obs, "a bad batch must not step the envs"
+    assert not _stepped(obs), "a bad batch must not step the envs"
     assert "bad action batch ignored" in sim.output()
     pub.publish(_action(0))  # and the sim still steps on a good one
-    ros.spin_until(lambda: bool(obs), 10, "step after a bad batch")
-    assert obs[-1].step == 1
+    ros.spin_until(lambda: bool(_stepped(obs)), 10, "step after a bad batch")
+    assert [m.step for m in _stepped(obs)] == [1]
 
 
 def test_arena_is_latched_on_the_privileged_topic_only(sim, ros):

@@ -8,7 +8,6 @@ import json
 import signal
 import time
 
-import pytest
 import torch
 
 from pripg_core import topics

@@ -195,8 +195,14 @@ def test_planner_markers_show_each_envs_predicted_horizon(processes, ros):
     processes.ros2_run("pripg_planner_node", "reap", "--stats-period", "0")
     arrays = ros.collect(MarkerArray, topics.VIZ_PLAN, MARKER_QOS)
     ros.spin_until(lambda: ros.node.count_subscribers("/" + topics.PRIVILEGED_STATE) > 0, 30, "the planner")
-    states = _step_sim(ros, 3)
-    ros.spin_until(lambda: any("plan" in by_namespace(a) for a in arrays), 15, "a plan marker")
+    for _attempt in range(6):  # states that reach the planner before its latched arena are not planned
+        states = _step_sim(ros, 3)
+        try:
+            ros.spin_until(lambda: any("plan" in by_namespace(a) for a in arrays), 5, "a plan marker")
+            break
+        except TimeoutError:
+            continue
+    assert any("plan" in by_namespace(a) for a in arrays), "no plan marker after 6 tries"
     array = _next_array(ros, arrays)  # planned on the last state: nothing steps meanwhile
     groups = by_namespace(array)
     config, arena = ReapConfig(), Arena()

@@ -342,8 +342,8 @@ class BagReader:
     # ----------------------------------------------------------- recovery (cut-short bags)
     def _scan(self, mcap: Path) -> Iterator[tuple[str, Any]]:
         """Records of the .mcap in file order up to the end of its last complete chunk."""
-        from mcap.records import Channel, Footer, Message, Schema
         from mcap.exceptions import InvalidMagic
+        from mcap.records import Channel, Footer, Message, Schema
         from mcap.stream_reader import StreamReader
 
         self.complete = False

@@ -17,6 +17,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .frames import HEADING_REF
+
 # Paper, Section VI-B: six cylinders, symmetric about x = 0.
 PAPER_OBSTACLES: tuple[tuple[float, float], ...] = (
     (0.00, 0.15),  # entry
@@ -26,6 +28,9 @@ PAPER_OBSTACLES: tuple[tuple[float, float], ...] = (
     (1.30, -0.45),
     (-1.30, -0.45),
 )
+
+# Paper, Section VI-B: the goal position (m).
+PAPER_GOAL: tuple[float, float] = (0.0, 2.8)
 
 
 @dataclass(frozen=True)
@@ -56,12 +61,12 @@ class Arena:
     y_max: float = 3.5
     obstacles: tuple[tuple[float, float], ...] = PAPER_OBSTACLES
     obstacle_radius: float = 0.23
-    goal: tuple[float, float] = (0.0, 2.8)
+    goal: tuple[float, float] = PAPER_GOAL
     goal_radius: float = 0.3
     robot_radius: float = 0.32
     spawn_y_max: float = 0.0
     spawn_clearance: float = 0.15
-    spawn_yaw: float = float(np.pi / 2)
+    spawn_yaw: float = HEADING_REF
 
     # ----------------------------------------------------------------- geometry as arrays
     def obstacle_centers(self) -> np.ndarray:
@@ -140,7 +145,7 @@ class Arena:
                 return out[:n]
         raise RuntimeError("arena spawn region is empty: check spawn_y_max and clearances")
 
-    def randomized(self, rng: np.random.Generator, jitter: float) -> "Arena":
+    def randomized(self, rng: np.random.Generator, jitter: float) -> Arena:
         """A copy with every cylinder moved uniformly by up to `jitter` m in x and y.
 
         Used for the optional per-episode obstacle randomization (a harder POMDP).

@@ -42,6 +42,6 @@ class PrivilegedState:
     def num_envs(self) -> int:
         return int(self.position.shape[0])
 
-    def subset(self, index: np.ndarray) -> "PrivilegedState":
+    def subset(self, index: np.ndarray) -> PrivilegedState:
         """The state of a subset of environments (boolean mask or integer index)."""
         return PrivilegedState(self.position[index], self.yaw[index], self.full_state[index])

@@ -17,9 +17,16 @@ import numpy as np
 
 from .arena import Arena
 
+# Gymnasium vector env ids of the arena per backend; the simulator package registers them when it
+# is imported (gymnasium.make_vec("pripg_sim_node:" + id) imports it by itself).
+ENV_IDS = {"mujoco": "PriPG/Go2Arena-v0", "kinematic": "PriPG/KinematicArena-v0"}
+
+# The agent's action box [-ACTION_LIMIT, ACTION_LIMIT]^2 (m/s, body frame; Section VI-C).
+ACTION_LIMIT = 0.7
+
 
 class Outcome(enum.IntEnum):
-    """info["outcome"] codes of the vector env (INTERFACES.md)."""
+    """info["outcome"] codes of the vector env, one per env and step (0 while running)."""
 
     RUNNING = 0
     SUCCESS = 1

@@ -5,7 +5,7 @@ learner, deploy and bag nodes agree on names and QoS by construction. Training t
 relative: a sim started in namespace /sim1 publishes /sim1/pripg/observation, and its planner
 and the learner follow it there.
 
-Public (learner) topics: OBSERVATION, ACTION, PLAN (service), METRICS.
+Public (learner) topics: OBSERVATION, ACTION, PLAN (service), SIM_STATE (service), METRICS.
 Privileged (planner-only) topics: PRIVILEGED_STATE, PRIVILEGED_ARENA. Their names all start
 with PRIVILEGED_PREFIX, which the learner must never subscribe to (a graph test checks).
 """
@@ -18,10 +18,16 @@ from dataclasses import dataclass
 OBSERVATION = "pripg/observation"
 ACTION = "pripg/action"
 PLAN = "pripg/plan"
+SIM_STATE = "pripg/sim_state"  # service pripg_msgs/SimState: save / restore the sim's envs
 METRICS = "pripg/metrics"
 PRIVILEGED_PREFIX = "pripg/privileged/"
 PRIVILEGED_STATE = PRIVILEGED_PREFIX + "state"
 PRIVILEGED_ARENA = PRIVILEGED_PREFIX + "arena"
+# Live markers (visualization_msgs/MarkerArray, frame "world") for RViz and Foxglove: the sim's
+# arena, robots and paths (and the deploy node's path, goal and command), the planner's horizons.
+# They show privileged geometry: for people and bags, never an input of the learner.
+VIZ = "pripg/viz"
+VIZ_PLAN = "pripg/viz/plan"
 
 # ------------------------------------------------------------------ deployment graph
 POSE = "/vrpn_mocap/go2/pose"  # vrpn_mocap's PoseStamped of the tracker "go2"
@@ -39,11 +45,14 @@ class QosSpec:
         reliability: "reliable" or "best_effort".
         durability: "volatile" or "transient_local" (latched).
         depth: KEEP_LAST history depth.
+        lifespan_s: a sample older than this (s, from its source timestamp) is removed from the
+            writer's history, so it is never resent, and readers drop it; None = forever.
     """
 
     reliability: str = "reliable"
     durability: str = "volatile"
     depth: int = 10
+    lifespan_s: float | None = None
 
     def __post_init__(self) -> None:
         if self.reliability not in ("reliable", "best_effort"):
@@ -52,9 +61,19 @@ class QosSpec:
             raise ValueError(f"QosSpec.durability must be volatile or transient_local, got {self.durability!r}")
         if self.depth < 1:
             raise ValueError(f"QosSpec.depth must be >= 1, got {self.depth}")
+        if self.lifespan_s is not None and not self.lifespan_s > 0:
+            raise ValueError(f"QosSpec.lifespan_s must be > 0 or None, got {self.lifespan_s}")
 
 
 # Lock-step batches: reliable, a short queue (one batch is in flight at a time).
 BATCH = QosSpec(depth=10)
 # Arena geometry: latched, a late planner still gets it.
 LATCHED = QosSpec(durability="transient_local", depth=1)
+# Velocity commands to the robot (sport Request or Twist). A reliable writer resends what is
+# still in its history once a dropped link returns, and the Go2 executes whatever arrives: depth 1
+# keeps only the newest command, and a lifespan of the pose timeout (100 ms) drops even that one
+# when the node has stopped sending. Measured over a veth link down for 1 s, 50 Hz reliable
+# stream: depth 10 delivered the queued samples at once, up to 0.2 s old; lifespan 0.1 s alone,
+# up to 95 ms; depth 1, 5 ms. The lifespan counts from the sample's source timestamp: readers
+# that check it need the two computers' clocks in step (NTP/chrony).
+COMMAND = QosSpec(depth=1, lifespan_s=0.1)

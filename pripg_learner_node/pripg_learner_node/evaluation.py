@@ -146,7 +146,8 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], env, num_episodes: int = 1
              seed: int | None = None, control_dt: float = 0.02,
              max_steps: int | None = None, spawns: Sequence | np.ndarray | None = None,
              trajectories: bool = False, on_step: StepHook | None = None,
-             on_episode: Callable[[Episode], None] | None = None) -> EvalResult:
+             on_episode: Callable[[Episode], None] | None = None,
+             on_reset: Callable[[np.ndarray | None], None] | None = None) -> EvalResult:
     """Run `act` (obs (B, n) -> actions (B, p), deterministic) on the vector env `env` for
     num_episodes episodes and return the metrics (module docstring).
 
@@ -156,19 +157,21 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], env, num_episodes: int = 1
         reset(options={"spawns": ...}), like pripg_sim_node's NavigationVectorEnv).
     trajectories: keep each episode's path (and arena) in the Episode records.
     on_episode(episode): called as each counted episode ends (e.g. a progress bar).
+    on_reset(mask): called with None when the env is reset and with the mask of the envs whose
+        episode ended after a step (a planner drops its warm starts there).
     """
     if num_episodes < 1:
         raise ValueError(f"num_episodes must be >= 1, got {num_episodes}")
     if spawns is None:
         if on_step is not None:
             raise ValueError("on_step needs fixed spawns (episode ids are known only then)")
-        episodes = _run_drawn(act, env, num_episodes, seed, max_steps, trajectories, on_episode)
+        episodes = _run_drawn(act, env, num_episodes, seed, max_steps, trajectories, on_episode, on_reset)
     else:
         spawns = np.asarray(spawns, dtype=np.float64).reshape(-1, 2)
         if len(spawns) < num_episodes:
             raise ValueError(f"{num_episodes} episodes need as many spawns, got {len(spawns)}")
         episodes = _run_fixed(act, env, spawns[:num_episodes], seed, max_steps, trajectories,
-                              on_step, on_episode)
+                              on_step, on_episode, on_reset)
     return _summarize(episodes, control_dt)
 
 
@@ -221,8 +224,10 @@ class _Recorder:
         return ep
 
 
-def _run_drawn(act, env, num_episodes, seed, max_steps, trajectories, on_episode) -> list[Episode]:
+def _run_drawn(act, env, num_episodes, seed, max_steps, trajectories, on_episode, on_reset) -> list[Episode]:
     obs, _ = env.reset(seed=seed)
+    if on_reset is not None:
+        on_reset(None)
     rec = _Recorder(env, obs, trajectories)
     num_envs = rec.num_envs
     quota = np.full(num_envs, -(-num_episodes // num_envs))
@@ -242,6 +247,8 @@ def _run_drawn(act, env, num_episodes, seed, max_steps, trajectories, on_episode
                 if on_episode is not None:
                     on_episode(ep)
         rec.restart(obs, ended)
+        if on_reset is not None and ended.any():
+            on_reset(ended)
         steps += 1
         if max_steps is not None and steps >= max_steps:
             break
@@ -253,7 +260,7 @@ def _run_drawn(act, env, num_episodes, seed, max_steps, trajectories, on_episode
     return flat
 
 
-def _run_fixed(act, env, spawns, seed, max_steps, trajectories, on_step, on_episode) -> list[Episode]:
+def _run_fixed(act, env, spawns, seed, max_steps, trajectories, on_step, on_episode, on_reset) -> list[Episode]:
     num_envs = int(env.num_envs)
     episodes: list[Episode] = []
     steps = 0
@@ -263,6 +270,8 @@ def _run_fixed(act, env, spawns, seed, max_steps, trajectories, on_step, on_epis
         ids[:len(chunk)] = np.arange(first, first + len(chunk))
         padded = np.vstack([chunk, np.repeat(chunk[-1:], num_envs - len(chunk), axis=0)])
         obs, _ = env.reset(seed=None if seed is None else seed + r, options={"spawns": padded})
+        if on_reset is not None:
+            on_reset(None)
         rec = _Recorder(env, obs, trajectories)
         while np.any(ids >= 0):
             if max_steps is not None and steps >= max_steps:
@@ -280,6 +289,8 @@ def _run_fixed(act, env, spawns, seed, max_steps, trajectories, on_step, on_epis
                 if on_episode is not None:
                     on_episode(ep)
             rec.restart(obs, ended)
+            if on_reset is not None and ended.any():
+                on_reset(ended)
             steps += 1
     return sorted(episodes, key=lambda e: e.index)
 
@@ -341,9 +352,10 @@ def evaluate_planner(planner, env, num_episodes: int = 10, seed: int | None = No
                      **kwargs) -> EvalResult:
     """The planner agent alone (REAP's row of Table I): at every step it reads the privileged
     state of the same env (env.privileged(): position and yaw) and its body-frame u_dagger is
-    executed. `planner` has plan(position, yaw) -> PlanResult (pripg_planner_node.reap).
-    kwargs: those of evaluate (spawns, trajectories, ...)."""
+    executed. `planner` has plan(position, yaw) -> PlanResult (pripg_planner_node.reap) and
+    reset(mask): it starts cold at every episode, as in training (the runner and the reap node
+    reset it where an episode ended). kwargs: those of evaluate (spawns, trajectories, ...)."""
     def act(_obs: np.ndarray) -> np.ndarray:
         p = env.privileged()
         return planner.plan(p.position, p.yaw).u_body.astype(np.float32)
-    return evaluate(act, env, num_episodes, seed=seed, **kwargs)
+    return evaluate(act, env, num_episodes, seed=seed, on_reset=planner.reset, **kwargs)

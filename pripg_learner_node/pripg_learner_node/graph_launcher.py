@@ -61,7 +61,7 @@ class GraphLauncher:
                 raise RuntimeError(f"{name} exited with code {proc.returncode}: {' | '.join(tail)}")
 
     def stop(self, timeout: float = 10.0) -> None:
-        for name, proc in reversed(self.children):
+        for _name, proc in reversed(self.children):
             if proc.poll() is None:
                 os.killpg(proc.pid, signal.SIGINT)
         deadline = time.monotonic() + timeout

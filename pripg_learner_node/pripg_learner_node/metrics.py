@@ -69,6 +69,29 @@ class MetricsWriter:
                 if k != "env_steps" and not math.isnan(v):
                     self._tb.add_scalar(f"{group}/{k}", v, int(step))
 
+    def truncate_after(self, step: int) -> int:
+        """Drop the rows of every CSV group logged after env step `step` (a resumed run restarts
+        from its checkpoint's step, so rows a lost attempt wrote past it would appear twice).
+        Returns how many rows were dropped."""
+        dropped = 0
+        for path in sorted(self.run_dir.glob("*.csv")):
+            with open(path, newline="") as f:
+                reader = csv.DictReader(f)
+                cols, rows = reader.fieldnames, list(reader)
+            if not cols:
+                continue
+            keep = [r for r in rows if _num(r.get("env_steps")) <= step]
+            if len(keep) == len(rows):
+                continue
+            dropped += len(rows) - len(keep)
+            tmp = path.with_suffix(".csv.tmp")
+            with open(tmp, "w", newline="") as f:
+                w = csv.DictWriter(f, fieldnames=cols, restval="")
+                w.writeheader()
+                w.writerows(keep)
+            os.replace(tmp, path)
+        return dropped
+
     def read(self, group: str) -> list[dict[str, str]]:
         path = self._path(group)
         if not path.exists():

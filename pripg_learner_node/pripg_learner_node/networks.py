@@ -153,7 +153,7 @@ class SquashedGaussianActor(nn.Module):
     def trunk_linears(self) -> list[nn.Linear]:
         return [m for m in self.trunk if isinstance(m, nn.Linear)]
 
-    def forward_with_activations(self, obs: torch.Tensor, ws: "ActorWorkspace | None" = None
+    def forward_with_activations(self, obs: torch.Tensor, ws: ActorWorkspace | None = None
                                  ) -> tuple[torch.Tensor, torch.Tensor, list[torch.Tensor]]:
         """Same math as forward, keeping what params_backward needs: (mu, z, [obs, h_1, ...,
         h_L]) with z the log_std head's pre-activation (squash_log_std(z) = log_std). With ws,
@@ -203,7 +203,7 @@ class SquashedGaussianActor(nn.Module):
         return g_raw, g_z
 
     def params_backward(self, acts: list[torch.Tensor], g_mu: torch.Tensor, g_z: torch.Tensor,
-                        grads: "ActorGrads", ws: "ActorWorkspace | None" = None) -> None:
+                        grads: ActorGrads, ws: ActorWorkspace | None = None) -> None:
         """Backprop (dL/dmu, dL/dz) (B, dim(U)) each through the heads and the trunk into the
         buffers of `grads` (acts from forward_with_activations on the same batch rows); with
         ws, the hidden-layer gradients are written into its buffers."""
@@ -278,7 +278,7 @@ class TwinQCritic(nn.Module):
         return self.forward_with_activations(obs, action)[0]
 
     def forward_with_activations(self, obs: torch.Tensor, action: torch.Tensor,
-                                 ws: "CriticWorkspace | None" = None
+                                 ws: CriticWorkspace | None = None
                                  ) -> tuple[torch.Tensor, list[torch.Tensor]]:
         """(q of shape (n, B), [input, h_1, ..., h_L]): the layer inputs backward needs. With
         ws, everything is written into its buffers (valid until ws is used again)."""
@@ -308,8 +308,8 @@ class TwinQCritic(nn.Module):
         return tuple(self.weights._parameters.values()), tuple(self.biases._parameters.values())
 
     def backward(self, acts: list[torch.Tensor], dq: torch.Tensor,
-                 grads: "CriticGrads | None" = None, input_cols: slice | None = None,
-                 ws: "CriticWorkspace | None" = None) -> torch.Tensor | None:
+                 grads: CriticGrads | None = None, input_cols: slice | None = None,
+                 ws: CriticWorkspace | None = None) -> torch.Tensor | None:
         """Backprop dq = dL/dq (n, B) through both critics (acts from forward_with_activations).
 
         grads given: the parameter gradients are written into its buffers (critic step).

@@ -6,8 +6,12 @@ It never subscribes to a privileged topic, so the learner cannot see z_t or the 
 planner's answers come from the plan service (RosPlanner), keyed by the sim step.
 
 Several sim nodes are concatenated in the order given: envs 0..B1-1 are the first sim's, and
-so on. A sim that does not answer within `timeout` seconds is an error (RuntimeError naming
-it); a plan service that does not answer in time gives h = 0 for that sim's envs.
+so on. A sim that does not answer a step within `timeout` seconds while others do is dropped
+(logged; the step's info["kept_envs"] marks the envs that remain, and the Runner drops the lost
+transitions); when none answers, step_wait raises TimeoutError naming them (the Runner then
+stops with a checkpoint). A plan service that does not answer in time gives h = 0 for that
+sim's envs. get_state / set_state save and restore the sims' envs over their pripg/sim_state
+services (sim_states.py), so a resumed run continues where it stopped.
 """
 
 from __future__ import annotations
@@ -22,7 +26,10 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from pripg_core import topics
+from pripg_core.task import ACTION_LIMIT
 from pripg_ros import codecs, qos
+
+from . import sim_states
 
 log = logging.getLogger(__name__)
 
@@ -40,6 +47,7 @@ class _Sim:
     inbox: list = field(default_factory=list)
     num_envs: int = 0
     step: int = 0
+    state_client: Any = None  # pripg_msgs/SimState client of the sim's pripg/sim_state
 
 
 class RosVectorEnv(VectorEnv):
@@ -48,9 +56,9 @@ class RosVectorEnv(VectorEnv):
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
 
     def __init__(self, node: Any, executor: Any, namespaces: list[str], timeout: float = 30.0,
-                 action_limit: float = 0.7) -> None:
+                 action_limit: float = ACTION_LIMIT) -> None:
         from pripg_msgs.msg import ActionBatch, ObservationBatch
-        from pripg_msgs.srv import Plan
+        from pripg_msgs.srv import Plan, SimState
 
         self.node, self.executor, self.timeout = node, executor, float(timeout)
         self._action_cls = ActionBatch
@@ -60,7 +68,9 @@ class RosVectorEnv(VectorEnv):
                        node.create_client(Plan, namespaced_topic(ns, topics.PLAN)))
             node.create_subscription(ObservationBatch, namespaced_topic(ns, topics.OBSERVATION),
                                      sim.inbox.append, qos.BATCH_QOS)
+            sim.state_client = node.create_client(SimState, namespaced_topic(ns, topics.SIM_STATE))
             self.sims.append(sim)
+        self.silent: set[str] = set()  # sims that did not answer the last step (none answered)
         self.single_observation_space = gym.spaces.Box(-np.inf, np.inf, (4,), np.float32)
         self.single_action_space = gym.spaces.Box(-action_limit, action_limit, (2,), np.float32)
         self.num_envs = 0
@@ -93,7 +103,7 @@ class RosVectorEnv(VectorEnv):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         self._stepping = False
         got: dict[int, Any] = {}
-        for attempt in range(max(1, int(self.timeout / 0.5))):
+        for _attempt in range(max(1, int(self.timeout / 0.5))):
             for k, sim in enumerate(self.sims):
                 if k in got:
                     continue
@@ -156,12 +166,40 @@ class RosVectorEnv(VectorEnv):
         got: dict[int, Any] = {}
         ok = self._spin_until(
             lambda: all(k in got or self._peek(s, s.step + 1, got, k) for k, s in enumerate(self.sims)), "step")
+        kept = None
         if not ok:
             missing = [s.namespace for k, s in enumerate(self.sims) if k not in got]
-            raise RuntimeError(f"sim node(s) {missing} stopped answering (no observation within {self.timeout:.0f} s)")
+            what = f"sim node(s) {missing} stopped answering (no observation within {self.timeout:.0f} s)"
+            if not got:  # nothing happened in this step that we know of: the caller stops
+                self.silent = set(missing)
+                raise TimeoutError(what)
+            kept = np.concatenate([np.full(s.num_envs, k in got) for k, s in enumerate(self.sims)])
+            self.sims = [s for k, s in enumerate(self.sims) if k in got]
+            got = dict(enumerate(got[k] for k in sorted(got)))
+            self._set_num_envs(sum(s.num_envs for s in self.sims))
+            log.warning("%s: training goes on without them, on %s (%d envs)", what,
+                        [s.namespace for s in self.sims], self.num_envs)
+        self.silent = set()
         for sim in self.sims:
             sim.step += 1
-        return self._merge([got[k] for k in range(len(self.sims))])
+        step = self._merge([got[k] for k in range(len(self.sims))])
+        if kept is not None:
+            step[4]["kept_envs"] = kept
+        return step
+
+    # ------------------------------------------------------------------ save / restore
+    def get_state(self) -> dict:
+        """Every sim's state for the checkpoint (sim_states.save)."""
+        return sim_states.save(self)
+
+    def set_state(self, state: dict) -> bool:
+        """Restore the sims from a checkpoint's state (sim_states.restore); False where one
+        cannot give it back (the Runner then resets the env)."""
+        return sim_states.restore(self, state)
+
+    def connect(self) -> None:
+        """Learn every sim's batch size and step without resetting it (a resumed run)."""
+        sim_states.connect(self)
 
     def _merge(self, msgs: list[Any]):
         cat = lambda name, shape: np.concatenate(  # noqa: E731
@@ -193,27 +231,74 @@ class RosPlanner:
     Asks every sim's planner for the current step at once; a planner that is gone, slow
     (no answer within `timeout`) or answers invalid gives h = 0 for those envs, and training
     goes on. The number of steps without any planner answer is counted for the log.
+
+    Pipelined (the Runner calls request(env) right after env.step_async): the request for the
+    step the sims are computing goes out before the learner's update; the planner node plans
+    that step as soon as its state arrives and its answer waits for the next __call__, which
+    then costs no round trip. An early answer with no valid env at all may have come before
+    the state reached the planner (a sim slower than the node's state_timeout): that sim is
+    asked once more, now that its observation, published after the state, is in.
     """
 
     def __init__(self, env: RosVectorEnv, timeout: float = 0.5, budget_s: float = 0.0) -> None:
         self.env, self.timeout, self.budget_s = env, float(timeout), float(budget_s)
         self.unanswered_steps = 0
         self._warned = 0.0
+        self._pending: tuple[list[int], list[Any]] | None = None  # (steps, futures) asked early
 
-    def __call__(self, env: RosVectorEnv) -> tuple[np.ndarray, np.ndarray]:
+    def _ask(self, env: RosVectorEnv, steps: list[int], which: list[int] | None = None) -> list[Any]:
+        """Plan requests for steps[k] of sim k (k in `which`, default all); None where the
+        service is not ready (or k is not asked)."""
         from pripg_msgs.srv import Plan
 
         futures = []
-        for sim in env.sims:
-            if sim.client.service_is_ready():
-                futures.append(sim.client.call_async(Plan.Request(step=sim.step, num_envs=sim.num_envs,
+        for k, (sim, step) in enumerate(zip(env.sims, steps)):
+            if (which is None or k in which) and sim.client.service_is_ready():
+                futures.append(sim.client.call_async(Plan.Request(step=step, num_envs=sim.num_envs,
                                                                   budget_s=self.budget_s)))
             else:
                 futures.append(None)
+        return futures
+
+    def request(self, env: RosVectorEnv) -> None:
+        """Ask now for the plans of the step the sims are computing (between env.step_async and
+        env.step_wait); the next __call__ collects them."""
+        self._cancel_pending()
+        steps = [sim.step + 1 for sim in env.sims]
+        self._pending = (steps, self._ask(env, steps))
+
+    def _cancel_pending(self) -> None:
+        if self._pending is not None:
+            for future in self._pending[1]:
+                if future is not None and not future.done():
+                    future.cancel()
+            self._pending = None
+
+    def _wait(self, env: RosVectorEnv, futures: list[Any]) -> None:
         env._spin_until(lambda: all(f is None or f.done() for f in futures), "plans", self.timeout)
+
+    def __call__(self, env: RosVectorEnv) -> tuple[np.ndarray, np.ndarray]:
+        steps = [sim.step for sim in env.sims]
+        early = self._pending is not None and self._pending[0] == steps
+        if early:
+            futures, self._pending = self._pending[1], None
+        else:  # nothing asked early (the first step, a reset, no step_async): ask now
+            self._cancel_pending()
+            futures = self._ask(env, steps)
+        self._wait(env, futures)
+        answers = [f.result() if f is not None and f.done() else None for f in futures]
+        if early:
+            again = [k for k, res in enumerate(answers) if res is not None and not any(res.valid)]
+            if again:
+                retry = self._ask(env, steps, again)
+                self._wait(env, retry)
+                for k in again:
+                    if retry[k] is not None and retry[k].done():
+                        answers[k] = retry[k].result()
+                    elif retry[k] is not None:
+                        retry[k].cancel()
         u, h = [], []
-        for sim, future in zip(env.sims, futures):
-            res = future.result() if future is not None and future.done() else None
+        for sim, future, res in zip(env.sims, futures, answers):
             if res is not None and res.num_envs == sim.num_envs and res.step == sim.step:
                 u.append(codecs.read_f32(res.u_dagger, (sim.num_envs, 2)))
                 h.append(np.asarray(res.valid, bool))

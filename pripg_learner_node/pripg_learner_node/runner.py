@@ -7,14 +7,21 @@ vector step of B envs, batched end to end (no per-env Python loop in the hot pat
 
     u_dagger, h = planner_fn(env)                     # or zeros / False without a planner
     u = agent.act(s, u_dagger, h)                      # eq. (BehaviorSubstitution) inside
+    env.step_async(u); planner_fn.request(env)         # (where the env and planner_fn have them)
     agent.update()                                     # SAC family: while the env steps
-    s', r, terminated, truncated, info = env.step(u)   # (env.step_async / step_wait)
+    s', r, terminated, truncated, info = env.step(u)   # (env.step_wait)
     agent.observe((s, u, r, s'_final, terminated, truncated, u_dagger, h))
                                                        # PPO: update() here, after observe
 
 The SAC family's update samples the replay buffer as it stands before this step's transition
 (one vector step of B transitions out of thousands), so that through ROS it overlaps the sim
-nodes' step on the other core instead of waiting for it.
+nodes' step on the other core instead of waiting for it. A planner_fn with request(env)
+(ros_vector_env.RosPlanner) is asked for the plan of s' right after step_async: the planner node
+plans s' as soon as the sim publishes it, while the learner still updates, and the next step's
+planner_fn(env) finds the answer waiting (a pipelined step: sim, planner and learner at work at
+once). The transition is the same either way: u_dagger and h are those planned for s, a late
+answer is h = 0. In-process (no step_async) the plan of s' is computed at the start of the next
+step, the same position in the order of operations.
 
 Env contract: a gymnasium VectorEnv with Box spaces and same-step autoreset (info["final_obs"]
 holds s_{t+1} of envs that ended), like pripg_sim_node.vector_env.make_vector_env; for
@@ -39,15 +46,15 @@ import random
 import signal
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import torch
 
 from .accel_sac import AccelSACAgent
-from .checkpoint import (CheckpointError, load_checkpoint, restore_agent, save_checkpoint,
-                         save_policy, set_rng_states)
+from .checkpoint import CheckpointError, load_checkpoint, restore_agent, save_checkpoint, save_policy, set_rng_states
 from .config import RunConfig, validate
 from .evaluation import better, evaluate
 from .metrics import MetricsWriter
@@ -116,14 +123,20 @@ class Runner:
 
     planner_fn(env) -> (u_dagger (B, p) float32 in the action frame, h (B,) bool);
     planner_reset(mask) is called with the envs that ended (to drop planner warm starts).
+    sections: more of the resolved configuration for config.json, beside the RunConfig's
+    fields (train adds the planner's and the task's: {"reap": {...}, "task": {...}}).
     """
 
     def __init__(self, config: RunConfig, env, planner_fn: PlannerFn | None = None,
                  eval_env=None, planner_reset: Callable[[np.ndarray], None] | None = None,
-                 metrics_sinks: tuple = ()) -> None:
+                 metrics_sinks: tuple = (), sections: dict[str, dict] | None = None) -> None:
         validate(config)  # fields may have been changed after construction
         self.config = config
+        self.sections = dict(sections or {})
         self.metrics_sinks = tuple(metrics_sinks)  # extra MetricsWriter sinks (the ROS publisher)
+        # on_evaluation(env_steps, EvalResult with trajectories) after each evaluation, e.g.
+        # plotting.trajectory_plotter (train sets it: <run>/trajectories_<step>.png)
+        self.on_evaluation: Callable[[int, Any], None] | None = None
         self.env, self.eval_env = env, eval_env
         self.planner_fn, self.planner_reset = planner_fn, planner_reset
         space = env.single_action_space
@@ -156,6 +169,9 @@ class Runner:
         self.best_eval: dict | None = None
         self.episodes = 0
         self.wall_time = 0.0
+        # transitions of envs the env lost mid-step (info["kept_envs"]: a sim node that stopped
+        # answering): asked for, never answered, not stored; env_steps counts the stored ones
+        self.dropped_transitions = 0
         self._stop = False
         self._last_log = (0, time.perf_counter(), 0)  # (env_steps, time, updates)
         self._last_update_metrics: dict[str, float] = {}
@@ -176,12 +192,14 @@ class Runner:
         if self.obs is None:
             self.obs, _ = self.env.reset(seed=self.config.seed)
         with open(self.run_dir / "config.json", "w") as f:
-            json.dump(self.config.to_dict(), f, indent=2)
+            json.dump(self.config.to_dict() | self.sections, f, indent=2)
         writer = MetricsWriter(self.run_dir, tensorboard=self.config.tensorboard,
                                sinks=self.metrics_sinks)
+        if resume and (dropped := writer.truncate_after(self.env_steps)):
+            log.info("dropped %d CSV rows logged after the checkpoint's %d env steps", dropped, self.env_steps)
         old_handler = self._install_sigint()
         bar = _progress(self.config.progress, self.config.total_steps, self.env_steps)
-        interrupted = False
+        interrupted, stopped = False, None
         start = time.perf_counter()
         self._last_log = (self.env_steps, start, self.agent.num_updates)
         try:
@@ -193,6 +211,11 @@ class Runner:
             interrupted = self._stop
         except KeyboardInterrupt:  # no signal handler (not the main thread): best effort
             interrupted = True
+        except TimeoutError as exc:  # the env stopped answering (RosVectorEnv: every sim node
+            # partitioned away or gone): nothing of this step was stored, the learner's state is
+            # that of its start, so the checkpoint resumes it (the env state as get_state gives it)
+            interrupted, stopped = True, str(exc)
+            log.error("%s: stopping at %d env steps", exc, self.env_steps)
         finally:
             self.wall_time += time.perf_counter() - start
             bar.close()
@@ -204,7 +227,8 @@ class Runner:
                 self._evaluate(writer)
         self.save()
         writer.close()
-        return {"env_steps": self.env_steps, "interrupted": interrupted,
+        return {"env_steps": self.env_steps, "interrupted": interrupted, "stopped": stopped,
+                "dropped_transitions": self.dropped_transitions,
                 "episodes": self.episodes, "wall_time_s": self.wall_time,
                 "best_eval": self.best_eval, "recent": self._recent_stats()}
 
@@ -213,7 +237,8 @@ class Runner:
         update reads only its replay buffer (agent.update_reads_replay_only: the SAC family)
         updates before this step's transition is stored, from the transitions up to the
         previous step: on an env with step_async/step_wait (RosVectorEnv) the update then runs
-        while the sim nodes compute the step. Either env gets the same order of operations."""
+        while the sim nodes compute the step, and a planner_fn with request(env) is asked for
+        the next state's plan before the update. Either env gets the same order of operations."""
         obs = self.obs
         if self.planner_fn is not None:
             u_dagger, h = self.planner_fn(self.env)
@@ -235,11 +260,18 @@ class Runner:
             step_async = getattr(self.env, "step_async", None)
             if step_async is not None:
                 step_async(action)
+                request = getattr(self.planner_fn, "request", None)
+                if request is not None:  # the plan of s' is computed while we update
+                    request(self.env)
             metrics = self.agent.update()
             step = self.env.step_wait() if step_async is not None else self.env.step(action)
         else:
             step = self.env.step(action)
         next_obs, reward, terminated, truncated, info = step
+        kept = info.get("kept_envs")
+        if kept is not None:  # envs lost in this step: only the others' transitions happened
+            obs, action, u_dagger, h = obs[kept], np.asarray(action)[kept], u_dagger[kept], h[kept]
+            self._drop_envs(kept)
         terminated, truncated = np.asarray(terminated, bool), np.asarray(truncated, bool)
         ended = terminated | truncated
         reward = np.asarray(reward, np.float32)
@@ -260,6 +292,19 @@ class Runner:
                 self.planner_reset(ended)
         self.obs = np.asarray(next_obs, np.float32)
         return metrics
+
+    def _drop_envs(self, kept: np.ndarray) -> None:
+        """Go on with the envs `kept` (a boolean mask over the current ones) only."""
+        if not getattr(self.agent, "update_reads_replay_only", False):
+            raise RuntimeError(f"{self.config.algo} cannot go on with fewer envs (its rollout has a "
+                               "fixed width): resume the run once every sim node is back")
+        lost = int((~kept).sum())
+        self.dropped_transitions += lost
+        self.ep_return, self.ep_length = self.ep_return[kept], self.ep_length[kept]
+        self.num_envs = self.config.num_envs = int(kept.sum())
+        log.warning("the env lost %d of its envs at %d env steps: %d transitions dropped (%d so far); "
+                    "training goes on with %d envs", lost, self.env_steps, lost, self.dropped_transitions,
+                    self.num_envs)
 
     # ------------------------------------------------------------------ checkpoints
     def save(self) -> None:
@@ -283,13 +328,15 @@ class Runner:
             self.episodes = int(r["episodes"])
             self.wall_time = float(r["wall_time"])
             self._last_update_metrics = dict(r.get("last_update_metrics", {}))
+            self.dropped_transitions = int(r.get("dropped_transitions", 0))
         except (KeyError, AttributeError, TypeError) as exc:
             raise CheckpointError(f"{path}: bad runner state: {exc}") from None
-        if r.get("env_state") is not None and hasattr(self.env, "set_state"):
-            self.env.set_state(r["env_state"])
+        # set_state False: the env could not restore it (RosVectorEnv: a sim lost its state)
+        if r.get("env_state") is not None and hasattr(self.env, "set_state") and \
+                self.env.set_state(r["env_state"]) is not False:
             self.obs = r["obs"].numpy().astype(np.float32)
         else:
-            log.warning("env has no get_state/set_state: resetting it on resume")
+            log.warning("env has no get_state/set_state (or could not restore it): resetting it on resume")
             self.obs, _ = self.env.reset(seed=self.config.seed + self.env_steps)
             self.ep_return[:] = 0.0
             self.ep_length[:] = 0
@@ -302,7 +349,8 @@ class Runner:
                 "ep_length": torch.from_numpy(self.ep_length.copy()),
                 "recent": [list(x) for x in self.recent], "best_eval": self.best_eval,
                 "episodes": self.episodes, "wall_time": self.wall_time,
-                "env_state": env_state, "last_update_metrics": self._last_update_metrics}
+                "env_state": env_state, "last_update_metrics": self._last_update_metrics,
+                "dropped_transitions": self.dropped_transitions}
 
     # ------------------------------------------------------------------ logging / evaluation
     def _record_episodes(self, ended: np.ndarray, info: dict) -> None:
@@ -353,8 +401,13 @@ class Runner:
     def _evaluate(self, writer: MetricsWriter) -> dict:
         result = evaluate(lambda o: self.agent.policy_action(o, deterministic=True),
                           self.eval_env, self.config.eval_episodes, seed=self.config.seed + 10_000,
-                          control_dt=self.config.control_dt)
+                          control_dt=self.config.control_dt, trajectories=self.on_evaluation is not None)
         summary = result.summary()
+        if self.on_evaluation is not None:
+            try:
+                self.on_evaluation(self.env_steps, result)
+            except Exception as exc:  # a picture must not end a training run
+                log.warning("on_evaluation at %d env steps failed: %s", self.env_steps, exc)
         writer.write("eval", self.env_steps, summary)
         writer.flush()
         if better(self.best_eval, summary):

@@ -6,62 +6,104 @@ planner nodes that are not running are started as child processes and stopped at
 In-process mode (--in-process): the same Runner and agent with the env and REAP planner as
 Python objects, no ROS: for sweeps, and to measure what the graph costs.
 
-The training loop, algorithms, logging and checkpoints are runner.Runner's; this file maps
-flags to a RunConfig and wires the env and planner_fn.
+The training loop, algorithms, logging and checkpoints are runner.Runner's; this file resolves
+the configuration (a protocol file of config/, the flags, --set: RunConfig, ReapConfig and
+TaskConfig) and wires the env and planner_fn.
 """
 
 from __future__ import annotations
 
 import argparse
-
 import json
 import logging
 import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
+
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+from pripg_core import config_io
+from pripg_ros import entry
 
 from .config import ALGORITHMS, RunConfig
 
 log = logging.getLogger("pripg_learner_node.train")
 
-# The CPU protocol: about 30 minutes on a 2-core machine, through all three schedule phases.
-CPU_PROTOCOL = dict(total_steps=300_000, plateau_steps=80_000, anneal_steps=20_000, num_envs=8,
-                    eval_every=25_000, eval_episodes=16, learning_starts=2_000)
-# The paper's budget (Section VI-B/C): T_p = 1e5, 1M-step curves.
-PAPER_PROTOCOL = dict(total_steps=1_000_000, plateau_steps=100_000, anneal_steps=0, num_envs=8,
-                      eval_every=50_000, eval_episodes=10, learning_starts=5_000)
+# A protocol file (config/*.yaml) and a run's config.json: RunConfig fields at the top, the
+# planner's ReapConfig under `reap`, the task's TaskConfig under `task`; scripts/
+# reproduce_results.py reads its own section, `reproduce`, which train ignores.
+REPRODUCE_SECTION = "reproduce"
+DEFAULT_PROTOCOL, PAPER_PROTOCOL = "cpu", "paper"
+# Flags that set a field (flag dest -> dotted key); a flag given overrides the protocol file.
+FLAG_KEYS = {"algo": "algo", "steps": "total_steps", "num_envs": "num_envs", "seed": "seed",
+             "device": "device", "eval_every": "eval_every", "eval_episodes": "eval_episodes",
+             "torch_threads": "torch_threads", "update_kernel": "sac.update_kernel",
+             "plateau_steps": "p2p.schedule.plateau_steps", "anneal_steps": "p2p.schedule.anneal_steps",
+             "out": "run_dir"}
+
+
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows each flag's default, except None: the flag then defaults to the protocol file."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        return (action.help or "") if action.default is None else super()._get_help_string(action)
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="ros2 run pripg_learner_node train",
+        formatter_class=_HelpFormatter,
         description="Train P2P-SAC (paper Algorithm 1) or a baseline on the Go2 arena. Defaults: "
-        "the CPU protocol (P2P-SAC, MuJoCo Go2, 8 envs, 300k env steps: plateau T_p = 80k, annealing "
-        "T_d = 20k, then maturity; about 10 min on the 2-core development CPU); --paper gives the paper's budget (1M, T_p = 1e5, T_d = 0).",
+        "the CPU protocol, config/cpu.yaml (P2P-SAC, MuJoCo Go2, 8 envs, 300k env steps: plateau "
+        "T_p = 80k, annealing T_d = 20k, then maturity; about 10 min on the 2-core development CPU); "
+        "--paper gives the paper's (config/paper.yaml: 1M, T_p = 1e5, T_d = 0). Precedence: the "
+        "protocol file < these flags < --set. The run's config.json holds the resolved configuration.",
     )
-    p.add_argument("--algo", choices=ALGORITHMS, default="p2p_sac")
-    p.add_argument("--backend", choices=["mujoco", "kinematic"], default="mujoco")
-    p.add_argument("--num-envs", type=int, default=None, help="envs per sim node (default 8)")
-    p.add_argument("--steps", type=int, default=None, help="total env steps (default 300k; --paper 1M)")
-    p.add_argument("--plateau-steps", type=int, default=None, help="T_p of the maturity schedule")
+    p.add_argument("--config", default=None, metavar="FILE",
+                   help="protocol file: a path, or the name of one in the installed config folder "
+                   "(smoke, cpu, paper; default: cpu)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override any field of the run (RunConfig: sac.batch_size=128), the planner "
+                   "(reap.max_iterations=5) or the task (task.arena.goal_radius=0.25); VALUE is YAML, "
+                   "checked against the field's type; repeatable")
+    p.add_argument("--algo", choices=ALGORITHMS, default=None,
+                   help="learner (default: the protocol's, p2p_sac)")
+    p.add_argument("--backend", choices=["mujoco", "kinematic"], default="mujoco",
+                   help="the MuJoCo Go2 or the kinematic model of the same interface")
+    p.add_argument("--num-envs", type=int, default=None, help="envs per sim node (default: the protocol's, 8)")
+    p.add_argument("--steps", type=int, default=None,
+                   help="total env steps (default: the protocol's, 300k; --paper 1M)")
+    p.add_argument("--plateau-steps", type=int, default=None,
+                   help="T_p of the maturity schedule; Accelerated SAC's plateau follows, keeping its "
+                   "T_d / T_p")
     p.add_argument("--anneal-steps", type=int, default=None, help="T_d of the maturity schedule (paper: 0)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--device", default="auto", help="cpu, cuda or auto (CUDA when present)")
+    p.add_argument("--seed", type=int, default=None,
+                   help="seeds python, numpy, torch and the envs (default: the protocol's, 0)")
+    p.add_argument("--device", default=None,
+                   help="cpu, cuda or auto (CUDA when present; default: the protocol's, auto)")
     p.add_argument("--out", default=None, help="run folder (default runs/<algo>-<backend>-s<seed>-<time>)")
-    p.add_argument("--resume", default=None, metavar="DIR", help="continue the run in DIR exactly")
-    p.add_argument("--paper", action="store_true", help="the paper's budget (1M steps, T_p = 1e5)")
-    p.add_argument("--eval-every", type=int, default=None, help="env steps between evaluations")
-    p.add_argument("--eval-episodes", type=int, default=None)
-    p.add_argument("--torch-threads", type=int, default=1,
-                   help="torch threads (default 1: the sim and planner nodes need the other core; 0: torch's default)")
-    p.add_argument("--update-kernel", choices=["auto", "compiled", "python"], default=None,
-                   help="the SAC update: compiled C on a CPU, or the Python one (default auto: "
-                   "compiled where it applies; either can continue the other's run)")
+    p.add_argument("--resume", default=None, metavar="DIR",
+                   help="continue the run in DIR exactly (its config.json)")
+    p.add_argument("--paper", action="store_true", help="the paper's protocol: --config paper")
+    p.add_argument("--eval-every", type=int, default=None,
+                   help="env steps between evaluations (default: the protocol's)")
+    p.add_argument("--eval-episodes", type=int, default=None, help="episodes per evaluation (default: the protocol's)")
+    p.add_argument("--torch-threads", type=int, default=None,
+                   help="torch threads (default: the protocol's, 1: the sim and planner nodes need the other "
+                   "core; 0: torch's default)")
+    p.add_argument("--update-kernel", choices=["autograd", "manual", "compiled", "auto", "python"],
+                   default=None,
+                   help="the SAC update: autograd (sac.py, the reference), manual (hand-written "
+                   "backward), compiled (C, CPU only) or auto (compiled where it applies, else "
+                   "manual; python: the old name of manual). Same math; any can continue another's "
+                   "run (default: the config's, auto)")
     p.add_argument("--in-process", action="store_true", help="no ROS: env and planner in this process")
     p.add_argument("--no-planner", action="store_true", help="do not use or start a planner (h = 0)")
     p.add_argument("--sim-namespaces", nargs="+", default=[""], metavar="NS",
-                   help="namespaces of the sim nodes to train on (default: the root namespace)")
+                   help="namespaces of the sim nodes to train on ('' is the root namespace)")
     p.add_argument("--discovery-timeout", type=float, default=3.0,
                    help="seconds to look for running sim/planner nodes before starting them")
     p.add_argument("--step-timeout", type=float, default=30.0,
@@ -75,63 +117,72 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def run_config(flags: argparse.Namespace) -> RunConfig:
-    proto = PAPER_PROTOCOL if flags.paper else CPU_PROTOCOL
-    pick = lambda value, key: proto[key] if value is None else value  # noqa: E731
-    config = RunConfig(
-        algo=flags.algo,
-        total_steps=pick(flags.steps, "total_steps"),
-        seed=flags.seed,
-        device=flags.device,
-        num_envs=pick(flags.num_envs, "num_envs"),
-        eval_every=pick(flags.eval_every, "eval_every"),
-        eval_episodes=pick(flags.eval_episodes, "eval_episodes"),
-        torch_threads=flags.torch_threads,
-        progress=not flags.no_progress,
-        run_dir=flags.out or flags.resume or time.strftime(f"runs/{flags.algo}-{flags.backend}-s{flags.seed}-%Y%m%d-%H%M%S"),
-    )
-    config.sac.learning_starts = proto["learning_starts"]
-    sched = config.p2p.schedule
-    sched.plateau_steps = pick(flags.plateau_steps, "plateau_steps")
-    sched.anneal_steps = pick(flags.anneal_steps, "anneal_steps")
-    if flags.plateau_steps is not None or not flags.paper:  # Accel. SAC follows the same budget
-        scale = sched.plateau_steps / PAPER_PROTOCOL["plateau_steps"]
-        accel = config.accel.schedule
-        accel.plateau_steps = sched.plateau_steps
-        accel.anneal_steps = int(round(accel.anneal_steps * scale))
-    return RunConfig.from_dict(config.to_dict())  # validates
+def make_arena_env(backend: str, num_envs: int, **kwargs: Any):
+    """The arena's vector env by its Gymnasium id (registered by pripg_sim_node)."""
+    import gymnasium
+
+    from pripg_core.task import ENV_IDS
+
+    return gymnasium.make_vec(f"pripg_sim_node:{ENV_IDS[backend]}", num_envs=num_envs, **kwargs)
 
 
-def _in_process(config: RunConfig, flags: argparse.Namespace):
+def _in_process(configs: config_io.ConfigSet, flags: argparse.Namespace):
     from pripg_planner_node.reap import ReapPlanner
-    from pripg_sim_node.vector_env import make_vector_env
 
     from .runner import Runner, reap_planner_fn
 
-    env = make_vector_env(flags.backend, config.num_envs, seed=config.seed)
-    eval_env = make_vector_env(flags.backend, min(config.num_envs, config.eval_episodes), seed=config.seed + 1)
-    planner = None if flags.no_planner else ReapPlanner(env.arena)
-    return Runner(config, env, None if planner is None else reap_planner_fn(planner), eval_env,
-                  planner_reset=None if planner is None else planner.reset)
+    config, task = configs.root, configs.sections["task"]
+    env = make_arena_env(flags.backend, config.num_envs, seed=config.seed, config=task)
+    eval_env = make_arena_env(flags.backend, min(config.num_envs, config.eval_episodes), seed=config.seed + 1,
+                              config=task)
+    planner = None if flags.no_planner else ReapPlanner(env.arena, configs.sections["reap"])
+    runner = Runner(config, env, None if planner is None else reap_planner_fn(planner), eval_env,
+                    planner_reset=None if planner is None else planner.reset, sections=_sections(configs))
+    runner.on_evaluation = trajectory_plots(eval_env, configs)
+    return runner
+
+
+def trajectory_plots(eval_env, configs: config_io.ConfigSet):
+    """The Runner's on_evaluation hook: <run>/trajectories_<step>.png at every evaluation, with
+    the planner's margins of this run's REAP configuration."""
+    from .evaluate_node import planner_margins
+    from .plotting import trajectory_plotter
+
+    config = configs.root
+    return trajectory_plotter(eval_env.arena, config.run_dir,
+                              *planner_margins(eval_env.arena, configs.sections["reap"]), title=config.algo)
+
+
+def plot_training_curves(config: RunConfig) -> None:
+    """<run>/training_curves.png (episodic reward and evaluation success against env steps)."""
+    from .plotting import plot_training_curves as plot
+
+    try:
+        plot({config.algo: [config.run_dir]}, Path(config.run_dir) / "training_curves.png")
+    except Exception as exc:  # a picture must not turn a finished run into an error
+        log.warning("training curves not drawn: %s", exc)
 
 
 def _start_recording(node, executor, launcher, env, flags: argparse.Namespace, config: RunConfig) -> None:
     """A recorder child process for every graph topic of every sim namespace, plus metrics."""
-    from pripg_core import topics
     from pripg_bag.bag_io import record_command
+    from pripg_core import topics
 
     from .graph_launcher import wait_for_recorder
     from .ros_vector_env import namespaced_topic
 
     names = [topics.OBSERVATION, topics.ACTION, topics.PRIVILEGED_STATE, topics.PRIVILEGED_ARENA]
-    recorded = [namespaced_topic(ns, name) for ns in flags.sim_namespaces for name in names] + ["/" + topics.METRICS]
+    graph = [namespaced_topic(ns, name) for ns in flags.sim_namespaces for name in names]
+    # and the live markers (sim and planner), for Foxglove/RViz on the bag
+    viz = [namespaced_topic(ns, name) for ns in flags.sim_namespaces for name in (topics.VIZ, topics.VIZ_PLAN)]
+    recorded = graph + ["/" + topics.METRICS] + viz
     bag = Path(flags.record or Path(config.run_dir) / "bag")
     if bag.exists():
         raise ValueError(f"--record {bag}: already exists (a bag is never overwritten)")
     argv = record_command(bag, recorded, stop_with_parent=True,
                           custom_data={"pripg.run_dir": str(config.run_dir), "pripg.algo": config.algo})
     launcher.start_argv("recorder", argv)
-    for topic in recorded[:-1]:  # every topic that has a publisher now (metrics may have none)
+    for topic in graph:  # every topic that has a publisher now (metrics and markers may have none)
         wait_for_recorder(node, executor, topic, 30.0, launcher)
     deadline = time.monotonic() + 30.0  # and our own action publishers have matched it
     while any(sim.publisher.get_subscription_count() < 2 for sim in env.sims):
@@ -145,9 +196,8 @@ def _metrics_publisher(node, config: RunConfig):
     """A MetricsWriter sink that publishes every train/eval row as pripg_msgs/TrainingMetrics."""
     import math
 
-    from pripg_msgs.msg import TrainingMetrics
-
     from pripg_core import topics
+    from pripg_msgs.msg import TrainingMetrics
     from pripg_ros import codecs, qos
 
     pub = node.create_publisher(TrainingMetrics, topics.METRICS, qos.BATCH_QOS)
@@ -163,74 +213,203 @@ def _metrics_publisher(node, config: RunConfig):
     return publish
 
 
-def _train_graph(config: RunConfig, flags: argparse.Namespace, ros_argv: list[str]) -> dict:
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-
-    from pripg_sim_node.vector_env import make_vector_env
-
-    from .graph_launcher import GraphLauncher, ensure_graph
-    from .ros_vector_env import RosPlanner, RosVectorEnv
-    from .runner import Runner
-
-    rclpy.init(args=ros_argv)
-    node = rclpy.create_node("pripg_learner")
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    launcher = GraphLauncher(Path(config.run_dir) / "nodes")
+def config_dirs() -> list[Path]:
+    """Where a protocol is looked up by name: the installed share folder
+    (share/pripg_learner_node/config: colcon, or scripts/setup.sh on the pip route), then the
+    repository checkout's config/."""
+    dirs = []
     try:
-        env = RosVectorEnv(node, executor, flags.sim_namespaces, timeout=flags.step_timeout)
-        sim_args = ["--backend", flags.backend, "--num-envs", str(config.num_envs)]
-        started = ensure_graph(launcher, env, flags.sim_namespaces, sim_args, [], flags.discovery_timeout,
-                               start_timeout=120.0, need_planner=not flags.no_planner)
-        node.get_logger().info(f"graph ready (started: {', '.join(started) or 'nothing, all running'})")
-        if flags.record is not None:
-            _start_recording(node, executor, launcher, env, flags, config)
-        eval_env = make_vector_env(flags.backend, min(config.num_envs, config.eval_episodes), seed=config.seed + 1)
-        planner_fn = None if flags.no_planner else RosPlanner(env, timeout=flags.plan_timeout)
-        env.reset(seed=config.seed)  # learns the batch size of every sim
-        config.num_envs = env.num_envs
-        runner = Runner(config, env, planner_fn, eval_env, metrics_sinks=(_metrics_publisher(node, config),))
-        result = runner.train(resume=bool(flags.resume))
-        if planner_fn is not None:
-            result["planner_unanswered_steps"] = planner_fn.unanswered_steps
-        return result
-    finally:
-        launcher.stop()
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
+        from ament_index_python.packages import get_package_share_directory
+
+        dirs.append(Path(get_package_share_directory("pripg_learner_node")) / "config")
+    except (LookupError, OSError):  # not in the ament index (AMENT_PREFIX_PATH unset)
+        pass
+    dirs.append(Path(sys.prefix) / "share" / "pripg_learner_node" / "config")
+    dirs.append(Path(__file__).resolve().parents[2] / "config")
+    return dirs
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    from rclpy.utilities import remove_ros_args
+def find_protocol(name: str) -> Path:
+    """A protocol file: a path, or a name in the config folder (smoke, cpu.yaml and
+    config/paper.yaml work from any directory)."""
+    path = Path(name).expanduser()
+    if path.is_file():
+        return path
+    if path.parent in (Path("."), Path("config")):
+        file = path.name if path.suffix else f"{path.name}.yaml"
+        for folder in config_dirs():
+            if (folder / file).is_file():
+                return folder / file
+    raise ValueError(f"--config {name}: no such file (nor a protocol of that name in "
+                     f"{', '.join(str(d) for d in dict.fromkeys(config_dirs()))})")
 
-    full = list(sys.argv if argv is None else argv)
-    flags = build_parser().parse_args(remove_ros_args(full)[1:])
-    logging.basicConfig(level=logging.INFO, format="[%(levelname)s] [%(name)s]: %(message)s")
+
+def default_configs() -> config_io.ConfigSet:
+    """RunConfig, ReapConfig and TaskConfig with their defaults (the paper's values)."""
+    from pripg_core.task import TaskConfig
+    from pripg_planner_node.config import ReapConfig
+
+    return config_io.ConfigSet(RunConfig(), {"reap": ReapConfig(), "task": TaskConfig()})
+
+
+def resolve_configs(flags: argparse.Namespace) -> config_io.ConfigSet:
+    """The run's configuration: the protocol file (with --resume: the run's config.json), then
+    the flags given, then every --set. Any mistake is a one-line ValueError naming the key."""
+    if flags.resume:
+        if flags.config or flags.paper:
+            raise ValueError("--resume continues with the run's own config.json: no --config or --paper")
+        path = Path(flags.resume) / "config.json"
+        if not path.is_file():
+            raise ValueError(f"--resume {flags.resume}: no config.json there (not a run folder)")
+        try:
+            data = json.loads(path.read_text())
+        except json.JSONDecodeError as err:
+            raise ValueError(f"{path}: not JSON ({err})") from None
+        source = str(path)
+        given = {"total_steps": flags.steps, "sac.update_kernel": flags.update_kernel, "run_dir": flags.resume}
+    else:
+        if flags.config and flags.paper:
+            raise ValueError("--paper is --config paper: give one of them")
+        path = find_protocol(flags.config or (PAPER_PROTOCOL if flags.paper else DEFAULT_PROTOCOL))
+        data = config_io.load_yaml(path)
+        data.pop(REPRODUCE_SECTION, None)
+        source = str(path)
+        given = {key: getattr(flags, dest) for dest, key in FLAG_KEYS.items()}
+        if flags.no_progress:
+            given["progress"] = False
     try:
-        if flags.resume:
-            resume_cfg = Path(flags.resume) / "config.json"
-            if not resume_cfg.is_file():
-                raise ValueError(f"--resume {flags.resume}: no config.json there (not a run folder)")
-            config = RunConfig.from_dict(json.loads(resume_cfg.read_text()))
-            config.total_steps = flags.steps or config.total_steps
-            config.run_dir = flags.resume
-        else:
-            config = run_config(flags)
-        if flags.update_kernel is not None:
-            config.sac.update_kernel = flags.update_kernel
-        if flags.in_process:
-            runner = _in_process(config, flags)
+        configs = default_configs().merge(data)
+    except config_io.ConfigError as err:
+        raise ValueError(f"{source}: {err}") from None
+    accel = configs.root.accel.schedule
+    if not flags.resume and flags.plateau_steps is not None and accel.plateau_steps > 0:
+        # Accelerated SAC follows the plateau, keeping the protocol's T_d / T_p
+        given["accel.schedule.plateau_steps"] = flags.plateau_steps
+        given["accel.schedule.anneal_steps"] = round(accel.anneal_steps * flags.plateau_steps
+                                                     / accel.plateau_steps)
+    for key, value in given.items():
+        if value is not None:
+            configs = configs.override(key, value)
+    keys = set()
+    for text in flags.overrides:
+        try:
+            key, value = config_io.parse_override(text)
+            configs = configs.override(key, value)
+        except config_io.ConfigError as err:
+            raise ValueError(f"--set {text}: {err}") from None
+        keys.add(key)
+    if not flags.resume and flags.out is None and "run_dir" not in data and "run_dir" not in keys:
+        run = configs.root
+        name = time.strftime(f"runs/{run.algo}-{flags.backend}-s{run.seed}-%Y%m%d-%H%M%S")
+        configs = configs.override("run_dir", name)
+    return configs
+
+
+def _sections(configs: config_io.ConfigSet) -> dict[str, Any]:
+    """What config.json holds beside the RunConfig: the planner's and the task's configs."""
+    return {name: config_io.to_dict(cfg) for name, cfg in configs.sections.items()}
+
+
+def _node_params_args(configs: config_io.ConfigSet, folder: Path) -> tuple[list[str], list[str]]:
+    """ROS arguments that give the sim and planner nodes train starts this run's TaskConfig and
+    ReapConfig: a params file each (nav2 layout) in the run's nodes/ folder."""
+    from pripg_ros import parameters
+
+    folder.mkdir(parents=True, exist_ok=True)
+    out = []
+    for name in ("task", "reap"):
+        path = folder / f"{name}.params.yaml"
+        path.write_text(parameters.params_file(parameters.parameter_values(configs.sections[name])))
+        out.append(["--ros-args", "--params-file", str(path), "--"])
+    return out[0], out[1]
+
+
+class InProcessTraining:
+    """--in-process: the same Runner with the env and the REAP planner as Python objects, no ROS."""
+
+    def __init__(self, flags: argparse.Namespace) -> None:
+        self.flags = flags
+        self.configs = resolve_configs(flags)
+        self.config = self.configs.root
+
+    def train(self) -> dict:
+        return _in_process(self.configs, self.flags).train(resume=bool(self.flags.resume))
+
+
+class LearnerNode(Node):
+    """The learner in the ROS graph: it drives the sim nodes over their public topics and asks
+    their planners over the plan service (never a privileged topic), starting the nodes that
+    are not running as child processes and stopping them at the end."""
+
+    def __init__(self, flags: argparse.Namespace) -> None:
+        super().__init__("pripg_learner")
+        self.flags = flags
+        self.configs = resolve_configs(flags)
+        self.config = self.configs.root
+
+    def train(self) -> dict:
+        from .graph_launcher import GraphLauncher, ensure_graph
+        from .ros_vector_env import RosPlanner, RosVectorEnv
+        from .runner import Runner
+
+        config, flags = self.config, self.flags
+        executor = SingleThreadedExecutor()
+        executor.add_node(self)
+        launcher = GraphLauncher(Path(config.run_dir) / "nodes")
+        try:
+            env = RosVectorEnv(self, executor, flags.sim_namespaces, timeout=flags.step_timeout)
+            sim_params, reap_params = _node_params_args(self.configs, launcher.log_dir)
+            sim_args = ["--backend", flags.backend, "--num-envs", str(config.num_envs), *sim_params]
+            started = ensure_graph(launcher, env, flags.sim_namespaces, sim_args, reap_params,
+                                   flags.discovery_timeout, start_timeout=120.0, need_planner=not flags.no_planner)
+            self.get_logger().info(f"graph ready (started: {', '.join(started) or 'nothing, all running'})")
+            if flags.record is not None:
+                _start_recording(self, executor, launcher, env, flags, config)
+            eval_env = make_arena_env(flags.backend, min(config.num_envs, config.eval_episodes),
+                                      seed=config.seed + 1, config=self.configs.sections["task"])
+            planner_fn = None if flags.no_planner else RosPlanner(env, timeout=flags.plan_timeout)
+            if flags.resume:  # the batch sizes, the sims untouched: the checkpoint restores them
+                env.connect()
+            else:
+                env.reset(seed=config.seed)  # learns the batch size of every sim
+            config.num_envs = env.num_envs
+            runner = Runner(config, env, planner_fn, eval_env, metrics_sinks=(_metrics_publisher(self, config),),
+                            sections=_sections(self.configs))
+            runner.on_evaluation = trajectory_plots(eval_env, self.configs)
             result = runner.train(resume=bool(flags.resume))
-        else:
-            result = _train_graph(config, flags, full)
-    except (ValueError, RuntimeError, FileNotFoundError) as err:
-        print(f"train: error: {err}", file=sys.stderr)
-        return 2
+            if planner_fn is not None:
+                result["planner_unanswered_steps"] = planner_fn.unanswered_steps
+            return result
+        finally:
+            launcher.stop()
+            executor.shutdown()
+
+
+def make_trainer(flags: argparse.Namespace) -> LearnerNode | InProcessTraining:
+    return InProcessTraining(flags) if flags.in_process else LearnerNode(flags)
+
+
+def train(trainer: LearnerNode | InProcessTraining, stop: list[str]) -> int:
+    """Train, then print the run's summary as one JSON line; exit code 0 (3: the sim nodes
+    stopped answering, a network partition: the checkpoint resumes the run). The Runner's own
+    SIGINT handler takes SIGINT and SIGTERM while it trains (it stops after the step and saves
+    the checkpoints: summary "interrupted"); before that, either signal stops the start-up."""
+    result = trainer.train()
+    plot_training_curves(trainer.config)
     summary = {k: v for k, v in result.items() if k != "recent"} | {"recent": result.get("recent", {})}
-    print(json.dumps({"run_dir": config.run_dir, **summary}, default=float))
+    print(json.dumps({"run_dir": trainer.config.run_dir, **summary}, default=float))
+    if result.get("stopped"):  # the sims stopped answering: a checkpoint to resume from, exit 3
+        print(f"train: error: {result['stopped']}: checkpoint at {result['env_steps']} env steps; "
+              f"`train --resume {trainer.config.run_dir}` continues the run once they are back", file=sys.stderr)
+        return 3
     return 0
 
 
+def _log_to_stderr(flags: argparse.Namespace) -> None:
+    logging.basicConfig(level=logging.INFO, format="[%(levelname)s] [%(name)s]: %(message)s")
 
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return entry.run_node("train", make_trainer, build_parser(), argv, (ValueError, RuntimeError, FileNotFoundError),
+                          loop=train, before_init=_log_to_stderr, uses_ros=lambda flags: not flags.in_process,
+                          interrupt=True)

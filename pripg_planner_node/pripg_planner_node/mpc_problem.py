@@ -47,7 +47,7 @@ class LinearizedConstraints:
     a: np.ndarray
     b: np.ndarray
 
-    def take(self, idx: np.ndarray) -> "LinearizedConstraints":
+    def take(self, idx: np.ndarray) -> LinearizedConstraints:
         return LinearizedConstraints(self.a[idx], self.b[idx])
 
 
@@ -65,9 +65,9 @@ def _as_positions(z0: np.ndarray) -> np.ndarray:
 class MpcProblem:
     """Builds eq. (OptimizationProblemMain) in condensed form for a batch of B envs."""
 
-    def __init__(self, arena: Arena, config: ReapConfig = ReapConfig()) -> None:
+    def __init__(self, arena: Arena, config: ReapConfig | None = None) -> None:
         self.arena = arena
-        self.config = config
+        self.config = config = ReapConfig() if config is None else config
         n, dt = config.horizon, config.dt
         self.N = n
         self.dt = dt

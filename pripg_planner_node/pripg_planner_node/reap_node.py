@@ -2,32 +2,62 @@
 
 Sees privileged topics only: the state batch z_t (and yaw) and the latched arena geometry.
 Each state batch is planned as soon as it arrives (so planning overlaps the learner's own
-work), and the plan service answers the batch of the requested step from that result. When
-the state of a requested step does not arrive within `state_timeout` seconds, or no arena is
-known yet, the answer is valid = false (h_t = 0) with a zero action for every env, so the
-learner goes on without the planner. The node holds no algorithm: REAP is reap.ReapPlanner.
+work), and the plan service answers the batch of the requested step from that result. A
+request may come before its state: the pipelined learner asks for step t + 1 right after it
+sends step t's actions, and the answer goes out as soon as that state is planned, while the
+learner still updates. When the state of a requested step does not arrive within
+`state_timeout` seconds of the request, or no arena is known yet, the answer is valid = false
+(h_t = 0) with a zero action for every env, so the learner goes on without the planner (the
+learner asks once more after the step's observation, when it was early: ros_vector_env).
+The node holds no algorithm: REAP is reap.ReapPlanner.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from collections import OrderedDict
 from collections.abc import Sequence
 
 import numpy as np
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 
 from pripg_core import topics
-from pripg_ros import codecs, entry, qos
+from pripg_ros import codecs, entry, markers, parameters, qos
+from pripg_ros.live_viz import LiveMarkers
 
 from .config import ReapConfig
 from .reap import PlanResult, ReapPlanner
 
-PARAMETERS = ["iterations", "t_cpu", "state_timeout", "u_max", "obstacle_margin", "recovery",
-              "recovery_gain", "stats_period"]
+# The node's own flags, ROS parameters of the same names (config/reap.yaml).
+PARAMETERS = ["state_timeout", "stats_period", "viz_rate"]
+RANGES = {"state_timeout": (0.0, None), "stats_period": (0.0, None), "viz_rate": (0.0, None)}
+# Flags that set a ReapConfig field (flag -> field). Every one of the ReapConfig fields is a ROS
+# parameter of its own name (max_iterations for --iterations).
+CONFIG_FLAGS = {"iterations": "max_iterations", "t_cpu": "t_cpu", "u_max": "u_max",
+                "obstacle_margin": "obstacle_margin", "recovery": "recovery", "recovery_gain": "recovery_gain"}
+# Bounds of ReapConfig's own checks (ReapConfig.__post_init__ has the strict ones).
+CONFIG_RANGES = {
+    "dt": (0.0, None), "horizon": (1, None), "q_weight": (0.0, None), "r_weight": (0.0, None),
+    "u_max": (0.0, None), "obstacle_margin": (0.0, None), "obstacle_inflation": (0.0, None),
+    "wall_margin": (0.0, None), "tie_break_cone": (0.0, 3.141592653589793),
+    "tie_break_blocked_cone": (0.0, 3.141592653589793), "beta": (0.0, None), "omega": (0.0, None),
+    "zeta": (0.0, None), "zeta_dual": (0.0, None), "dual_growth_max": (1.0, None),
+    "lambda_init": (0.0, None), "lambda_min": (0.0, None), "lambda_max": (0.0, None),
+    "fraction_to_boundary": (0.0, 1.0), "armijo": (0.0, 1.0), "backtrack": (0.0, 1.0),
+    "max_backtracks": (0, None), "max_iterations": (0, None), "t_cpu": (0.0, None), "tol": (0.0, None),
+    "recovery_slack": (0.0, None), "recovery_gain": (0.0, None), "lag_lookahead": (0.0, None),
+    "lag_smoothing": (0.0, 1.0), "lag_jump": (0.0, None),
+}
+CONFIG_CHOICES = {"terminal_weight": ("dare", "q"), "recovery": ("relax_push", "push_out", "relax", "none"),
+                  "unsafe_action": ("push_out", "zero")}
+# The anytime budget may change while the node runs (`ros2 param set /pripg_reap max_iterations 5`);
+# every other ReapConfig field is read-only (the planners are built with it).
+DYNAMIC = ("max_iterations", "t_cpu")
 # Planned steps kept for late requests. The state subscription queues as many: a burst of
 # states (a replayed bag, a sim that outpaces a loaded planner) must not drop a step that a
 # learner will still ask for.
@@ -42,16 +72,12 @@ class ReapNode(Node):
         from pripg_msgs.msg import ArenaGeometry, PrivilegedStateBatch
         from pripg_msgs.srv import Plan
 
-        entry.declare_flags_as_parameters(self, flags, PARAMETERS)
+        parameters.declare_flags(self, flags, build_parser(), PARAMETERS, ranges=RANGES, dynamic=["state_timeout"])
         self.flags = flags
-        self.config = ReapConfig(
-            max_iterations=int(flags.iterations),
-            t_cpu=float(flags.t_cpu) if flags.t_cpu > 0 else None,
-            u_max=float(flags.u_max),
-            obstacle_margin=float(flags.obstacle_margin),
-            recovery=str(flags.recovery),
-            recovery_gain=float(flags.recovery_gain),
-        )
+        self.config = parameters.declare_config(self, config_from_flags(flags), ranges=CONFIG_RANGES,
+                                                choices=CONFIG_CHOICES, dynamic=DYNAMIC)
+        parameters.warn_unused_overrides(self)
+        self.add_on_set_parameters_callback(self.on_set_parameters)
         self.planners: list[ReapPlanner] = []  # one for a shared arena, else one per env
         self.arena_version = -1
         self.plans: OrderedDict[int, tuple[PlanResult, int]] = OrderedDict()
@@ -67,6 +93,8 @@ class ReapNode(Node):
         self.create_service(Plan, topics.PLAN, self.on_plan, callback_group=self.group)
         if flags.stats_period > 0:
             self.create_timer(float(flags.stats_period), self.log_stats)
+        self.last_plan: tuple[np.ndarray, PlanResult] | None = None  # live markers (viz_rate)
+        self.viz = LiveMarkers(self, topics.VIZ_PLAN, float(flags.viz_rate), self._markers)
         self.get_logger().info(
             f"REAP: N={self.config.horizon}, beta={self.config.beta}, budget {self.config.max_iterations} "
             f"iterations / t_cpu {self.config.t_cpu}; serving {self.resolve_service_name(topics.PLAN)}"
@@ -104,6 +132,7 @@ class ReapNode(Node):
         start = np.asarray(msg.episode_start, dtype=bool)
         result = self._plan(position, yaw, start if start.shape == (b,) else np.ones(b, bool))
         self.plans[int(msg.step)] = (result, b)
+        self.last_plan = (position, result)
         while len(self.plans) > KEEP_STEPS:
             self.plans.popitem(last=False)
         for future in self.waiting.pop(int(msg.step), []):
@@ -118,12 +147,13 @@ class ReapNode(Node):
                 planner.reset(episode_start)  # new episodes drop their warm start
             else:
                 planner.reset()
-            return planner.plan(position, yaw)
+            return planner.plan(position, yaw, budget=self.config.max_iterations, t_cpu=self.config.t_cpu)
         parts = []
         for i, planner in enumerate(self.planners):
             if episode_start[i]:
                 planner.reset()
-            parts.append(planner.plan(position[i:i + 1], yaw[i:i + 1]))
+            parts.append(planner.plan(position[i:i + 1], yaw[i:i + 1], budget=self.config.max_iterations,
+                                      t_cpu=self.config.t_cpu))
         return PlanResult(
             u_world=np.concatenate([p.u_world for p in parts]),
             u_body=np.concatenate([p.u_body for p in parts]),
@@ -132,6 +162,18 @@ class ReapNode(Node):
             compute_time_s=sum(p.compute_time_s for p in parts),
             u_sequence=np.concatenate([p.u_sequence for p in parts]),
         )
+
+    def _markers(self) -> list:
+        """Live markers: the last plan's predicted horizon per env and the inflated cylinders."""
+        out = []
+        if len(self.planners) == 1:
+            problem = self.planners[0].problem
+            out += markers.margin_markers(problem.centers, problem.inflation)
+        if self.last_plan is not None:
+            position, result = self.last_plan
+            horizons = markers.predicted_positions(position, result.u_sequence, self.config.dt)
+            out += markers.horizon_markers(horizons, result.valid)
+        return out
 
     # ------------------------------------------------------------------------ service
     async def on_plan(self, request, response):
@@ -176,6 +218,19 @@ class ReapNode(Node):
         self.stats["iterations"] += float(np.mean(result.iterations)) if len(result.iterations) else 0.0
         return response
 
+    def on_set_parameters(self, params: list) -> SetParametersResult:
+        """`ros2 param set` of the budget (DYNAMIC) or state_timeout, checked like at start-up."""
+        changes = {p.name: p.value for p in params if p.name in DYNAMIC}
+        try:
+            config = parameters.apply(self.config, changes)
+        except ValueError as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        self.config = config
+        for p in params:
+            if p.name == "state_timeout":
+                self.flags.state_timeout = float(p.value)
+        return SetParametersResult(successful=True)
+
     def log_stats(self) -> None:
         s = self.stats
         if s["calls"]:
@@ -189,13 +244,23 @@ class ReapNode(Node):
         self.stats["time"] = 0.0
 
 
+def config_from_flags(flags: argparse.Namespace) -> ReapConfig:
+    """ReapConfig's defaults with what the flags set (the ROS parameters then override both)."""
+    values = {field: getattr(flags, flag) for flag, field in CONFIG_FLAGS.items()}
+    values["t_cpu"] = values["t_cpu"] if values["t_cpu"] > 0 else None  # --t-cpu 0: iterations only
+    return dataclasses.replace(ReapConfig(), **values)
+
+
 def build_parser() -> argparse.ArgumentParser:
     defaults = ReapConfig()
     parser = argparse.ArgumentParser(
         prog="ros2 run pripg_planner_node reap",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
         description="REAP planner agent (anytime-feasible MPC, paper Section III) serving "
         f"{topics.PLAN} from {topics.PRIVILEGED_PREFIX}* topics. ROS parameters of the same "
-        "names override the flags.",
+        "names override the flags, and every ReapConfig field is a parameter too (`ros2 param "
+        "describe`; all of them: config/reap.yaml, `--ros-args --params-file config/reap.yaml`; "
+        "--iterations is max_iterations).",
     )
     parser.add_argument("--iterations", type=int, default=defaults.max_iterations,
                         help="primal-dual iterations per plan (budget)")
@@ -215,6 +280,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help="relax_push: outward speed per metre of margin depth (1/s)")
     parser.add_argument("--stats-period", dest="stats_period", type=float, default=10.0,
                         help="seconds between compute-time log lines (0: off)")
+    parser.add_argument("--viz-rate", dest="viz_rate", type=float, default=5.0,
+                        help=f"Hz of the live markers on {topics.VIZ_PLAN} (each env's predicted horizon, "
+                        "the inflated cylinders; published only while someone subscribes), 0: off "
+                        "(default: %(default)s)")
     return parser
 
 

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-# Domain ids that work with Fast DDS' default ports (FACTS.md: 0-101 and 215-232; 0 is the
+# Domain ids that work with Fast DDS' default ports (0-101 and 215-232, 233 fails; 0 is the
 # default everybody uses, so it is left out).
 DOMAIN_IDS = list(range(1, 102)) + list(range(215, 233))
 _LOCK_DIR = Path("/tmp/pripg-ros-domains")

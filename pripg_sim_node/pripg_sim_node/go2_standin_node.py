@@ -20,16 +20,24 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
 import time
 
 import numpy as np
+from geometry_msgs.msg import PoseStamped
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from std_msgs.msg import String
 
+from pripg_core import sport_api
 from pripg_core.arena import Arena
+from pripg_core.frames import HEADING_REF, yaw_from_quaternion
+from pripg_ros import entry, parameters
+from unitree_api.msg import Request, Response
+
 from .kinematic import KINEMATIC_FIT
 
-API_ID_STOP_MOVE = 1003
-API_ID_MOVE = 1008
+API_ID_STOP_MOVE = sport_api.STOP_MOVE
+API_ID_MOVE = sport_api.MOVE
 
 
 class KinematicGo2:
@@ -106,114 +114,108 @@ def to_y_up(pos: np.ndarray, quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.array([pos[0], pos[2], -pos[1]]), quat_mul(quat_mul(q_c_inv, quat), _Q_C)
 
 
+# Every flag is also a read-only ROS parameter of the same name (config/go2_standin.yaml).
+PARAMETERS = ["backend", "x", "y", "yaw", "pose_topic", "pose_rate", "frame_id", "up_axis", "noise", "dropout",
+              "move_timeout", "seed", "empty_arena"]
+RANGES = {"pose_rate": (1.0, None), "noise": (0.0, None), "dropout": (0.0, 1.0), "move_timeout": (0.0, None)}
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="go2_standin", description=__doc__.splitlines()[0])
-    p.add_argument("--backend", choices=["mujoco", "kinematic"], default="mujoco")
-    p.add_argument("--x", type=float, default=0.0)
-    p.add_argument("--y", type=float, default=-1.2)
-    p.add_argument("--yaw", type=float, default=math.pi / 2)
-    p.add_argument("--pose-topic", default="/vrpn_mocap/go2/pose")
-    p.add_argument("--pose-rate", type=float, default=120.0)
-    p.add_argument("--frame-id", default="world")
-    p.add_argument("--up-axis", choices=["z", "y"], default="z")
+    p = argparse.ArgumentParser(prog="go2_standin", description=__doc__.splitlines()[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--backend", choices=["mujoco", "kinematic"], default="mujoco",
+                   help="the MuJoCo Go2 under its walking policy, or the kinematic velocity lag")
+    p.add_argument("--x", type=float, default=0.0, help="start position x (m)")
+    p.add_argument("--y", type=float, default=-1.2, help="start position y (m)")
+    p.add_argument("--yaw", type=float, default=HEADING_REF, help="start heading (rad)")
+    p.add_argument("--pose-topic", default="/vrpn_mocap/go2/pose", help="PoseStamped topic published")
+    p.add_argument("--pose-rate", type=float, default=120.0, help="pose stream rate (Hz)")
+    p.add_argument("--frame-id", default="world", help="header.frame_id of the poses")
+    p.add_argument("--up-axis", choices=["z", "y"], default="z", help="pose frame: z-up, or Motive's y-up")
     p.add_argument("--noise", type=float, default=0.0, help="position noise std (m)")
     p.add_argument("--dropout", type=float, default=0.0, help="probability a pose is not sent")
-    p.add_argument("--move-timeout", type=float, default=0.5)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--move-timeout", type=float, default=0.5, help="a Move older than this means stop (s)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the noise and dropouts")
     p.add_argument("--empty-arena", action="store_true",
-                   help="no cylinders or walls (default: the paper's arena, reported in state.collided)")
+                   help="no cylinders or walls (without it: the paper's arena, reported in state.collided)")
     return p
 
 
-def main(argv: list[str] | None = None) -> int:
-    import rclpy
-    import rclpy.executors
-    from geometry_msgs.msg import PoseStamped
-    from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-    from rclpy.utilities import remove_ros_args
-    from std_msgs.msg import String
-    from unitree_api.msg import Request, Response
+class Go2StandinNode(Node):
+    """The robot (MuJoCo or kinematic) behind the sport interface, with its pose stream."""
 
-    from pripg_ros.entry import init_stoppable
+    def __init__(self, a: argparse.Namespace) -> None:
+        super().__init__("go2_standin")
+        parameters.declare_flags(self, a, build_parser(), PARAMETERS, ranges=RANGES)
+        self.a = a
+        arena = None if a.empty_arena else Arena()  # the paper's cylinders and walls, as in training
+        if a.backend == "mujoco":
+            from .go2_mujoco import Go2Sim
+            self.robot = Go2Sim(arena)
+            self.robot.reset(a.x, a.y, a.yaw)
+        else:
+            self.robot = KinematicGo2(a.x, a.y, a.yaw, arena=arena)
+        self.rng = np.random.default_rng(a.seed)
+        self.sport = SportState(a.move_timeout)
+        reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+        self.pose_pub = self.create_publisher(PoseStamped, a.pose_topic, qos_profile_sensor_data)
+        self.resp_pub = self.create_publisher(Response, "/api/sport/response", reliable)
+        self.log_pub = self.create_publisher(String, "/go2_standin/requests", reliable)
+        self.state_pub = self.create_publisher(String, "/go2_standin/state", reliable)
+        self.create_subscription(Request, "/api/sport/request", self.on_request, reliable)
+        self.create_timer(0.02, self.on_physics)
+        self.create_timer(1.0 / a.pose_rate, self.on_pose)
+        self.create_timer(0.1, self.on_state)
+        self.get_logger().info(f"Go2 stand-in ({a.backend}) at ({a.x:.2f}, {a.y:.2f}, {a.yaw:.2f}), "
+                               f"pose on {a.pose_topic} at {a.pose_rate:g} Hz ({a.up_axis}-up)")
 
-    argv = list(sys.argv if argv is None else argv)
-    a = build_parser().parse_args(remove_ros_args(argv)[1:])
-    arena = None if a.empty_arena else Arena()  # the paper's cylinders and walls, as in training
-    if a.backend == "mujoco":
-        from .go2_mujoco import Go2Sim
-        robot = Go2Sim(arena)
-        robot.reset(a.x, a.y, a.yaw)
-    else:
-        robot = KinematicGo2(a.x, a.y, a.yaw, arena=arena)
-    rng = np.random.default_rng(a.seed)
-    sport = SportState(a.move_timeout)
-    stop = init_stoppable(argv)
-    node = rclpy.create_node("go2_standin")
-    reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
-    pose_pub = node.create_publisher(PoseStamped, a.pose_topic, qos_profile_sensor_data)
-    resp_pub = node.create_publisher(Response, "/api/sport/response", reliable)
-    log_pub = node.create_publisher(String, "/go2_standin/requests", reliable)
-    state_pub = node.create_publisher(String, "/go2_standin/state", reliable)
-
-    def on_request(msg: Request) -> None:
+    def on_request(self, msg: Request) -> None:
         now = time.monotonic()
-        code = sport.request(msg.header.identity.api_id, msg.parameter, now)
-        log_pub.publish(String(data=json.dumps({"api_id": msg.header.identity.api_id,
-                                                "id": msg.header.identity.id,
-                                                "parameter": msg.parameter, "t": time.time(),
-                                                "code": code})))
+        code = self.sport.request(msg.header.identity.api_id, msg.parameter, now)
+        self.log_pub.publish(String(data=json.dumps({"api_id": msg.header.identity.api_id,
+                                                     "id": msg.header.identity.id,
+                                                     "parameter": msg.parameter, "t": time.time(),
+                                                     "code": code})))
         resp = Response()
         resp.header.identity.id = msg.header.identity.id
         resp.header.identity.api_id = msg.header.identity.api_id
         resp.header.status.code = code
-        resp_pub.publish(resp)
+        self.resp_pub.publish(resp)
 
-    def on_physics() -> None:
-        if a.backend == "mujoco":
-            robot.tick(sport.command(time.monotonic()))
+    def on_physics(self) -> None:
+        if self.a.backend == "mujoco":
+            self.robot.tick(self.sport.command(time.monotonic()))
         else:
-            robot.tick(sport.command(time.monotonic()), 0.02)
+            self.robot.tick(self.sport.command(time.monotonic()), 0.02)
 
-    def on_pose() -> None:
-        if a.dropout > 0 and rng.random() < a.dropout:
+    def on_pose(self) -> None:
+        a = self.a
+        if a.dropout > 0 and self.rng.random() < a.dropout:
             return
-        pos, quat = robot.pose()
+        pos, quat = self.robot.pose()
         if a.noise > 0:
-            pos = pos + rng.normal(0.0, a.noise, 3)
+            pos = pos + self.rng.normal(0.0, a.noise, 3)
         if a.up_axis == "y":
             pos, quat = to_y_up(pos, quat)
         msg = PoseStamped()
-        msg.header.stamp = node.get_clock().now().to_msg()
+        msg.header.stamp = self.get_clock().now().to_msg()
         msg.header.frame_id = a.frame_id
         msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in pos)
         o = msg.pose.orientation
         o.w, o.x, o.y, o.z = (float(v) for v in quat)
-        pose_pub.publish(msg)
+        self.pose_pub.publish(msg)
 
-    def on_state() -> None:
-        pos, quat = robot.pose()
-        yaw = math.atan2(2 * (quat[0] * quat[3] + quat[1] * quat[2]), 1 - 2 * (quat[2] ** 2 + quat[3] ** 2))
-        state_pub.publish(String(data=json.dumps({
+    def on_state(self) -> None:
+        pos, (w, x, y, z) = self.robot.pose()
+        yaw = yaw_from_quaternion(x, y, z, w)
+        self.state_pub.publish(String(data=json.dumps({
             "x": float(pos[0]), "y": float(pos[1]), "yaw": yaw,
-            "command": sport.command(time.monotonic()).tolist(),
-            "collided": bool(robot.collided()), "fallen": bool(robot.fallen())})))
+            "command": self.sport.command(time.monotonic()).tolist(),
+            "collided": bool(self.robot.collided()), "fallen": bool(self.robot.fallen())})))
 
-    node.create_subscription(Request, "/api/sport/request", on_request, reliable)
-    node.create_timer(0.02, on_physics)
-    node.create_timer(1.0 / a.pose_rate, on_pose)
-    node.create_timer(0.1, on_state)
-    node.get_logger().info(f"Go2 stand-in ({a.backend}) at ({a.x:.2f}, {a.y:.2f}, {a.yaw:.2f}), "
-                           f"pose on {a.pose_topic} at {a.pose_rate:g} Hz ({a.up_axis}-up)")
-    executor = rclpy.executors.SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        while not stop:
-            executor.spin_once(timeout_sec=0.05)
-    finally:
-        node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return 0
+
+def main(argv: list[str] | None = None) -> int:
+    return entry.run_node("go2_standin", Go2StandinNode, build_parser(), argv)
 
 
 if __name__ == "__main__":

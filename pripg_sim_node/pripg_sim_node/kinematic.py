@@ -173,5 +173,24 @@ class KinematicBackend:
         """position(), collided() and fallen() together (the env's step)."""
         return self.position(), self.collided(), self.fallen()
 
+    def snapshot(self) -> dict:
+        """The robots as copies: position, heading and its reference, velocity, yaw bias, and
+        the per-env obstacles (None: the arena's)."""
+        return {"p": self._p.copy(), "psi": self._psi.copy(), "psi_ref": self._psi_ref.copy(),
+                "v": self._v.copy(), "w_bias": self._w_bias.copy(),
+                "centers": None if self._centers is None else self._centers.copy()}
+
+    def restore(self, snap: dict, rng: np.random.Generator) -> None:
+        """Put a snapshot() back; rng: the env's generator (it draws the heading noise)."""
+        b = self.num_envs
+        values = {k: np.array(snap[k], dtype=np.float64) for k in ("p", "psi", "psi_ref", "v", "w_bias")}
+        for k, shape in (("p", (b, 2)), ("psi", (b,)), ("psi_ref", (b,)), ("v", (b, 2)), ("w_bias", (b,))):
+            if values[k].shape != shape:
+                raise ValueError(f"kinematic state {k} has shape {values[k].shape}, need {shape}")
+        self._p, self._psi, self._psi_ref = values["p"], values["psi"], values["psi_ref"]
+        self._v, self._w_bias = values["v"], values["w_bias"]
+        self._centers = None if snap["centers"] is None else np.array(snap["centers"], dtype=np.float64)
+        self._rng = rng
+
     def close(self) -> None:
         pass

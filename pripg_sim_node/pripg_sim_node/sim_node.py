@@ -5,37 +5,53 @@ order, the privileged state (step k+1, planner only) and the learner observation
 (step k+1). An ActionBatch with reset=true resets every environment and answers with step 0.
 The arena geometry is published latched on the privileged arena topic (again when per-episode
 obstacle randomization changes it). Bad action batches (wrong step, size, NaN/inf) are logged
-and do not step the environments. The node holds no algorithm: the env is pripg_sim_node's
-vector_env.
+and do not step the environments. The service pripg/sim_state (pripg_msgs/SimState) saves and
+restores every env's state (the learner's checkpoint holds it); the node keeps the state before
+its last step too, for a learner that lost the answer to its last action. The node holds no
+algorithm: the env is pripg_sim_node's vector_env.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from collections.abc import Sequence
 
 import numpy as np
 from rclpy.node import Node
 
 from pripg_core import topics
-from pripg_ros import codecs, entry, qos
 from pripg_core.task import TaskConfig
+from pripg_ros import codecs, entry, markers, parameters, qos
+from pripg_ros.live_viz import LiveMarkers
+
+from . import env_state
+from .env_state import EnvStateError
 from .vector_env import NavigationVectorEnv, make_vector_env
 
-
-PARAMETERS = ["backend", "num_envs", "seed", "randomize_obstacles", "obstacle_jitter", "t_max", "tick"]
+# The node's own flags, ROS parameters of the same names (config/sim.yaml).
+PARAMETERS = ["backend", "num_envs", "seed", "tick", "viz_rate"]
+# Flags that set the TaskConfig field of the same name. Every TaskConfig field is a ROS parameter
+# of its own name too (the arena's as arena.<field>; arena.obstacles flattened x0, y0, x1, ...).
+TASK_FLAGS = ["randomize_obstacles", "obstacle_jitter", "t_max"]
+RANGES = {"num_envs": (1, None), "viz_rate": (0.0, None)}
+TASK_RANGES = {"control_dt": (0.0, None), "t_max": (1, None), "fall_height": (0.0, None),
+               "obstacle_jitter": (0.0, None), "yaw_rate_limit": (0.0, None),
+               "arena.obstacle_radius": (0.0, None), "arena.goal_radius": (0.0, None),
+               "arena.robot_radius": (0.0, None), "arena.spawn_clearance": (0.0, None)}
 
 
 class SimNode(Node):
     def __init__(self, flags: argparse.Namespace) -> None:
         super().__init__("pripg_sim")
         from pripg_msgs.msg import ActionBatch, ArenaGeometry, ObservationBatch, PrivilegedStateBatch
+        from pripg_msgs.srv import SimState
 
-        entry.declare_flags_as_parameters(self, flags, PARAMETERS)
-        if flags.num_envs < 1:
-            raise ValueError(f"--num-envs must be >= 1, got {flags.num_envs}")
-        config = TaskConfig(t_max=flags.t_max, randomize_obstacles=flags.randomize_obstacles,
-                            obstacle_jitter=flags.obstacle_jitter)
+        parameters.declare_flags(self, flags, build_parser(), PARAMETERS, ranges=RANGES)
+        config = parameters.declare_config(
+            self, dataclasses.replace(TaskConfig(), **{name: getattr(flags, name) for name in TASK_FLAGS}),
+            ranges=TASK_RANGES)
+        parameters.warn_unused_overrides(self)
         backend_kwargs = {}
         if flags.backend == "mujoco":
             from .go2_mujoco import Go2Config
@@ -52,7 +68,12 @@ class SimNode(Node):
         self.state_pub = self.create_publisher(PrivilegedStateBatch, topics.PRIVILEGED_STATE, qos.BATCH_QOS)
         self.arena_pub = self.create_publisher(ArenaGeometry, topics.PRIVILEGED_ARENA, qos.LATCHED_QOS)
         self.create_subscription(ActionBatch, topics.ACTION, self.on_action, qos.BATCH_QOS)
+        self._ops = SimState.Request
+        self.previous: tuple[int, dict] | None = None  # (step, env snapshot) before the last step
+        self.create_service(SimState, topics.SIM_STATE, self.on_sim_state)
+        self.paths = markers.RecentPaths(self.env.num_envs)  # live markers (viz_rate)
         self._reset(seed)
+        self.viz = LiveMarkers(self, topics.VIZ, flags.viz_rate, self._markers)
         tick = ""
         if flags.backend == "mujoco":
             tick = " (compiled tick)" if self.env.backend.compiled is not None else " (Python tick)"
@@ -65,6 +86,7 @@ class SimNode(Node):
     def _reset(self, seed: int | None) -> None:
         obs, _ = self.env.reset(seed=seed)
         self.step_count = 0
+        self.previous = None
         self._publish_arena()
         b = self.env.num_envs
         zeros = np.zeros(b)
@@ -87,6 +109,7 @@ class SimNode(Node):
         except ValueError as err:
             self.get_logger().error(f"bad action batch ignored, no step: {err}")
             return
+        self.previous = (self.step_count, self.env.snapshot())
         obs, reward, terminated, truncated, info = self.env.step(actions)
         self.step_count += 1
         ended = info["ended"]
@@ -95,11 +118,62 @@ class SimNode(Node):
         self._publish(obs, info["final_obs"], reward, terminated, truncated,
                       info["outcome"], info if ended.any() else {}, ended)
 
-    def close(self) -> None:
+    # ---------------------------------------------------------------- save / restore
+    def on_sim_state(self, request, response):
+        """pripg/sim_state (pripg_msgs/SimState): GET the packed state at request.step (the
+        current step or the one before the last; -1: current), or SET one and publish that
+        step's privileged state and observation again (the planner needs the state)."""
+        response.num_envs = self.env.num_envs
+        try:
+            if request.op == self._ops.GET:
+                step, snap = self._state_at(int(request.step))
+                response.state = env_state.pack(snap)
+            elif request.op == self._ops.SET:
+                if request.step < 0:
+                    raise EnvStateError(f"SET needs the state's step, got {request.step}")
+                self.env.restore(env_state.unpack(bytes(request.state)))
+                step = self.step_count = int(request.step)
+                self.previous = None
+                self._publish_restored()
+                self.get_logger().info(f"envs restored at step {step}")
+            else:
+                raise EnvStateError(f"unknown op {request.op} (GET {self._ops.GET}, SET {self._ops.SET})")
+        except EnvStateError as err:
+            self.get_logger().error(f"sim state request refused: {err}")
+            response.ok, response.message, response.step = False, str(err), self.step_count
+            return response
+        response.ok, response.step = True, step
+        return response
+
+    def _state_at(self, step: int) -> tuple[int, dict]:
+        if step in (-1, self.step_count):
+            return self.step_count, self.env.snapshot()
+        if self.previous is not None and self.previous[0] == step:
+            return self.previous
+        raise EnvStateError(f"no state for step {step}: the sim is at step {self.step_count} and keeps "
+                            "only that one and the one before")
+
+    def _publish_restored(self) -> None:
+        """After a restore: the arena and the current step's messages, as episode starts (a
+        planner drops its warm starts)."""
+        self._publish_arena()
+        b = self.env.num_envs
+        obs, zeros = self.env.observation(), np.zeros(b)
+        self._publish(obs, obs, zeros, np.zeros(b, bool), np.zeros(b, bool), np.zeros(b, np.uint8), {},
+                      np.ones(b, bool))
+
+    def destroy_node(self) -> None:
         self.env.close()
-        self.destroy_node()
+        super().destroy_node()
 
     # -------------------------------------------------------------------------- output
+    def _markers(self) -> list:
+        """Live markers: the arena, each robot's heading and recent path (pripg_ros.markers)."""
+        priv = self.env.privileged()
+        arenas = self.env.arenas if self.env.config.randomize_obstacles else [self.env.arena]
+        return (markers.arena_markers(arenas) + markers.robot_markers(priv.position, priv.yaw)
+                + markers.path_markers(self.paths.paths()))
+
     def _publish_arena(self) -> None:
         arenas = self.env.arenas if self.env.config.randomize_obstacles else [self.env.arena]
         msg = codecs.arena_to_msg(arenas, self.arena_version)
@@ -120,6 +194,7 @@ class SimNode(Node):
         state.episode_start = [bool(v) for v in episode_start]
         state.state_dim = priv.full_state.shape[1]
         state.full_state = codecs.f32(priv.full_state)
+        self.paths.append(priv.position, episode_start)
         self.state_pub.publish(state)  # before the observation: the planner needs it first
 
         msg = observation_cls()
@@ -147,23 +222,34 @@ class SimNode(Node):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    task = TaskConfig()
     parser = argparse.ArgumentParser(
         prog="ros2 run pripg_sim_node sim",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
         description="Lock-step navigation envs (paper Section VI): learner observations on "
         f"{topics.OBSERVATION}, actions on {topics.ACTION}, planner state and arena on "
-        f"{topics.PRIVILEGED_PREFIX}*. ROS parameters of the same names override the flags.",
+        f"{topics.PRIVILEGED_PREFIX}*. ROS parameters of the same names override the flags, and every "
+        "TaskConfig field is a parameter too (`ros2 param describe`; all of them: config/sim.yaml, "
+        "`--ros-args --params-file config/sim.yaml`).",
     )
-    parser.add_argument("--backend", choices=["mujoco", "kinematic"], default="mujoco")
-    parser.add_argument("--num-envs", dest="num_envs", type=int, default=8)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--backend", choices=["mujoco", "kinematic"], default="mujoco",
+                        help="the MuJoCo Go2 under its walking policy, or the kinematic model of the same "
+                        "interface")
+    parser.add_argument("--num-envs", dest="num_envs", type=int, default=8,
+                        help="environments B stepped per action batch")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the start-up reset (spawns)")
     parser.add_argument("--randomize-obstacles", dest="randomize_obstacles", action="store_true",
                         help="move every cylinder by up to --obstacle-jitter per episode (a harder POMDP)")
-    parser.add_argument("--obstacle-jitter", dest="obstacle_jitter", type=float, default=0.15)
-    parser.add_argument("--t-max", dest="t_max", type=int, default=8000,
+    parser.add_argument("--obstacle-jitter", dest="obstacle_jitter", type=float, default=task.obstacle_jitter,
+                        help="half-width of the uniform per-axis obstacle displacement (m)")
+    parser.add_argument("--t-max", dest="t_max", type=int, default=task.t_max,
                         help="T_max, episode time limit in steps (a truncation)")
     parser.add_argument("--tick", choices=["auto", "compiled", "python"], default="auto",
                         help="MuJoCo control tick: compiled C (python -m pripg_sim_node.go2_tick builds it), "
                         "Python, or auto: compiled where it is built")
+    parser.add_argument("--viz-rate", dest="viz_rate", type=float, default=5.0,
+                        help=f"Hz of the live markers on {topics.VIZ} (arena, robots, recent paths; "
+                        "published only while someone subscribes), 0: off (default: %(default)s)")
     return parser
 
 

@@ -4,7 +4,7 @@ Observation s_t = [x, y, x_goal, y_goal] (eq. sObs), float32; action u_t = body-
 in [-0.7, 0.7]^2 m/s (the agent's action bounds of Section VI-C). Obstacles and heading are not
 in s_t: they are privileged (privileged(), eq. zObs), for the planner agent only.
 
-Same-step autoreset (gymnasium AutoresetMode.SAME_STEP, INTERFACES.md): when an env ends, the
+Same-step autoreset (gymnasium AutoresetMode.SAME_STEP): when an env ends, the
 obs returned by step() is the first observation of its next episode and info["final_obs"] holds
 s_{t+1} of every env. Seeding: reset(seed=k) reseeds the single generator that draws spawns,
 obstacle randomization and backend noise, so the same seed and actions give identical
@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import logging
 import math
+from dataclasses import replace
 from typing import Any
 
 import gymnasium as gym
@@ -23,11 +24,13 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 
 from pripg_core.arena import Arena
 from pripg_core.privileged import PrivilegedState
-from pripg_core.task import TIMEOUT, TaskConfig
+from pripg_core.task import ACTION_LIMIT, TIMEOUT, TaskConfig
+
+from . import env_state
+from .env_state import EnvStateError
 
 logger = logging.getLogger(__name__)
 
-ACTION_LIMIT = 0.7
 
 
 class NavigationVectorEnv(VectorEnv):
@@ -69,16 +72,20 @@ class NavigationVectorEnv(VectorEnv):
         obs[:, 2:] = self._goal
         return obs
 
-    def _reset_envs(self, index: np.ndarray) -> None:
+    def _reset_envs(self, index: np.ndarray, spawns: np.ndarray | None = None) -> None:
+        """Start new episodes in envs `index`; spawns (len(index), 2) fixes their positions
+        instead of drawing them (obstacles are still randomized when configured)."""
         cfg = self.config
         arenas = None
-        spawns = np.empty((len(index), 2))
+        fixed = spawns is not None
+        spawns = np.array(spawns, dtype=np.float64) if fixed else np.empty((len(index), 2))
         if cfg.randomize_obstacles:
             arenas = [cfg.arena.randomized(self._rng, cfg.obstacle_jitter) for _ in index]
             for k, (i, a) in enumerate(zip(index.tolist(), arenas)):
                 self.arenas[i] = a
-                spawns[k] = a.sample_spawns(self._rng, 1)[0]
-        else:
+                if not fixed:
+                    spawns[k] = a.sample_spawns(self._rng, 1)[0]
+        elif not fixed:
             spawns[:] = cfg.arena.sample_spawns(self._rng, len(index))
         yaws = np.full(len(index), cfg.arena.spawn_yaw)
         self.backend.reset_envs(index, spawns, yaws, self._rng, arenas)
@@ -91,9 +98,15 @@ class NavigationVectorEnv(VectorEnv):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
+        """options={"spawns": (B, 2) array}: fixed spawn positions for this reset (the same
+        spawns for several policies); episodes after an autoreset draw theirs as usual."""
         if seed is not None:
             self._rng = np.random.default_rng(seed)
-        self._reset_envs(np.arange(self.num_envs))
+        spawns = None if not options or options.get("spawns") is None else \
+            np.asarray(options["spawns"], dtype=np.float64)
+        if spawns is not None and spawns.shape != (self.num_envs, 2):
+            raise ValueError(f"options['spawns'] must have shape ({self.num_envs}, 2), got {spawns.shape}")
+        self._reset_envs(np.arange(self.num_envs), spawns)
         self._pos = self.backend.position()
         self._needs_reset = False
         return self._obs(self._pos), {"spawn": self._spawn.copy()}
@@ -160,6 +173,57 @@ class NavigationVectorEnv(VectorEnv):
         return PrivilegedState(self.backend.position(), self.backend.yaw(),
                                self.backend.full_state())
 
+    def observation(self) -> np.ndarray:
+        """s_t of every env now (what the last step() or reset() returned as obs)."""
+        return self._obs(self._pos)
+
+    # ------------------------------------------------------------------- save / restore
+    def snapshot(self) -> dict[str, Any]:
+        """Everything the next steps depend on, as copies: the backend's robots, the episode
+        counters (return, length, path, spawn, last position), the per-env obstacles when they
+        are randomized, and the generator's state. restore() puts it back: the same actions
+        then give the same trajectories as from the moment of the snapshot."""
+        return {"num_envs": self.num_envs, "backend": type(self.backend).__name__,
+                "rng": self._rng.bit_generator.state, "needs_reset": self._needs_reset,
+                "return": self._return.copy(), "length": self._length.copy(), "path": self._path.copy(),
+                "spawn": self._spawn.copy(), "pos": self._pos.copy(),
+                "obstacles": ([a.obstacle_centers() for a in self.arenas]
+                              if self.config.randomize_obstacles else None),
+                "robots": self.backend.snapshot()}
+
+    def restore(self, snap: dict[str, Any]) -> None:
+        """Put a snapshot() back (of an env with the same backend and number of envs)."""
+        if snap.get("num_envs") != self.num_envs or snap.get("backend") != type(self.backend).__name__:
+            raise EnvStateError(f"state of {snap.get('num_envs')} {snap.get('backend')} envs, this env has "
+                                f"{self.num_envs} {type(self.backend).__name__}")
+        if (snap["obstacles"] is None) == bool(self.config.randomize_obstacles):
+            raise EnvStateError("state and env differ in obstacle randomization")
+        try:
+            b = self.num_envs
+            arrays = {k: np.array(snap[k], dtype=d) for k, d in
+                      (("return", np.float64), ("length", np.int64), ("path", np.float64),
+                       ("spawn", np.float64), ("pos", np.float64))}
+            if any(a.shape[:1] != (b,) for a in arrays.values()):
+                raise EnvStateError(f"state arrays are not of {b} envs")
+            self.backend.restore(snap["robots"], self._rng)
+            self._rng.bit_generator.state = snap["rng"]
+        except (KeyError, TypeError, ValueError) as exc:
+            raise EnvStateError(f"inconsistent env state: {str(exc).splitlines()[0]}") from None
+        self._return, self._length, self._path = arrays["return"], arrays["length"], arrays["path"]
+        self._spawn, self._pos = arrays["spawn"], arrays["pos"]
+        if snap["obstacles"] is not None:
+            self.arenas = [replace(self.config.arena, obstacles=tuple(map(tuple, np.asarray(c).tolist())))
+                           for c in snap["obstacles"]]
+        self._needs_reset = bool(snap["needs_reset"])
+
+    def get_state(self) -> dict[str, Any]:
+        """The snapshot packed as bytes (env_state.pack), plain data a checkpoint can hold."""
+        return {"sim_state": env_state.pack(self.snapshot())}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restore get_state()'s result; EnvStateError if it does not fit this env."""
+        self.restore(env_state.unpack(state["sim_state"]))
+
     def close(self, **kwargs: Any) -> None:
         if not self.closed:
             self.backend.close()
@@ -173,7 +237,7 @@ def make_vector_env(
     config: TaskConfig | None = None,
     **backend_kwargs: Any,
 ) -> NavigationVectorEnv:
-    """The navigation vector env on the "kinematic" or "mujoco" backend (INTERFACES.md).
+    """The navigation vector env on the "kinematic" or "mujoco" backend.
 
     backend_kwargs go to the backend (kinematic: fit=KinematicFit; mujoco: see
     go2_mujoco.Go2MujocoBackend).
@@ -192,3 +256,13 @@ def make_vector_env(
     else:
         raise ValueError(f"backend must be 'kinematic' or 'mujoco', got {backend!r}")
     return NavigationVectorEnv(impl, config, seed=seed)
+
+
+def make_mujoco_vector_env(num_envs: int = 1, **kwargs: Any) -> NavigationVectorEnv:
+    """Vector entry point of PriPG/Go2Arena-v0 (the MuJoCo Go2 backend)."""
+    return make_vector_env("mujoco", num_envs, **kwargs)
+
+
+def make_kinematic_vector_env(num_envs: int = 1, **kwargs: Any) -> NavigationVectorEnv:
+    """Vector entry point of PriPG/KinematicArena-v0 (the kinematic backend)."""
+    return make_vector_env("kinematic", num_envs, **kwargs)

@@ -60,12 +60,12 @@ def _stop_recorder(proc, bag: Path) -> None:
 
 def record_rollout(out: Path, processes: ProcessManager, ros: RosClient) -> None:
     import numpy as np
-    from pripg_msgs.msg import ActionBatch, ObservationBatch
-    from pripg_msgs.srv import Plan
+    from bag_harness import wait_for_recorder
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-    from bag_harness import wait_for_recorder
     from pripg_core import topics
+    from pripg_msgs.msg import ActionBatch, ObservationBatch
+    from pripg_msgs.srv import Plan
     from pripg_ros import codecs, qos
 
     bag = out / "rollout_bag"
@@ -110,6 +110,7 @@ def record_rollout(out: Path, processes: ProcessManager, ros: RosClient) -> None
 
 def record_deploy(out: Path, processes: ProcessManager, ros: RosClient) -> None:
     from bag_harness import wait_for_recorder
+
     from pripg_deploy_node.demo_policy import write_demo_policy
 
     bag = out / "deploy_bag"

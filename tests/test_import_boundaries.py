@@ -1,0 +1,145 @@
+"""The package layout's import rules, checked from the source (ast), not by convention.
+
+- pripg_core imports no rclpy and no other PriPG-RL package: it is what every package shares.
+- The planner and deploy packages never import the simulator package; in the learner only the
+  composition roots (the entry modules that wire env, planner and learner together) may import
+  the simulator or the planner package.
+- Only the recording and replay paths import pripg_bag.
+- Every package's package.xml declares exactly the ROS packages and rosdep keys it imports, and
+  every PyPI-only import is pinned in requirements.txt.
+"""
+
+from __future__ import annotations
+
+import ast
+import re
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+PACKAGES = ["pripg_core", "pripg_ros", "pripg_bag", "pripg_sim_node", "pripg_planner_node",
+            "pripg_learner_node", "pripg_deploy_node"]
+
+# ROS packages (exec_depend by name) that Python code imports as modules of the same name.
+ROS_MODULES = {"rclpy", "std_msgs", "geometry_msgs", "nav_msgs", "sensor_msgs", "visualization_msgs",
+               "builtin_interfaces", "rcl_interfaces", "rosidl_runtime_py", "rosbag2_py", "ament_index_python",
+               "unitree_api", "pripg_msgs", *PACKAGES}
+# Python modules with a rosdep key of their own.
+ROSDEP_KEYS = {"numpy": "python3-numpy", "scipy": "python3-scipy", "matplotlib": "python3-matplotlib",
+               "yaml": "python3-yaml", "ruamel": "python3-ruamel.yaml"}
+# Python modules without a rosdep key on Ubuntu 24.04: PyPI only, pinned in requirements.txt.
+PYPI_ONLY = {"torch": "torch", "mujoco": "mujoco", "onnxruntime": "onnxruntime", "osqp": "osqp",
+             "gymnasium": "gymnasium", "rosbags": "rosbags", "mcap": "mcap", "tqdm": "tqdm", "ray": "ray",
+             "imageio": "imageio", "imageio_ffmpeg": "imageio-ffmpeg", "PIL": "pillow", "safetensors": "safetensors"}
+
+# Learner modules that wire the env, planner and learner together (and so may import them).
+LEARNER_COMPOSITION_ROOTS = {"train_node.py", "evaluate_node.py"}
+# The recording and replay paths: the only importers of pripg_bag.
+BAG_IMPORTERS = {("pripg_learner_node", "train_node.py"),
+                 ("pripg_deploy_node", "runtime.py")}
+
+
+def _modules(pkg: str) -> dict[str, set[str]]:
+    """Top-level modules each source file of `pkg` imports (function-level imports included)."""
+    out: dict[str, set[str]] = {}
+    for path in sorted((REPO / pkg / pkg).rglob("*.py")):
+        names: set[str] = set()
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                names.update(alias.name.split(".")[0] for alias in node.names)
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names.add(node.module.split(".")[0])
+        out[str(path.relative_to(REPO / pkg / pkg))] = names - {pkg}
+    return out
+
+
+def _run_time_uses(pkg: str) -> set[str]:
+    """Project packages that `pkg` uses without importing them: a node it starts by package name
+    (a string literal equal to the name) or an env it makes by Gymnasium id ("pkg:Env-v0")."""
+    used: set[str] = set()
+    for path in (REPO / pkg / pkg).rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Constant) and isinstance(node.value, str):
+                name = node.value.split(":", 1)[0]
+                if name in PACKAGES and name != pkg and (node.value == name or ":" in node.value):
+                    used.add(name)
+    return used
+
+
+def _declared(pkg: str) -> set[str]:
+    root = ET.parse(REPO / pkg / "package.xml").getroot()
+    return {e.text.strip() for tag in ("depend", "exec_depend") for e in root.iter(tag)}
+
+
+def _dependency_of(module: str) -> str | None:
+    """The package.xml key a module needs; None for the standard library and PyPI-only modules."""
+    if module in ROS_MODULES:
+        return module
+    if module in ROSDEP_KEYS:
+        return ROSDEP_KEYS[module]
+    return None
+
+
+def _classify_unknown(module: str) -> bool:
+    return (module in sys.stdlib_module_names or module == "__future__" or module in ROS_MODULES
+            or module in ROSDEP_KEYS or module in PYPI_ONLY)
+
+
+@pytest.mark.parametrize("pkg", PACKAGES)
+def test_package_xml_declares_exactly_what_the_package_imports(pkg):
+    imported = set().union(*_modules(pkg).values())
+    unknown = sorted(m for m in imported if not _classify_unknown(m))
+    assert not unknown, f"{pkg} imports {unknown}: classify them in this test (ROS package, rosdep key or PyPI)"
+    needed = {d for d in map(_dependency_of, imported) if d} | _run_time_uses(pkg)
+    declared = _declared(pkg)
+    assert needed <= declared, f"{pkg}/package.xml lacks {sorted(needed - declared)}"
+    assert declared <= needed, f"{pkg}/package.xml declares {sorted(declared - needed)}, which it never imports"
+
+
+def test_every_pypi_only_import_is_pinned_in_requirements():
+    pinned = {re.split(r"[=<>\[ ;]", line, maxsplit=1)[0].lower()
+              for line in (REPO / "requirements.txt").read_text().splitlines() if "==" in line}
+    for pkg in PACKAGES:
+        for module in set().union(*_modules(pkg).values()) & set(PYPI_ONLY):
+            assert PYPI_ONLY[module].lower() in pinned, f"{pkg} imports {module}: pin {PYPI_ONLY[module]} in requirements.txt"
+
+
+def test_core_imports_no_rclpy_and_no_other_project_package():
+    for source, names in _modules("pripg_core").items():
+        assert not names & (ROS_MODULES - {"pripg_core"}), f"pripg_core/{source} imports {sorted(names & ROS_MODULES)}"
+
+
+@pytest.mark.parametrize("pkg", ["pripg_planner_node", "pripg_deploy_node", "pripg_ros", "pripg_bag"])
+def test_only_the_sim_package_and_composition_roots_import_the_simulator(pkg):
+    for source, names in _modules(pkg).items():
+        assert "pripg_sim_node" not in names, f"{pkg}/{source} imports pripg_sim_node"
+
+
+def test_learner_algorithm_modules_import_neither_simulator_nor_planner():
+    for source, names in _modules("pripg_learner_node").items():
+        if Path(source).name in LEARNER_COMPOSITION_ROOTS:
+            continue
+        bad = names & {"pripg_sim_node", "pripg_planner_node"}
+        assert not bad, f"pripg_learner_node/{source} imports {sorted(bad)}: only {sorted(LEARNER_COMPOSITION_ROOTS)} may"
+
+
+def test_only_recording_and_replay_paths_import_pripg_bag():
+    for pkg in PACKAGES:
+        if pkg == "pripg_bag":
+            continue
+        for source, names in _modules(pkg).items():
+            if "pripg_bag" in names:
+                assert (pkg, Path(source).name) in BAG_IMPORTERS, f"{pkg}/{source} imports pripg_bag"
+
+
+def test_the_rules_catch_a_violation(tmp_path, monkeypatch):
+    """The checks above read real imports: a planted import of the simulator is found."""
+    fake = tmp_path / "pripg_planner_node" / "pripg_planner_node"
+    fake.mkdir(parents=True)
+    (fake / "leak.py").write_text("def f():\n    from pripg_sim_node.vector_env import make_vector_env\n")
+    monkeypatch.setattr(sys.modules[__name__], "REPO", tmp_path)
+    with pytest.raises(AssertionError, match="imports pripg_sim_node"):
+        test_only_the_sim_package_and_composition_roots_import_the_simulator("pripg_planner_node")
