@@ -12,7 +12,10 @@ the stop guard and the final StopMove's acknowledgement included), drive_s from 
 the stand-in executed to its first StopMove.
 
     .venv/bin/python benchmarks/bench_deploy_course.py --policy runs/<run>/checkpoints/policy_best.pt [--spawns 6]
-        [--pose-rate 120]
+        [--pose-rate 120] [--plot course.png]
+
+--plot draws the stand-in's path of every spawn over the arena (plotting.plot_episodes),
+coloured by outcome (reached, collided, fallen, other).
 
 --pose-rate is the stand-in's pose rate: 120 Hz (Motive's default) keeps the deploy node on its
 50 Hz timer, 100 Hz makes its default `--trigger auto` follow the poses.
@@ -66,19 +69,22 @@ def run_spawn(policy: str, x: float, y: float, log_dir: Path, timeout: float,
                 "collided": any(t["collided"] for t in trace), "fallen": any(t["fallen"] for t in trace),
                 "drive_s": round(stops[0] - moves[0], 2) if stops else None,  # first Move to StopMove
                 "last_request_stop": bool(reqs) and reqs[-1]["api_id"] == 1003,
-                "status_while_running": dict(triggers)}  # 2 Hz samples: what drove the cycles
+                "status_while_running": dict(triggers),  # 2 Hz samples: what drove the cycles
+                "path": [[t["x"], t["y"]] for t in trace]}  # the stand-in's positions (for --plot)
     finally:
         processes.stop_all()
         ros.close()
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     parser.add_argument("--policy", required=True)
     parser.add_argument("--spawns", type=int, default=6)
     parser.add_argument("--seed", type=int, default=7)
     parser.add_argument("--timeout", type=float, default=90.0, help="seconds per spawn")
     parser.add_argument("--pose-rate", type=float, default=120.0, help="the stand-in's pose rate (Hz)")
+    parser.add_argument("--plot", default=None, metavar="PNG", help="draw every spawn's path to this PNG")
     args = parser.parse_args()
     isolate_ros_environment(reserve_domain_id())
     from pripg_core.arena import Arena
@@ -91,9 +97,17 @@ def main() -> None:
             log_dir.mkdir()
             results.append(run_spawn(args.policy, float(x), float(y), log_dir, args.timeout,
                                      args.pose_rate))
-            print(json.dumps(results[-1]), flush=True)
+            print(json.dumps({k: v for k, v in results[-1].items() if k != "path"}), flush=True)
     reached = [r for r in results if r["exit_code"] == 0 and r["goal_distance"] < arena.goal_radius + 0.05
                and not r["collided"] and not r["fallen"] and r["last_request_stop"]]
+    if args.plot:
+        from pripg_core.task import COLLISION, FALL, SUCCESS, TIMEOUT
+        from pripg_learner_node.plotting import plot_episodes
+
+        outcomes = [SUCCESS if r in reached else COLLISION if r["collided"] else FALL if r["fallen"] else TIMEOUT
+                    for r in results]
+        plot_episodes(arena, [np.asarray(r["path"]) for r in results], args.plot, outcomes,
+                      title=f"go2 --policy {Path(args.policy).name}: {len(reached)}/{len(results)} reached")
     print(json.dumps({"benchmark": "deploy_course", "policy": args.policy, "pose_rate_hz": args.pose_rate,
                       "spawns": len(results),
                       "reached_goal_without_collision": len(reached),
