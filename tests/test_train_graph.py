@@ -62,7 +62,8 @@ def test_trains_on_two_sim_namespaces_and_never_subscribes_privileged(processes,
 def test_training_goes_on_when_the_planner_dies(processes, ros, tmp_path):
     processes.ros2_run("pripg_sim_node", "sim", "--backend", "kinematic", "--num-envs", "3")
     reap = processes.ros2_run("pripg_planner_node", "reap")
-    train = processes.ros2_run("pripg_learner_node", "train", *TRAIN, "--steps", "1500",
+    # 3000 steps: with the compiled planner 1500 could end before the kill at the first log row
+    train = processes.ros2_run("pripg_learner_node", "train", *TRAIN, "--steps", "3000",
                                "--plan-timeout", "0.05", "--out", str(tmp_path / "run"))
     run = tmp_path / "run"
     deadline = time.monotonic() + 60
@@ -72,7 +73,7 @@ def test_training_goes_on_when_the_planner_dies(processes, ros, tmp_path):
     reap.stop(signal.SIGKILL)
     assert _wait_exit(train, 120) == 0, train.output()[-3000:]
     summary = _summary(train)
-    assert summary["env_steps"] >= 1500
+    assert summary["env_steps"] >= 3000
     assert summary["planner_unanswered_steps"] > 0
     assert "planner unavailable" in train.output()
 

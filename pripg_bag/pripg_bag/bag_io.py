@@ -28,7 +28,6 @@ topic itself.
 
 from __future__ import annotations
 
-import json
 import logging
 import os
 import signal
@@ -451,12 +450,6 @@ def _qos_from_metadata(metadata: Mapping[str, str]) -> list[dict[str, Any]]:
     return [dict(p) for p in data] if isinstance(data, list) else []
 
 
-def read_messages(path: str | os.PathLike, topics: Iterable[str] | None = None) -> list[BagMessage]:
-    """All messages of a bag (of `topics`), in time order."""
-    with BagReader(path) as reader:
-        return list(reader.messages(topics))
-
-
 # ------------------------------------------------------------------ commands for the nodes
 def _ros2() -> list[str]:
     venv_ros2 = Path(sys.prefix) / "bin" / "ros2"
@@ -531,7 +524,3 @@ def stop_recorder(popen: subprocess.Popen, timeout: float = 10.0) -> int:
     return int(popen.returncode)
 
 
-def custom_json(reader: BagReader, key: str) -> Any:
-    """A JSON value stored in the bag's custom_data (None when absent)."""
-    value = reader.custom_data.get(key)
-    return None if value is None else json.loads(value)

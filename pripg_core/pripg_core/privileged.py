@@ -41,7 +41,3 @@ class PrivilegedState:
     @property
     def num_envs(self) -> int:
         return int(self.position.shape[0])
-
-    def subset(self, index: np.ndarray) -> PrivilegedState:
-        """The state of a subset of environments (boolean mask or integer index)."""
-        return PrivilegedState(self.position[index], self.yaw[index], self.full_state[index])

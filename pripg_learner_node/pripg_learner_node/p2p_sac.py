@@ -84,11 +84,6 @@ def anchor_loss(mu: torch.Tensor, xi: torch.Tensor, gate: torch.Tensor,
     return (beta * gate.detach() * planner_valid * imitation_loss(mu, xi)).mean()
 
 
-def total_actor_loss(sac_loss: torch.Tensor, anchor: torch.Tensor) -> torch.Tensor:
-    """eq. (TotalActorLoss): L_pi = L_SAC + L_anchor."""
-    return sac_loss + anchor
-
-
 def behavior_substitution(policy_action: np.ndarray, planner_action: np.ndarray | None,
                           planner_valid: np.ndarray | None, maturity: int) -> np.ndarray:
     """eq. (BehaviorSubstitution): u = u_dagger if M_t = 0 and h = 1, else u~ (batched)."""

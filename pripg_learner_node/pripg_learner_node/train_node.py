@@ -58,7 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=_HelpFormatter,
         description="Train P2P-SAC (paper Algorithm 1) or a baseline on the Go2 arena. Defaults: "
         "the CPU protocol, config/cpu.yaml (P2P-SAC, MuJoCo Go2, 8 envs, 300k env steps: plateau "
-        "T_p = 80k, annealing T_d = 20k, then maturity; about 10 min on the 2-core development CPU); "
+        "T_p = 80k, annealing T_d = 20k, then maturity; about 8 min on the 2-core development CPU); "
         "--paper gives the paper's (config/paper.yaml: 1M, T_p = 1e5, T_d = 0). Precedence: the "
         "protocol file < these flags < --set. The run's config.json holds the resolved configuration.",
     )
@@ -78,8 +78,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="total env steps (default: the protocol's, 300k; --paper 1M)")
     p.add_argument("--plateau-steps", type=int, default=None,
                    help="T_p of the maturity schedule; Accelerated SAC's plateau follows, keeping its "
-                   "T_d / T_p")
-    p.add_argument("--anneal-steps", type=int, default=None, help="T_d of the maturity schedule (paper: 0)")
+                   "T_d / T_p (default: the protocol's, 80k)")
+    p.add_argument("--anneal-steps", type=int, default=None,
+                   help="T_d of the maturity schedule (default: the protocol's, 20k; paper: 0)")
     p.add_argument("--seed", type=int, default=None,
                    help="seeds python, numpy, torch and the envs (default: the protocol's, 0)")
     p.add_argument("--device", default=None,

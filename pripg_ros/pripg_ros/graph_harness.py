@@ -16,8 +16,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -208,10 +207,3 @@ class RosClient:
         rclpy.shutdown(context=self.context)
 
 
-@contextmanager
-def ros_client(name: str = "pripg_test_client") -> Iterator[RosClient]:
-    client = RosClient(name)
-    try:
-        yield client
-    finally:
-        client.close()
