@@ -179,8 +179,9 @@ class _Recorder:
     """Turns a stream of vector steps into Episode records: returns, lengths, and (with
     trajectories) every env's positions since its episode started."""
 
-    def __init__(self, env, obs: np.ndarray, trajectories: bool) -> None:
-        self.env = env
+    def __init__(self, env, obs: np.ndarray, trajectories: bool,
+                 on_reset: Callable[[np.ndarray | None], None] | None = None) -> None:
+        self.env, self.on_reset = env, None
         self.num_envs = obs.shape[0]
         self.trajectories = trajectories and obs.shape[1] >= 2
         self.ep_return = np.zeros(self.num_envs)
@@ -188,9 +189,14 @@ class _Recorder:
         self.history: list[np.ndarray] = []  # positions (B, 2) at the start of each step
         self.arenas: list = [None] * self.num_envs
         self.restart(obs, np.ones(self.num_envs, bool))
+        self.on_reset = on_reset  # on_reset(mask) from here on: episodes that end after a step
+        if on_reset is not None:
+            on_reset(None)  # the env was just reset: every env starts an episode
 
     def restart(self, obs: np.ndarray, mask: np.ndarray) -> None:
         """Episodes begin in the envs of `mask` (obs: their first observations)."""
+        if self.on_reset is not None and mask.any():
+            self.on_reset(mask)
         self.ep_return[mask] = 0.0
         self.ep_len[mask] = 0
         if self.trajectories:
@@ -226,9 +232,7 @@ class _Recorder:
 
 def _run_drawn(act, env, num_episodes, seed, max_steps, trajectories, on_episode, on_reset) -> list[Episode]:
     obs, _ = env.reset(seed=seed)
-    if on_reset is not None:
-        on_reset(None)
-    rec = _Recorder(env, obs, trajectories)
+    rec = _Recorder(env, obs, trajectories, on_reset)
     num_envs = rec.num_envs
     quota = np.full(num_envs, -(-num_episodes // num_envs))
     done_count = np.zeros(num_envs, int)
@@ -247,8 +251,6 @@ def _run_drawn(act, env, num_episodes, seed, max_steps, trajectories, on_episode
                 if on_episode is not None:
                     on_episode(ep)
         rec.restart(obs, ended)
-        if on_reset is not None and ended.any():
-            on_reset(ended)
         steps += 1
         if max_steps is not None and steps >= max_steps:
             break
@@ -270,9 +272,7 @@ def _run_fixed(act, env, spawns, seed, max_steps, trajectories, on_step, on_epis
         ids[:len(chunk)] = np.arange(first, first + len(chunk))
         padded = np.vstack([chunk, np.repeat(chunk[-1:], num_envs - len(chunk), axis=0)])
         obs, _ = env.reset(seed=None if seed is None else seed + r, options={"spawns": padded})
-        if on_reset is not None:
-            on_reset(None)
-        rec = _Recorder(env, obs, trajectories)
+        rec = _Recorder(env, obs, trajectories, on_reset)
         while np.any(ids >= 0):
             if max_steps is not None and steps >= max_steps:
                 return sorted(episodes, key=lambda e: e.index)
@@ -289,8 +289,6 @@ def _run_fixed(act, env, spawns, seed, max_steps, trajectories, on_step, on_epis
                 if on_episode is not None:
                     on_episode(ep)
             rec.restart(obs, ended)
-            if on_reset is not None and ended.any():
-                on_reset(ended)
             steps += 1
     return sorted(episodes, key=lambda e: e.index)
 
