@@ -9,7 +9,10 @@ and writes into --out:
     table1.csv, table1.md        mean +- std over seeds: success %, crash %, path optimality,
                                  runtime (s), average velocity (m/s) of each run's best policy
                                  on fresh spawns, and the success % of the run's last
-                                 periodic evaluation (the policy at the end of training)
+                                 periodic evaluation (the policy at the end of training);
+                                 every finished run under runs/ is a seed of its row, those of
+                                 earlier invocations too (a protocol run in parts, seeds or
+                                 rows added later)
     training_curves.png          episodic reward and success rate vs env steps (mean +- std)
     runs/<algo>-s<seed>/         the run folders (a rerun skips finished runs, and evaluations
                                  whose policy did not change: table1_eval.json)
@@ -59,9 +62,14 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "config"
 PROTOCOLS = ("smoke", "cpu", "paper")  # config/<name>.yaml, each with a `reproduce` section
-ALGOS = ["p2p_sac", "accel_sac", "sac", "ppo"]
+ALGOS = ["p2p_sac", "accel_sac", "accel_sac_sub", "sac", "ppo"]  # the rows of Table I, in order
+# a row that trains another algorithm with overrides of its own: Accelerated SAC as this
+# project ran it before it followed the paper's text (the planner's action executed during
+# the plateau, one of P2P-SAC's mechanisms), kept as a labelled row beside the paper's baseline
+VARIANTS = {"accel_sac_sub": ("accel_sac", {"accel.substitute_during_plateau": True})}
 METRICS = ["success_rate", "crash_rate", "path_optimality", "runtime_s", "average_velocity"]
-LABELS = {"p2p_sac": "P2P-SAC", "accel_sac": "Accelerated SAC", "sac": "SAC", "ppo": "PPO", "reap": "REAP"}
+LABELS = {"p2p_sac": "P2P-SAC", "accel_sac": "Accelerated SAC", "accel_sac_sub": "Accelerated SAC + substitution",
+          "sac": "SAC", "ppo": "PPO", "reap": "REAP"}
 PAPER = {"p2p_sac": "100 / 0 / 1.060", "accel_sac": "35 / 65 / 1.100", "reap": "100 / 0 / 1.10",
          "sac": "0 / - / -", "ppo": "0 / - / -"}
 
@@ -121,6 +129,26 @@ def _clear_run(run: Path) -> None:
             shutil.rmtree(child) if child.is_dir() else child.unlink()
 
 
+def train_argv(algo: str, seed: int, proto: dict, run: Path, device: str | None) -> list[str]:
+    """train's arguments for a fresh run of Table I's row `algo` (a learner or a VARIANTS
+    row): the protocol file, its reproduce.set overrides, then the row's own."""
+    learner, extra = VARIANTS.get(algo, (algo, {}))
+    overrides = [arg for key, value in (proto["set"] | extra).items() for arg in ("--set", f"{key}={json.dumps(value)}")]
+    return ["--config", proto["file"], "--algo", learner, "--seed", str(seed), *overrides, "--out", str(run),
+            *(["--device", device] if device else [])]
+
+
+def finished_runs(out: Path) -> dict[str, list[int]]:
+    """The seeds of every finished run (a summary.json) under out/runs, per Table I row: the
+    table covers them all, those of earlier invocations too (a protocol run in parts)."""
+    found: dict[str, list[int]] = {}
+    for summary in sorted((out / "runs").glob("*-s*/summary.json")):
+        algo, _, seed = summary.parent.name.rpartition("-s")
+        if algo in ALGOS and seed.isdigit():
+            found.setdefault(algo, []).append(int(seed))
+    return {algo: sorted(seeds) for algo, seeds in found.items()}
+
+
 def train_run(algo: str, seed: int, proto: dict, out: Path, backend: str, device: str | None,
               threads: int) -> dict:
     """One training run of the protocol, out/runs/<algo>-s<seed>, with train --in-process; its
@@ -138,9 +166,7 @@ def train_run(algo: str, seed: int, proto: dict, out: Path, backend: str, device
         argv = ["--resume", str(run)]
     else:
         _clear_run(run)
-        overrides = [arg for key, value in proto["set"].items() for arg in ("--set", f"{key}={json.dumps(value)}")]
-        argv = ["--config", proto["file"], "--algo", algo, "--seed", str(seed), *overrides, "--out", str(run),
-                *(["--device", device] if device else [])]
+        argv = train_argv(algo, seed, proto, run, device)
     ros2 = Path(sys.prefix) / "bin" / "ros2"
     cmd = [str(ros2) if ros2.exists() else "ros2", "run", "pripg_learner_node", "train", "--in-process",
            "--no-progress", "--backend", backend, "--torch-threads", str(threads), *argv]
@@ -284,10 +310,10 @@ def write_table(rows: dict[str, list[dict]], out: Path) -> None:
     (out / "table1.md").write_text("\n".join(lines) + "\n")
 
 
-def plot_curves(out: Path, algos: list[str], seeds: list[int]) -> None:
+def plot_curves(out: Path, table: dict[str, list[int]]) -> None:
     from pripg_learner_node.plotting import plot_training_curves
 
-    plot_training_curves({LABELS[a]: [out / "runs" / f"{a}-s{s}" for s in seeds] for a in algos},
+    plot_training_curves({LABELS[a]: [out / "runs" / f"{a}-s{s}" for s in seeds] for a, seeds in table.items()},
                          out / "training_curves.png")
 
 
@@ -322,10 +348,12 @@ def _task_error(err: Exception) -> str:
     return text[0] if text else type(cause).__name__
 
 
-def run_protocol(ray, args: argparse.Namespace, proto: dict, out: Path, seeds: list[int], task, reap,
-                 configs_key: dict) -> dict:
-    """Every training run, then its evaluation, and every REAP evaluation as Ray tasks,
-    collected as they finish (ray.wait): one line per finished task above a total bar.
+def run_protocol(ray, args: argparse.Namespace, proto: dict, out: Path, seeds: list[int],
+                 table: dict[str, list[int]], task, reap, configs_key: dict) -> dict:
+    """Every training run (args.algos x seeds), then its evaluation, the evaluation of every
+    other finished run of `table` (Table I's {row: seeds}; cached: seconds), and REAP's on
+    every seed of table["reap"], as Ray tasks collected as they finish (ray.wait): one line
+    per finished task above a total bar.
     Returns {"summaries", "rows"} keyed by (algo, seed), "failures" (one line each), and
     "train_s" / "eval_s": until the last run finished, and from then until the last evaluation."""
     from tqdm import tqdm
@@ -338,8 +366,12 @@ def run_protocol(ray, args: argparse.Namespace, proto: dict, out: Path, seeds: l
     t0 = time.time()
     pending = {train.remote(a, s, proto, out, args.backend, args.device, args.cpus_per_run): ("train", a, s)
                for a in args.algos for s in seeds}  # submitted first: the long tasks start first
+    pending |= {evaluation.remote(a, s, proto, out, args.backend, task, configs_key): ("eval", a, s)
+                for a, row in table.items() if a != "reap" and a not in args.algos for s in row}
+    pending |= {evaluation.remote(a, s, proto, out, args.backend, task, configs_key): ("eval", a, s)
+                for a in args.algos for s in table.get(a, []) if s not in seeds}
     pending |= {reap_evaluation.remote(s, proto, out, args.backend, task, reap, configs_key): ("eval", "reap", s)
-                for s in seeds}
+                for s in table["reap"]}
     result = {"summaries": {}, "rows": {}, "failures": [], "train_s": 0.0}
     bar = tqdm(total=len(pending) + len(args.algos) * len(seeds), desc=f"{args.protocol} protocol",
                unit="task", file=sys.stderr, dynamic_ncols=True)
@@ -404,7 +436,9 @@ def main() -> int:
                                 formatter_class=_HelpFormatter)
     p.add_argument("--protocol", choices=PROTOCOLS, default="cpu", help="config/<protocol>.yaml")
     p.add_argument("--algos", nargs="*", choices=ALGOS, default=ALGOS,
-                   help="learners to train and evaluate (none: evaluate REAP alone)")
+                   help="Table I rows to train and evaluate (none: evaluate REAP alone); accel_sac_sub is "
+                   "Accelerated SAC with behaviour substitution during its plateau. The table also covers every "
+                   "run finished earlier in --out (delete a run folder to drop it)")
     p.add_argument("--seeds", nargs="+", type=int, default=None,
                    help="seeds to run (None: the protocol's reproduce.seeds)")
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
@@ -455,10 +489,15 @@ def main() -> int:
     seeds = args.seeds if args.seeds is not None else proto["seeds"]
     out = Path(args.out or f"results/{args.protocol}").resolve()  # absolute: the workers' paths too
     (out / "runs").mkdir(parents=True, exist_ok=True)
+    # Table I's {row: seeds}: this invocation's runs and every finished one already in --out
+    earlier = finished_runs(out)
+    table = {a: sorted(set(earlier.get(a, [])) | set(seeds if a in args.algos else [])) for a in ALGOS}
+    table = {a: row for a, row in table.items() if row}
+    table["reap"] = sorted(set(seeds).union(*table.values()))
     t0 = time.time()
     ray = start_ray(args)
     try:
-        done = run_protocol(ray, args, proto, out, seeds, task, reap, configs_key)
+        done = run_protocol(ray, args, proto, out, seeds, table, task, reap, configs_key)
         scheduler = ray_record(ray, args)
     except KeyboardInterrupt:
         print("reproduce_results: interrupted; the same command resumes every unfinished run from its "
@@ -475,11 +514,10 @@ def main() -> int:
     run_wall = {f"{a}-s{s}": summary.get("wall_s") for (a, s), summary in sorted(done["summaries"].items())}
     resumed = {f"{a}-s{s}": summary["resumed_at_steps"] for (a, s), summary in sorted(done["summaries"].items())
                if summary.get("resumed_at_steps")}
-    rows: dict[str, list[dict]] = {a: [done["rows"][(a, s)] for s in seeds] for a in args.algos}
-    rows["reap"] = [done["rows"][("reap", s)] for s in seeds]
-    write_table(rows, out)
-    if args.algos:
-        plot_curves(out, args.algos, seeds)
+    write_table({a: [done["rows"][(a, s)] for s in row] for a, row in table.items()}, out)
+    learners = {a: row for a, row in table.items() if a != "reap"}
+    if learners:
+        plot_curves(out, learners)
     planner_s = None if args.no_planner_benchmark else \
         planner_benchmark(out / "planner", quick=args.protocol == "smoke")
     record = {"started": time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(t0)),
@@ -491,7 +529,7 @@ def main() -> int:
     previous = json.loads(path.read_text()).get("invocations", []) if path.exists() else []
     path.write_text(json.dumps({
         "protocol": args.protocol, **proto, "seeds": seeds, "algos": args.algos, "backend": args.backend,
-        "jobs": args.jobs,
+        "jobs": args.jobs, "table": table,  # the seeds of each row of table1, all invocations together
         # every invocation, oldest first: one from scratch trains everything; a rerun that
         # skips finished runs and evaluations takes seconds
         "invocations": [*previous, record],
