@@ -1,6 +1,9 @@
 # The CPU protocol: what `train` runs without --config (`make train`). P2P-SAC on the MuJoCo Go2,
-# 8 envs, 300k env steps through all three phases of the maturity schedule (plateau T_p = 80k,
-# annealing T_d = 20k, then maturity); about 10 min on the 2-core development CPU.
+# 8 envs, 300k env steps; maturity schedule T_p = 80k, T_d = 20k with the paper's
+# beta_0 = beta_f = 10, so beta_t stays 10 and the annealing phase acts as 20k more plateau
+# (M_t = 0: behaviour substitution, transitions to D_P, the anchor ungated); maturity from 100k
+# (M_t = 1: the policy acts, transitions to D_O, the advantage gate on). About 8 min on the
+# 2-core development CPU.
 #
 # A protocol file, like every run's config.json: RunConfig fields (pripg_learner_node/config.py)
 # at the top, the planner's ReapConfig (pripg_planner_node/config.py) under reap:, the task's
@@ -27,8 +30,8 @@ task: {}
 
 # scripts/reproduce_results.py --protocol cpu (Table I on this CPU): these seeds, each Table I
 # policy evaluated on table_episodes fresh spawns, every run trained with the protocol above
-# plus the `set` overrides (shorter, so that 12 runs fit in about an hour on 2 cores; P2P-SAC
-# still passes through all three phases: T_p + T_d = 60k). `train` ignores this section.
+# plus the `set` overrides (shorter, so that the 15 runs of `reproduce_results.py --protocol cpu`
+# fit in about 40 min on 2 cores; P2P-SAC matures at T_p + T_d = 60k). `train` ignores this section.
 reproduce:
   seeds: [0, 1, 2]
   table_episodes: 32

@@ -14,6 +14,9 @@ and writes into --out:
                                  earlier invocations too (a protocol run in parts, seeds or
                                  rows added later)
     training_curves.png          episodic reward and success rate vs env steps (mean +- std)
+    eval_curves/<algo>-s<seed>.csv
+                                 each run's periodic evaluations (its eval.csv), the curves
+                                 and the last-policy column outside the run folders
     runs/<algo>-s<seed>/         the run folders (a rerun skips finished runs, and evaluations
                                  whose policy did not change: table1_eval.json)
     planner/gap_curves.png       the planner's anytime curve (gap to OSQP vs budget and t_cpu)
@@ -310,6 +313,16 @@ def write_table(rows: dict[str, list[dict]], out: Path) -> None:
     (out / "table1.md").write_text("\n".join(lines) + "\n")
 
 
+def copy_eval_curves(out: Path, table: dict[str, list[int]]) -> None:
+    """out/eval_curves/<run>.csv: each run's eval.csv, small enough to commit where the run
+    folders (checkpoints, TensorBoard) are not."""
+    folder = out / "eval_curves"
+    folder.mkdir(exist_ok=True)
+    for algo, seeds in table.items():
+        for seed in seeds:
+            shutil.copyfile(out / "runs" / f"{algo}-s{seed}" / "eval.csv", folder / f"{algo}-s{seed}.csv")
+
+
 def plot_curves(out: Path, table: dict[str, list[int]]) -> None:
     from pripg_learner_node.plotting import plot_training_curves
 
@@ -518,6 +531,7 @@ def main() -> int:
     learners = {a: row for a, row in table.items() if a != "reap"}
     if learners:
         plot_curves(out, learners)
+        copy_eval_curves(out, learners)
     planner_s = None if args.no_planner_benchmark else \
         planner_benchmark(out / "planner", quick=args.protocol == "smoke")
     record = {"started": time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(t0)),
