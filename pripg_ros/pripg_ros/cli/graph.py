@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import time
 from collections.abc import Callable, Hashable
 from typing import Any
@@ -62,11 +63,19 @@ class GraphNode:
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
 
-        # No rclpy signal handlers: Ctrl-C is Python's KeyboardInterrupt, which the verbs end on.
+        # No rclpy signal handlers. Ctrl-C (SIGINT) only sets a flag, and spin_once raises
+        # KeyboardInterrupt, which the verbs end on, between two spins: Python's own handler
+        # would raise it wherever the main thread is, also inside the executor's bookkeeping
+        # of a callback, after which its shutdown can wait forever for that callback.
         rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
+        self.interrupted = False
+        signal.signal(signal.SIGINT, self._on_sigint)
         self.node = rclpy.create_node(f"_ros2cli_{os.getpid()}", start_parameter_services=False)
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
+
+    def _on_sigint(self, _signum: int, _frame: object) -> None:
+        self.interrupted = True
 
     def __enter__(self) -> GraphNode:
         return self
@@ -74,15 +83,23 @@ class GraphNode:
     def __exit__(self, *exc: object) -> None:
         import rclpy
 
-        self.executor.shutdown()
+        self.executor.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
         rclpy.try_shutdown()
 
     # --------------------------------------------------------------------------- spinning
+    def spin_once(self, timeout: float = 0.05) -> None:
+        """One executor spin of at most `timeout` s; KeyboardInterrupt once Ctrl-C came."""
+        if self.interrupted:
+            raise KeyboardInterrupt
+        self.executor.spin_once(timeout_sec=timeout)
+        if self.interrupted:
+            raise KeyboardInterrupt
+
     def spin_for(self, seconds: float) -> None:
         deadline = time.monotonic() + seconds
         while (left := deadline - time.monotonic()) > 0:
-            self.executor.spin_once(timeout_sec=min(0.05, left))
+            self.spin_once(min(0.05, left))
 
     def spin_until(self, done: Callable[[], bool], timeout: float | None) -> bool:
         """Spin until done() (True) or `timeout` seconds (False; None: no limit)."""
@@ -90,7 +107,7 @@ class GraphNode:
         while not done():
             if deadline is not None and time.monotonic() > deadline:
                 return False
-            self.executor.spin_once(timeout_sec=0.05)
+            self.spin_once()
         return True
 
     def settle(self, view: Callable[[], Hashable], spin_time: float, ready: Callable[[], bool] | None = None,
@@ -105,7 +122,7 @@ class GraphNode:
             now = time.monotonic()
             if now - start >= limit or (now - start >= spin_time and now - changed >= quiet):
                 return
-            self.executor.spin_once(timeout_sec=0.05)
+            self.spin_once()
             current = view()
             if current != last:
                 last, changed = current, time.monotonic()

@@ -215,7 +215,7 @@ def cmd_hz(args: argparse.Namespace) -> None:
                                    qos_profile_sensor_data, raw=True)
         next_report = time.monotonic() + 1.0
         while deadline is None or time.monotonic() < deadline:
-            g.executor.spin_once(timeout_sec=0.05)
+            g.spin_once()
             if time.monotonic() >= next_report:
                 next_report += 1.0
                 text = window.report()
