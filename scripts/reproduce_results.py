@@ -73,8 +73,9 @@ VARIANTS = {"accel_sac_sub": ("accel_sac", {"accel.substitute_during_plateau": T
 METRICS = ["success_rate", "crash_rate", "path_optimality", "runtime_s", "average_velocity"]
 LABELS = {"p2p_sac": "P2P-SAC", "accel_sac": "Accelerated SAC", "accel_sac_sub": "Accelerated SAC + substitution",
           "sac": "SAC", "ppo": "PPO", "reap": "REAP"}
-PAPER = {"p2p_sac": "100 / 0 / 1.060", "accel_sac": "35 / 65 / 1.100", "reap": "100 / 0 / 1.10",
-         "sac": "0 / - / -", "ppo": "0 / - / -"}
+# the paper's Table I (best checkpoints, 5 seeds): success % / crash % / path / runtime s / velocity m/s
+PAPER = {"p2p_sac": "100 / 0 / 1.060 / 9.7 / 0.352", "accel_sac": "35 / 65 / 1.100 / 9.0 / 0.477",
+         "reap": "100 / 0 / 1.10 / 12.26 / 0.353", "sac": "0 / - / - / - / -", "ppo": "0 / - / - / - / -"}
 
 
 def load_protocol(name: str) -> dict:
@@ -303,7 +304,7 @@ def write_table(rows: dict[str, list[dict]], out: Path) -> None:
             for r in results:
                 w.writerow([method, r["seed"], *[r[m] for m in METRICS], r.get("final_eval_success", "")])
     lines = ["| method | success % | crash % | path optimality | runtime (s) | avg. velocity (m/s) "
-             "| success % of the last policy | paper (success / crash / path) |",
+             "| success % of the last policy | paper (success / crash / path / runtime / velocity) |",
              "|---|---|---|---|---|---|---|---|"]
     for method, results in rows.items():
         cells = [mean_std([r[m] for r in results], DIGITS[m]) for m in METRICS]

@@ -172,10 +172,12 @@ def test_every_compiled_iterate_is_strictly_feasible() -> None:
 
 def test_budget_in_time_stops_the_compiled_iterations() -> None:
     z = _mixed_states(ReapPlanner(ARENA), np.random.default_rng(5), 16)
-    fast = ReapPlanner(ARENA, ReapConfig(kernel="compiled", recovery="none"))
+    # tol = 0: no env stops by convergence (10,000 iterations take ~1.5 s here), so only the
+    # deadline can end the call early; 20 ms leaves room for a preemption on a loaded machine
+    fast = ReapPlanner(ARENA, ReapConfig(kernel="compiled", recovery="none", tol=0.0))
     res = fast.plan(z, np.zeros(len(z)), budget=10_000, t_cpu=0.0)
     assert (res.iterations == 0).all()
-    res = fast.plan(z, np.zeros(len(z)), budget=10_000, t_cpu=0.002)  # stops at the deadline
+    res = fast.plan(z, np.zeros(len(z)), budget=10_000, t_cpu=0.02)  # stops at the deadline
     assert 0 < res.iterations.max() < 10_000 and res.compute_time_s < 0.5
 
 
