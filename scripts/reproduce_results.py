@@ -292,8 +292,9 @@ def mean_std(values: list[float], digits: int) -> str:
     if not vals:
         return "-"
     m = statistics.fmean(vals)
-    s = statistics.stdev(vals) if len(vals) > 1 else 0.0
-    return f"{m:.{digits}f} ± {s:.{digits}f}"
+    if len(vals) == 1:  # one seed: no spread to show
+        return f"{m:.{digits}f}"
+    return f"{m:.{digits}f} ± {statistics.stdev(vals):.{digits}f}"
 
 
 def write_table(rows: dict[str, list[dict]], out: Path) -> None:
