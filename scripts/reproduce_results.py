@@ -381,10 +381,9 @@ def run_protocol(ray, args: argparse.Namespace, proto: dict, out: Path, seeds: l
     t0 = time.time()
     pending = {train.remote(a, s, proto, out, args.backend, args.device, args.cpus_per_run): ("train", a, s)
                for a in args.algos for s in seeds}  # submitted first: the long tasks start first
+    # the other finished runs of the table (a trained run's evaluation follows its training)
     pending |= {evaluation.remote(a, s, proto, out, args.backend, task, configs_key): ("eval", a, s)
-                for a, row in table.items() if a != "reap" and a not in args.algos for s in row}
-    pending |= {evaluation.remote(a, s, proto, out, args.backend, task, configs_key): ("eval", a, s)
-                for a in args.algos for s in table.get(a, []) if s not in seeds}
+                for a, row in table.items() if a != "reap" for s in row if not (a in args.algos and s in seeds)}
     pending |= {reap_evaluation.remote(s, proto, out, args.backend, task, reap, configs_key): ("eval", "reap", s)
                 for s in table["reap"]}
     result = {"summaries": {}, "rows": {}, "failures": [], "train_s": 0.0}
