@@ -36,25 +36,31 @@ def test_trains_on_two_sim_namespaces_and_never_subscribes_privileged(processes,
     from pripg_msgs.msg import TrainingMetrics
 
     metrics = ros.collect(TrainingMetrics, "/" + topics.METRICS, qos.BATCH_QOS)
-    train = processes.ros2_run("pripg_learner_node", "train", *TRAIN, "--steps", "600",
+    # a long run stopped with Ctrl-C once the graph has been seen: a 600-step run could end
+    # (it did, on a loaded CI machine) before this node discovered the learner's subscriptions
+    train = processes.ros2_run("pripg_learner_node", "train", *TRAIN, "--steps", "100000",
                                "--sim-namespaces", "/a", "/b", "--out", str(tmp_path / "run"))
     subscriptions: set[str] = set()
+    wanted = {"/a/pripg/observation", "/b/pripg/observation"}
     deadline = time.monotonic() + 120
-    while train.alive() and time.monotonic() < deadline:
+    # until both observations are subscribed and the first log row (1000 steps) is published
+    while not (wanted <= subscriptions and metrics and metrics[-1].env_step >= 1000):
+        assert train.alive(), train.output()[-3000:]
+        assert time.monotonic() < deadline, (subscriptions, train.output()[-3000:])
         for name, ns in ros.node.get_node_names_and_namespaces():
             if name == "pripg_learner":
                 for topic, _ in ros.node.get_subscriber_names_and_types_by_node(name, ns):
                     subscriptions.add(topic)
         ros.spin_for(0.2)
-    assert _wait_exit(train, 60) == 0, train.output()[-3000:]
-    assert {"/a/pripg/observation", "/b/pripg/observation"} <= subscriptions, subscriptions
+    train.stop(signal.SIGINT, timeout=60)
+    assert train.popen.returncode == 0, train.output()[-3000:]
     assert not [t for t in subscriptions if "privileged" in t], subscriptions
     assert "started: nothing, all running" in train.output()
-    ros.spin_for(0.5)
-    assert metrics and metrics[-1].env_step >= 600 and metrics[-1].run_id == "run"
+    assert metrics[-1].run_id == "run"
     assert "train/rate/env_steps_per_s" in list(metrics[-1].names)
     summary = _summary(train)
-    assert summary["env_steps"] >= 600 and summary["planner_unanswered_steps"] == 0
+    assert summary["interrupted"] and summary["env_steps"] >= 1000
+    assert summary["planner_unanswered_steps"] == 0
     policy = torch.load(tmp_path / "run/checkpoints/policy_last.pt", weights_only=True)
     assert policy["obs_dim"] == 4 and policy["action_dim"] == 2
 
