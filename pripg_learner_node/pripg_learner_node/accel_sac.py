@@ -67,6 +67,21 @@ class AccelSACAgent(SACAgent):
         loss = pseudo_label_loss(u_det, batch["planner_action"], batch["planner_valid"], beta)
         return loss, {"loss/pseudo_label": loss.detach()}
 
+    def actor_extra_grad(self, batch, mu, log_pi, q_pi, alpha, q_dagger):
+        """The pseudo-label loss with its gradient in closed form: u(s) = scale tanh(mu) + bias,
+        dL/dmu_b = beta h_b (2/p) (u(s_b) - u_dagger_b) scale (1 - tanh^2 mu_b) / B."""
+        beta = self.beta
+        if beta == 0.0:
+            zero = torch.zeros((), device=self.device)
+            return zero, torch.zeros_like(mu), {"loss/pseudo_label": zero}
+        n, p = mu.shape
+        t = torch.tanh(mu)
+        diff = t * self.actor.action_scale + self.actor.action_bias - batch["planner_action"]
+        weight = beta * batch["planner_valid"]
+        loss = (weight * diff.pow(2).mean(-1)).mean()
+        g_mu = diff * (1.0 - t * t) * self.actor.action_scale * (weight * (2.0 / (n * p))).unsqueeze(-1)
+        return loss, g_mu, {"loss/pseudo_label": loss}
+
     def train_metrics(self) -> dict[str, float]:
         return {"schedule/beta": self.beta, "schedule/substituting": float(self.substituting),
                 "buffer/size": float(len(self.buffer))}

@@ -84,6 +84,19 @@ def anchor_loss(mu: torch.Tensor, xi: torch.Tensor, gate: torch.Tensor,
     return (beta * gate.detach() * planner_valid * imitation_loss(mu, xi)).mean()
 
 
+def anchor_loss_and_grad(mu: torch.Tensor, xi: torch.Tensor, gate: torch.Tensor,
+                         planner_valid: torch.Tensor, beta: float
+                         ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """L_anchor as anchor_loss, its gradient w.r.t. mu in closed form and ell per sample:
+    with G and h constants (Algorithm line 13's stop-gradient) and ell_b = (1/p)||mu_b - xi_b||^2,
+    dL_anchor/dmu_b = beta_t G_b h_b (2/p) (mu_b - xi_b) / B."""
+    n, p = mu.shape
+    diff = mu - xi
+    ell = diff.pow(2).mean(-1)
+    weight = beta * gate * planner_valid
+    return (weight * ell).mean(), diff * (weight * (2.0 / (n * p))).unsqueeze(-1), ell
+
+
 def behavior_substitution(policy_action: np.ndarray, planner_action: np.ndarray | None,
                           planner_valid: np.ndarray | None, maturity: int) -> np.ndarray:
     """eq. (BehaviorSubstitution): u = u_dagger if M_t = 0 and h = 1, else u~ (batched)."""
@@ -137,22 +150,43 @@ class P2PSACAgent(SACAgent):
         self.schedule.advance(len(batch))
 
     def actor_extra_loss(self, batch, mu, action, log_pi, q_pi, alpha):
-        maturity, beta = self.maturity, self.beta
-        u_dagger, h = batch["planner_action"], batch["planner_valid"]
-        xi = planner_logit(u_dagger, self._u_low, self._u_high, self.p2p.logit_margin)
-        if maturity:
+        if self.maturity:
             with torch.no_grad():
-                q_dagger = self.critic(batch["obs"], u_dagger).min(0).values
+                q_dagger = self.critic(batch["obs"], batch["planner_action"]).min(0).values
         else:
-            q_dagger = q_pi  # unused: G == 1 while immature
-        gate = advantage_gate(q_dagger, q_pi, log_pi, alpha, maturity, self.p2p.gate_temperature)
-        anchor = anchor_loss(mu, xi, gate, h, beta)
+            q_dagger = None  # G == 1 while immature
+        xi, gate = self._logit_and_gate(batch, log_pi, q_pi, alpha, q_dagger)
+        anchor = anchor_loss(mu, xi, gate, batch["planner_valid"], self.beta)
+        return anchor, self._anchor_metrics(anchor, gate, batch["planner_valid"],
+                                            imitation_loss(mu.detach(), xi))
+
+    @property
+    def extra_grad_needs_planner_q(self) -> bool:  # the gate reads Q(s, u_dagger) once mature
+        return bool(self.maturity)
+
+    def actor_extra_grad(self, batch, mu, log_pi, q_pi, alpha, q_dagger):
+        """actor_extra_loss's anchor with its gradient in closed form (anchor_loss_and_grad)."""
+        xi, gate = self._logit_and_gate(batch, log_pi, q_pi, alpha, q_dagger)
+        h = batch["planner_valid"]
+        anchor, g_mu, ell = anchor_loss_and_grad(mu, xi, gate, h, self.beta)
+        return anchor, g_mu, self._anchor_metrics(anchor, gate, h, ell)
+
+    def _logit_and_gate(self, batch, log_pi, q_pi, alpha, q_dagger):
+        """xi_dagger (eq. PlannerLogit) and G (eq. CompositeGate) of a mini-batch."""
+        xi = planner_logit(batch["planner_action"], self._u_low, self._u_high,
+                           self.p2p.logit_margin)
+        maturity = self.maturity
+        gate = advantage_gate(q_pi if q_dagger is None else q_dagger, q_pi, log_pi, alpha,
+                              maturity, self.p2p.gate_temperature)
+        return xi, gate
+
+    @staticmethod
+    def _anchor_metrics(anchor, gate, h, ell) -> dict[str, torch.Tensor]:
         h_sum = h.sum().clamp_min(1.0)
-        metrics = {"loss/anchor": anchor.detach(),
-                   "gate/mean": (gate * h).sum() / h_sum,  # mean G over h = 1 samples
-                   "planner/valid_fraction": h.mean(),
-                   "imitation/logit_mse": (imitation_loss(mu.detach(), xi) * h).sum() / h_sum}
-        return anchor, metrics
+        return {"loss/anchor": anchor.detach(),
+                "gate/mean": (gate * h).sum() / h_sum,  # mean G over h = 1 samples
+                "planner/valid_fraction": h.mean(),
+                "imitation/logit_mse": (ell.detach() * h).sum() / h_sum}
 
     def train_metrics(self) -> dict[str, float]:
         return {"schedule/beta": self.beta, "schedule/maturity": float(self.maturity),

@@ -116,6 +116,20 @@ class SACAgent:
         """Extra actor loss term (P2P-SAC: L_anchor); None for plain SAC."""
         return None, {}
 
+    # Optional, for the fast kernels: the same term with its gradient in closed form.
+    extra_grad_needs_planner_q = False  # actor_extra_grad reads q_dagger
+
+    def actor_extra_grad(self, batch: dict[str, torch.Tensor], mu: torch.Tensor,
+                         log_pi: torch.Tensor, q_pi: torch.Tensor, alpha: torch.Tensor,
+                         q_dagger: torch.Tensor | None
+                         ) -> tuple[torch.Tensor, torch.Tensor, dict]:
+        """actor_extra_loss where it depends on the actor's parameters only through mu (its
+        other inputs under stop-gradient): (its value, its gradient w.r.t. mu (B, p), the
+        metrics of actor_extra_loss), no autograd. q_dagger = min_j Q_j(s, u_dagger) through
+        the updated critics where extra_grad_needs_planner_q, else None. The compiled update
+        uses it where a subclass defines it; sac.py's update always runs actor_extra_loss."""
+        raise NotImplementedError
+
     def substitute(self, policy_action: np.ndarray, planner_action: np.ndarray | None,
                    planner_valid: np.ndarray | None) -> np.ndarray:
         """Behaviour substitution; plain SAC always executes its own action."""
@@ -172,6 +186,11 @@ class SACAgent:
     def has_actor_extra_loss(self) -> bool:
         """Whether a subclass adds a term to the actor loss (eq. TotalActorLoss)."""
         return type(self).actor_extra_loss is not SACAgent.actor_extra_loss
+
+    @property
+    def has_actor_extra_grad(self) -> bool:
+        """Whether a subclass gives that term's gradient in closed form (actor_extra_grad)."""
+        return type(self).actor_extra_grad is not SACAgent.actor_extra_grad
 
     def fast_update(self):
         """The faster update (fast/) that runs instead of autograd_update, bound to this agent,

@@ -74,6 +74,7 @@ class CallStruct(ctypes.Structure):
                 ("g_action", _vp), ("g_log_pi", _vp), ("g_q_pi", _vp), ("g_mu", _vp),
                 ("g_log_pi_scalar", _f), ("g_q_pi_scalar", _f),
                 ("out_mu", _vp), ("out_action", _vp), ("out_log_pi", _vp), ("out_q_pi", _vp),
+                ("planner_action", _vp), ("out_q_dagger", _vp),
                 ("critic_loss", _f), ("sac_loss", _f), ("alpha_loss", _f), ("alpha", _f),
                 ("entropy", _f), ("q_mean", _f)]
 
@@ -238,9 +239,10 @@ class CompiledSACUpdate:
 
     def step(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor | float]:
         """One update through sac_update.c: the same update as sac.py's autograd_update, the
-        same noise draws. With a subclass's actor_extra_loss, autograd runs over the loss at
-        the four head outputs of the actor step (mu, u~, log pi, q_pi as leaves) and its
-        gradients go back to C."""
+        same noise draws. A subclass's extra actor loss: by its closed-form gradient w.r.t.
+        mu (actor_extra_grad; the SAC terms' gradients are the scalars alpha / B and -1 / B),
+        else by autograd over actor_extra_loss at the four head outputs of the actor step
+        (mu, u~, log pi, q_pi as leaves). Either way the gradients go back to C."""
         agent = self.agent
         n = batch["obs"].shape[0]
         noise = torch.empty(2 * n, agent.action_dim, dtype=torch.float32)
@@ -252,6 +254,14 @@ class CompiledSACUpdate:
             metrics["loss/actor"] = metrics["loss/sac"]
             return metrics
         alpha = agent.log_alpha.detach().exp()
+        if agent.has_actor_extra_grad:
+            heads = self.forward(batch, noise, planner_q=agent.extra_grad_needs_planner_q)
+            extra, g_mu, metrics = agent.actor_extra_grad(
+                batch, heads["mu"], heads["log_pi"], heads["q_pi"], alpha, heads.get("q_dagger"))
+            self.backward(g_mu, None, float(alpha) / n, -1.0 / n)
+            metrics.update(self.metrics())
+            metrics["loss/actor"] = metrics["loss/sac"] + extra.detach()
+            return metrics
         heads = self.forward(batch, noise)
         with torch.enable_grad():
             leaves = [heads[k].detach().requires_grad_(True)
@@ -273,7 +283,8 @@ class CompiledSACUpdate:
                 raise MemoryError(f"the compiled SAC update: no workspace for batch {n}")
             p = self.agent.action_dim
             heads = {"mu": torch.empty(n, p), "action": torch.empty(n, p),
-                     "log_pi": torch.empty(n), "q_pi": torch.empty(n)}
+                     "log_pi": torch.empty(n), "q_pi": torch.empty(n),
+                     "q_dagger": torch.empty(n)}
             self._workspaces[n] = (ws, heads)
         return self._workspaces[n]
 
@@ -310,33 +321,45 @@ class CompiledSACUpdate:
         ws, _ = self._workspace(n)
         c = self.call
         c.out_mu = c.out_action = c.out_log_pi = c.out_q_pi = None
+        c.planner_action = c.out_q_dagger = None
         c.g_action = c.g_log_pi = c.g_q_pi = c.g_mu = None
         self._run(self.lib.sac_update, ws)
 
-    def forward(self, batch: dict[str, torch.Tensor], noise: torch.Tensor
-                ) -> dict[str, torch.Tensor]:
+    def forward(self, batch: dict[str, torch.Tensor], noise: torch.Tensor,
+                planner_q: bool = False) -> dict[str, torch.Tensor]:
         """sac_forward: up to and including the actor step's critic forward. Returns the
-        actor step's head outputs of the rows of s (mu, action u~, log_pi, q_pi): tensors
-        that the next call overwrites."""
+        actor step's head outputs of the rows of s (mu, action u~, log_pi, q_pi) and, with
+        planner_q, q_dagger = min_j Q_j(s, u_dagger) through the updated critics (else that
+        entry is left out): tensors that the next call overwrites."""
         n = self._prepare(batch, noise)
         ws, heads = self._workspace(n)
         c = self.call
         c.out_mu, c.out_action = heads["mu"].data_ptr(), heads["action"].data_ptr()
         c.out_log_pi, c.out_q_pi = heads["log_pi"].data_ptr(), heads["q_pi"].data_ptr()
+        c.planner_action = c.out_q_dagger = None
+        if planner_q:
+            u_dagger = batch["planner_action"]
+            if u_dagger.dtype != torch.float32 or u_dagger.stride() != (c.stride, 1):
+                raise ValueError("the compiled SAC update needs planner_action in the packed "
+                                 "float32 rows of SACAgent.sample_batch")
+            c.planner_action, c.out_q_dagger = u_dagger.data_ptr(), heads["q_dagger"].data_ptr()
         self._run(self.lib.sac_forward, ws)
-        return heads
+        return heads if planner_q else {k: v for k, v in heads.items() if k != "q_dagger"}
 
     def backward(self, g_mu: torch.Tensor | None, g_action: torch.Tensor | None,
-                 g_log_pi: torch.Tensor, g_q_pi: torch.Tensor) -> None:
+                 g_log_pi: torch.Tensor | float | None, g_q_pi: torch.Tensor | float | None
+                 ) -> None:
         """sac_backward after forward: the actor's backward from the gradients of the actor
-        loss w.r.t. the four head outputs (None: zero), the actor, temperature and Polyak
-        steps."""
+        loss w.r.t. the four head outputs (None: zero; for log pi and q_pi also a float, the
+        same for every row), the actor, temperature and Polyak steps."""
         c = self.call
-        grads = [None if g is None else g.detach().to(torch.float32).contiguous()
+        grads = [g if g is None or isinstance(g, float) else
+                 g.detach().to(torch.float32).contiguous()
                  for g in (g_mu, g_action, g_log_pi, g_q_pi)]
-        for g, zero in ((2, "g_log_pi_scalar"), (3, "g_q_pi_scalar")):
-            if grads[g] is None:
-                setattr(c, zero, 0.0)
+        for g, scalar in ((2, "g_log_pi_scalar"), (3, "g_q_pi_scalar")):
+            if not isinstance(grads[g], torch.Tensor):
+                setattr(c, scalar, 0.0 if grads[g] is None else grads[g])
+                grads[g] = None
         c.g_mu, c.g_action, c.g_log_pi, c.g_q_pi = (_ptr(g) for g in grads)
         ws, _ = self._workspace(c.n)
         self._run(self.lib.sac_backward, ws)

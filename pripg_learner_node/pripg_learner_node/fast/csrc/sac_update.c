@@ -12,9 +12,11 @@
  *                 and mu (plain SAC: dL/dlog pi = alpha / B, dL/dq_pi = -1 / B), the actor's
  *                 Adam step, the temperature step and the Polyak step.
  *
- * Between the two, fast/kernel.py runs a subclass's actor_extra_loss (P2P-SAC's anchor,
- * Accelerated SAC's pseudo-label loss) with autograd over the head outputs written to the
- * caller's tensors. Plain SAC calls sac_update (both).
+ * Between the two, fast/kernel.py computes a subclass's extra actor loss (P2P-SAC's anchor,
+ * Accelerated SAC's pseudo-label loss) from the head outputs written to the caller's tensors:
+ * its gradient w.r.t. mu in closed form (actor_extra_grad), else by autograd over
+ * actor_extra_loss. sac_forward also gives q_dagger = min_j Q_j(s, u_dagger) when asked (the
+ * gate's critic values). Plain SAC calls sac_update (both).
  *
  * The matmuls go to the BLAS sgemm that torch itself uses (MKL's sgemm_ in libtorch_cpu,
  * passed in by the caller); everything else is fused loops over the matmul outputs: bias +
@@ -81,6 +83,10 @@ typedef struct {
     /* sac_forward's head outputs for the actor step (may be NULL): mu, u~ (n, p), log pi,
      * q_pi (n) of the rows of s */
     float *out_mu, *out_action, *out_log_pi, *out_q_pi;
+    /* with both set: q_dagger = min_j Q_j(s, u_dagger) (n) through the updated critics, for
+     * P2P-SAC's gate (eq. PlannerAdvantage); u_dagger as rows of `stride` floats */
+    const float *planner_action;
+    float *out_q_dagger;
     /* results: critic loss, SAC actor loss, alpha loss, alpha, entropy, mean Q */
     float critic_loss, sac_loss, alpha_loss, alpha, entropy, q_mean;
 } sac_call;
@@ -473,6 +479,18 @@ int sac_forward(const sac_model *md, sac_workspace *ws, sac_call *call) {
         cps[ncp++] = (sac_param *)&md->critic_b[i];
     }
     adam_step(cps, ncp, &call->critic_adam);
+
+    /* q_dagger through the updated critics (before the actor step's forward, whose
+     * activations the backward reads) */
+    if (call->planner_action && call->out_q_dagger) {
+        concat_rows(ws->xc, call->obs, st, od, call->planner_action, st, p, n);
+        for (int j = 0; j < k; j++) critic_forward(md, ws, wp, bp, j, ws->q + (long)j * n);
+        for (int r = 0; r < n; r++) {
+            float qmin = ws->q[r];
+            for (int j = 1; j < k; j++) qmin = fminf(qmin, ws->q[(long)j * n + r]);
+            call->out_q_dagger[r] = qmin;
+        }
+    }
 
     /* actor step forward: q_pi = min_j Q_j(s, u~) through the updated critics */
     concat_rows(ws->xc, call->obs, st, od, u_s, p, p, n);
