@@ -20,6 +20,15 @@ DATA = Path(__file__).resolve().parent / "data"
 isolate_ros_environment(reserve_domain_id())
 
 
+@pytest.fixture(autouse=True)
+def _ieee_subnormals() -> Iterator[None]:
+    """Every test starts with IEEE subnormals: a Runner flushes them to zero on this thread
+    (RunConfig.flush_denormals), and that must not leak into the next test."""
+    yield
+    import torch
+    torch.set_flush_denormal(False)
+
+
 @pytest.fixture
 def processes(tmp_path: Path) -> Iterator[ProcessManager]:
     """Start node processes with processes.ros2_run(...) / .python(...); all stop at teardown."""

@@ -116,6 +116,18 @@ def test_run_folder_and_metrics(tmp_path):
     assert out.shape == (3, 1) and torch.all(out.abs() <= 2.0)
 
 
+@pytest.mark.parametrize("flush", [True, False])
+def test_the_runner_flushes_subnormals_on_its_thread_by_default(tmp_path, flush):
+    """RunConfig.flush_denormals (default on): float32 subnormals compute as 0 on the thread
+    that runs the updates (Adam's decaying moments otherwise slow the update down)."""
+    tiny = torch.tensor([1e-39])  # a subnormal float32
+    assert float(tiny * 1.0) != 0.0  # IEEE, as every test starts (conftest.py)
+    cfg = tiny_config(tmp_path, "sac", flush_denormals=flush)
+    assert RunConfig().flush_denormals
+    Runner(cfg, StatefulPendulum())
+    assert (float(tiny * 1.0) == 0.0) == flush
+
+
 def test_behavior_substitution_and_buffer_routing_in_the_loop(tmp_path):
     cfg = tiny_config(tmp_path, "p2p_sac", total=300, eval_every=0)
     runner = Runner(cfg, StatefulPendulum(), planner_fn=synthetic_planner)
@@ -235,8 +247,8 @@ def test_project_env_and_reap_planner(tmp_path):
     assert 0.0 <= float(ev["success_rate"]) + float(ev["crash_rate"]) <= 100.0
 
 
-class _AsyncRecorder:
-    """StatefulPendulum with RosVectorEnv's step_async / step_wait, logging the calls."""
+class _Recorder:
+    """StatefulPendulum logging its step calls (an in-process env)."""
 
     def __init__(self, log):
         self.env, self.log = StatefulPendulum(), log
@@ -249,6 +261,10 @@ class _AsyncRecorder:
         self.log.append("step")
         return self.env.step(action)
 
+
+class _AsyncRecorder(_Recorder):
+    """With RosVectorEnv's step_async / step_wait, logging the calls."""
+
     def step_async(self, action):
         self.log.append("step_async")
         self._action = action
@@ -258,24 +274,100 @@ class _AsyncRecorder:
         return self.env.step(self._action)
 
 
+def _one_step_each(log: list, first: str | None, last: str) -> list[list[str]]:
+    """The log cut into vector steps, each from `first` (None: any event) to `last`."""
+    steps, cur = [], []
+    for event in log:
+        cur.append(event)
+        if event == last:
+            steps.append(cur)
+            cur = []
+    assert not cur and all(first in (None, s[0]) for s in steps), (steps[:3], cur)
+    return steps
+
+
+def _in_step_order(step: list[str], threaded: bool, before: list[str], after: list[str],
+                   env_work: str) -> bool:
+    """step == before + [update, updated, env_work] + after, where with the update thread the
+    middle three may interleave, with update before updated."""
+    middle = step[len(before):len(step) - len(after)]
+    if step[:len(before)] != before or step[len(step) - len(after):] != after:
+        return False
+    if not threaded:
+        return middle == ["update", "updated", env_work]
+    return sorted(middle) == sorted(["update", "updated", env_work]) and \
+        middle.index("update") < middle.index("updated")
+
+
+def _log_updates(agent, log) -> None:
+    update = agent.update
+    agent.update = lambda: (log.append("update"), update(), log.append("updated"))[1]
+
+
+@pytest.mark.parametrize("env", ["async", "in_process-threaded", "in_process"])
 @pytest.mark.parametrize("algo", ["p2p_sac", "ppo"])
-def test_off_policy_update_runs_while_the_env_steps(tmp_path, algo):
-    """SAC family: step_async, update (from the buffer before this step), step_wait, observe;
-    PPO: step, observe, update (its rollout must hold the step first)."""
+def test_off_policy_update_runs_while_the_env_steps(tmp_path, algo, env):
+    """SAC family: with step_async (RosVectorEnv): step_async, update (from the buffer before
+    this step), step_wait, observe. In-process: the update and the env's step, at once with
+    RunConfig.update_thread, else one after the other; then observe. PPO: step, observe,
+    update (its rollout must hold the step first)."""
     log = []
-    runner = Runner(tiny_config(tmp_path, algo, total=200), _AsyncRecorder(log),
+    threaded = env == "in_process-threaded"
+    runner = Runner(tiny_config(tmp_path, algo, total=200, update_thread=threaded),
+                    (_AsyncRecorder if env == "async" else _Recorder)(log),
                     planner_fn=synthetic_planner)
     agent = runner.agent
-    for name in ("update", "observe"):
-        method = getattr(agent, name)
-        setattr(agent, name, lambda *a, _m=method, _n=name: (log.append(_n), _m(*a))[1])
+    observe = agent.observe
+    agent.observe = lambda batch: (log.append("observe"), observe(batch))[1]
+    _log_updates(agent, log)
     runner.train()
-    steps = [log[i:i + 4] for i in range(0, len(log), 4)] if algo == "p2p_sac" else \
-        [log[i:i + 3] for i in range(0, len(log), 3)]
-    want = ["step_async", "update", "step_wait", "observe"] if algo == "p2p_sac" else \
-        ["step", "observe", "update"]
-    assert len(steps) == 100 and all(s == want for s in steps), steps[:3]
-    assert agent.num_updates > 0
+    if algo == "p2p_sac" and env == "async":
+        steps = _one_step_each(log, "step_async", "observe")
+        assert all(_in_step_order(s, False, ["step_async"], ["observe"], "step_wait")
+                   for s in steps), steps[:3]
+    elif algo == "p2p_sac":
+        steps = _one_step_each(log, None, "observe")
+        assert all(_in_step_order(s, threaded, [], ["observe"], "step") for s in steps), steps[:3]
+    else:
+        steps = _one_step_each(log, "step", "updated")
+        assert all(s == ["step", "observe", "update", "updated"] for s in steps), steps[:3]
+    assert len(steps) == 100 and agent.num_updates > 0
+
+
+def test_the_update_thread_overlaps_the_env_step(tmp_path):
+    """RunConfig.update_thread, in-process: the update runs on another thread while this one
+    is in the env's step (each waits for the other to have started: one after the other would
+    deadlock), and a seeded run trains exactly as with the update on the main thread."""
+    import threading
+
+    class Meeting(_Recorder):
+        def step(self, action):
+            in_wait.set()
+            met.append(in_update.wait(10))
+            return super().step(action)
+
+    in_wait, in_update, met, threads = threading.Event(), threading.Event(), [], set()
+    runner = Runner(tiny_config(tmp_path / "a", "sac", total=200), Meeting([]),
+                    planner_fn=synthetic_planner)
+    update = runner.agent.update
+
+    def meeting_update():
+        threads.add(threading.current_thread().name)
+        in_update.set()
+        met.append(in_wait.wait(10))
+        out = update()
+        in_wait.clear()
+        in_update.clear()
+        return out
+    runner.agent.update = meeting_update
+    runner.train()
+    assert met and all(met) and threads and threading.current_thread().name not in threads
+    # the same training, update on the main thread
+    plain = Runner(tiny_config(tmp_path / "b", "sac", total=200, update_thread=False),
+                   StatefulPendulum(), planner_fn=synthetic_planner)
+    plain.train()
+    for p, q in zip(runner.agent.actor.parameters(), plain.agent.actor.parameters()):
+        torch.testing.assert_close(p, q, rtol=0, atol=0)
 
 
 class _PipelinedPlanner:
@@ -308,12 +400,12 @@ def test_pipelined_plan_request_goes_out_before_the_update(tmp_path):
     stored = []
     observe = agent.observe
     agent.observe = lambda batch: (log.append("observe"), stored.append(batch), observe(batch))[2]
-    update = agent.update
-    agent.update = lambda: (log.append("update"), update())[1]
+    _log_updates(agent, log)
     runner.train()
-    steps = [log[i:i + 6] for i in range(0, len(log), 6)]
-    want = ["plan", "step_async", "request", "update", "step_wait", "observe"]
-    assert len(steps) == 100 and all(s == want for s in steps), steps[:3]
+    steps = _one_step_each(log, "plan", "observe")
+    assert len(steps) == 100 and all(
+        _in_step_order(s, False, ["plan", "step_async", "request"], ["observe"], "step_wait")
+        for s in steps), steps[:3]
     assert len(stored) == len(planner.answers) == 100
     for batch, (u, h) in zip(stored, planner.answers):
         np.testing.assert_array_equal(batch.planner_valid, h)

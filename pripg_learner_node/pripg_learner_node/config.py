@@ -189,6 +189,17 @@ class RunConfig:
         run_dir: the run folder (config, metrics CSV, TensorBoard, checkpoints).
         control_dt: seconds per env step for the runtime metric (paper: 0.02 s).
         torch_threads: torch.set_num_threads (0 leaves torch's default).
+        flush_denormals: torch.set_flush_denormal(True) on the training thread (x86 FTZ/DAZ:
+            float values below 1.2e-38 computed as 0). Adam's first moments of a weight
+            whose gradient is 0 (a ReLU unit silent on the whole batch) decay through that range,
+            and the CPU computes with such numbers many times slower: with it the update is
+            about 1.2x faster late in a run on the development CPU. False keeps IEEE
+            subnormals.
+        update_thread: in-process (an env without step_async), the SAC family's update on a
+            second thread while the env steps (update_thread.py); False runs it on the main
+            thread, in the same order. Through ROS (RosVectorEnv) the update stays on the main
+            thread: the sim and planner nodes hold the other core there, and a second thread
+            here gave 0.70-0.77x the env steps/s of one (three side-by-side runs, 10k steps).
         progress: show a tqdm progress bar.
         tensorboard: also write TensorBoard events.
         network: the actor and critic networks.
@@ -210,6 +221,8 @@ class RunConfig:
     run_dir: str = "runs/p2p_sac"
     control_dt: float = 0.02
     torch_threads: int = 0
+    flush_denormals: bool = True
+    update_thread: bool = True
     progress: bool = True
     tensorboard: bool = True
     network: NetworkConfig = field(default_factory=NetworkConfig)

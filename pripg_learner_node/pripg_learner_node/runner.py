@@ -14,8 +14,10 @@ vector step of B envs, batched end to end (no per-env Python loop in the hot pat
                                                        # PPO: update() here, after observe
 
 The SAC family's update samples the replay buffer as it stands before this step's transition
-(one vector step of B transitions out of thousands), so that through ROS it overlaps the sim
-nodes' step on the other core instead of waiting for it. A planner_fn with request(env)
+(one vector step of B transitions out of thousands), so that it overlaps the env's step instead
+of waiting for it: through ROS the sim nodes step in their processes, and in-process, with
+config.update_thread (the default), the update runs on a second thread while this one steps the
+env (update_thread.py: two cores at work, the same order of operations). A planner_fn with request(env)
 (ros_vector_env.RosPlanner) is asked for the plan of s' right after step_async: the planner node
 plans s' as soon as the sim publishes it, while the learner still updates, and the next step's
 planner_fn(env) finds the answer waiting (a pipelined step: sim, planner and learner at work at
@@ -62,6 +64,7 @@ from .p2p_sac import P2PSACAgent
 from .ppo import PPOAgent
 from .replay import TransitionBatch
 from .sac import SACAgent, resolve_device
+from .update_thread import UpdateThread
 
 log = logging.getLogger(__name__)
 
@@ -159,6 +162,8 @@ class Runner:
         self.ckpt_dir = self.run_dir / "checkpoints"
         if config.torch_threads > 0:
             torch.set_num_threads(config.torch_threads)
+        if config.flush_denormals:  # this thread's: the one that runs the updates
+            torch.set_flush_denormal(True)
         seed_everything(config.seed)
         self.agent = make_agent(config, self.obs_dim, self.action_dim, space.low, space.high,
                                 self.num_envs)
@@ -175,6 +180,7 @@ class Runner:
         self._stop = False
         self._last_log = (0, time.perf_counter(), 0)  # (env_steps, time, updates)
         self._last_update_metrics: dict[str, float] = {}
+        self._update_thread: UpdateThread | None = None  # config.update_thread, made on first use
 
     # ------------------------------------------------------------------ public
     @property
@@ -220,6 +226,9 @@ class Runner:
             self.wall_time += time.perf_counter() - start
             bar.close()
             self._restore_sigint(old_handler)
+            if self._update_thread is not None:
+                self._update_thread.close()
+                self._update_thread = None
         if interrupted:
             log.warning("interrupted at %d env steps: saving checkpoints", self.env_steps)
         else:
@@ -263,8 +272,16 @@ class Runner:
                 request = getattr(self.planner_fn, "request", None)
                 if request is not None:  # the plan of s' is computed while we update
                     request(self.env)
-            metrics = self.agent.update()
-            step = self.env.step_wait() if step_async is not None else self.env.step(action)
+                env_work = self.env.step_wait
+            else:
+                env_work = lambda: self.env.step(action)  # noqa: E731
+            if self.config.update_thread and step_async is None:  # in-process: update_thread.py
+                if self._update_thread is None:
+                    self._update_thread = UpdateThread(self.config.flush_denormals)
+                metrics, step = self._update_thread.run(self.agent.update, env_work)
+            else:
+                metrics = self.agent.update()
+                step = env_work()
         else:
             step = self.env.step(action)
         next_obs, reward, terminated, truncated, info = step
