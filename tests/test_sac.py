@@ -164,11 +164,22 @@ def test_device_selection():
 
 
 # ---------------------------------------------------------------------- the three kernels
+class _ExtraLossOnly(SACAgent):
+    """A subclass with an extra actor loss but no closed-form gradient: the fast kernels run
+    autograd over it at the head outputs (u~ and log pi here, not only mu)."""
+
+    algo = "sac"
+
+    def actor_extra_loss(self, batch, mu, action, log_pi, q_pi, alpha):
+        loss = (action - batch["planner_action"]).pow(2).mean() + 0.01 * (log_pi * q_pi).mean()
+        return loss, {"loss/custom": loss.detach()}
+
+
 def _agent_for(kind, hidden=(64, 64), activation="relu", kernel="autograd"):
     from pripg_learner_node.accel_sac import AccelSACAgent
     from pripg_learner_node.p2p_sac import P2PSACAgent
     algo = kind.split("-")[0]
-    cfg = RunConfig(algo=algo)
+    cfg = RunConfig(algo="sac" if algo == "custom" else algo)
     cfg.sac.update_kernel = kernel
     cfg.network.hidden_sizes, cfg.network.activation = hidden, activation
     cfg.sac.batch_size, cfg.sac.learning_starts, cfg.sac.buffer_capacity = 128, 0, 2000
@@ -181,7 +192,8 @@ def _agent_for(kind, hidden=(64, 64), activation="relu", kernel="autograd"):
         cfg.accel.schedule.beta_0 = 0.0 if kind.endswith("beta0") else 10.0
         agent = AccelSACAgent(4, 2, low, high, cfg, "cpu", seed=0)
     else:
-        agent = SACAgent(4, 2, low, high, cfg, "cpu", seed=0)
+        agent = (_ExtraLossOnly if algo == "custom" else SACAgent)(4, 2, low, high, cfg, "cpu",
+                                                                   seed=0)
     rng = np.random.default_rng(0)
     for _ in range(4):
         b = random_batch(rng, 128)
@@ -261,7 +273,8 @@ def test_autograd_update_computes_the_papers_losses():
     ("sac", (64, 64), "relu"), ("sac", (32, 48, 40), "tanh"), ("sac", (48,), "elu"),
     ("sac", (), "relu"),
     ("p2p_sac-immature", (64, 64), "relu"), ("p2p_sac-mature", (64, 64), "relu"),
-    ("accel_sac", (64, 64), "relu"), ("accel_sac-beta0", (64, 64), "relu")])
+    ("accel_sac", (64, 64), "relu"), ("accel_sac-beta0", (64, 64), "relu"),
+    ("custom", (64, 64), "relu")])
 def test_fast_update_matches_autograd(kind, hidden, activation, kernel):
     """One update of a fast kernel (fast/manual.py's hand-written backward, or fast/kernel.py's
     compiled one) == sac.py's autograd update: same start (after a few updates, so Adam's
@@ -272,6 +285,8 @@ def test_fast_update_matches_autograd(kind, hidden, activation, kernel):
     assert agent.update_kernel_in_use == kernel
     if kind.startswith("p2p_sac"):
         assert agent.maturity == (1 if kind.endswith("-mature") else 0)
+    # the extra loss by closed form (P2P-SAC's in C), or by autograd (the custom one)
+    assert agent.has_actor_extra_grad == kind.startswith(("p2p_sac", "accel_sac"))
     for _ in range(3):
         agent.update()
     ref = copy.deepcopy(agent)

@@ -171,6 +171,13 @@ class P2PSACAgent(SACAgent):
         anchor, g_mu, ell = anchor_loss_and_grad(mu, xi, gate, h, self.beta)
         return anchor, g_mu, self._anchor_metrics(anchor, gate, h, ell)
 
+    def anchor_settings(self) -> dict:
+        """What the compiled update (fast/kernel.py) needs to compute the anchor in C, the same
+        math as actor_extra_grad: beta_t, M_t, tau_g, the logit margin, the action bounds."""
+        return {"beta": self.beta, "maturity": self.maturity,
+                "gate_temperature": self.p2p.gate_temperature,
+                "logit_margin": self.p2p.logit_margin, "u_low": self._u_low, "u_high": self._u_high}
+
     def _logit_and_gate(self, batch, log_pi, q_pi, alpha, q_dagger):
         """xi_dagger (eq. PlannerLogit) and G (eq. CompositeGate) of a mini-batch."""
         xi = planner_logit(batch["planner_action"], self._u_low, self._u_high,

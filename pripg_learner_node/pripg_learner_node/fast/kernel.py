@@ -64,6 +64,12 @@ class ModelStruct(ctypes.Structure):
                 ("log_std_min", _f), ("log_std_max", _f), ("sgemm", _vp)]
 
 
+class AnchorStruct(ctypes.Structure):
+    _fields_ = [("beta", _f), ("gate_temperature", _f), ("logit_margin", _f), ("maturity", _i),
+                ("u_low", _vp), ("u_high", _vp),
+                ("anchor", _f), ("gate_mean", _f), ("valid_fraction", _f), ("logit_mse", _f)]
+
+
 class CallStruct(ctypes.Structure):
     _fields_ = [("n", _i), ("stride", _i),
                 ("obs", _vp), ("action", _vp), ("reward", _vp), ("next_obs", _vp),
@@ -74,7 +80,8 @@ class CallStruct(ctypes.Structure):
                 ("g_action", _vp), ("g_log_pi", _vp), ("g_q_pi", _vp), ("g_mu", _vp),
                 ("g_log_pi_scalar", _f), ("g_q_pi_scalar", _f),
                 ("out_mu", _vp), ("out_action", _vp), ("out_log_pi", _vp), ("out_q_pi", _vp),
-                ("planner_action", _vp), ("out_q_dagger", _vp),
+                ("planner_action", _vp), ("planner_valid", _vp), ("out_q_dagger", _vp),
+                ("anchor", ctypes.POINTER(AnchorStruct)),
                 ("critic_loss", _f), ("sac_loss", _f), ("alpha_loss", _f), ("alpha", _f),
                 ("entropy", _f), ("q_mean", _f)]
 
@@ -239,19 +246,27 @@ class CompiledSACUpdate:
 
     def step(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor | float]:
         """One update through sac_update.c: the same update as sac.py's autograd_update, the
-        same noise draws. A subclass's extra actor loss: by its closed-form gradient w.r.t.
-        mu (actor_extra_grad; the SAC terms' gradients are the scalars alpha / B and -1 / B),
-        else by autograd over actor_extra_loss at the four head outputs of the actor step
-        (mu, u~, log pi, q_pi as leaves). Either way the gradients go back to C."""
+        same noise draws. P2P-SAC's anchor (agent.anchor_settings) is computed in C as well, in
+        the same one call. Another subclass's extra actor loss: by its closed-form gradient
+        w.r.t. mu (actor_extra_grad; the SAC terms' gradients are the scalars alpha / B and
+        -1 / B), else by autograd over actor_extra_loss at the four head outputs of the actor
+        step (mu, u~, log pi, q_pi as leaves). Either way the gradients go back to C."""
         agent = self.agent
         n = batch["obs"].shape[0]
         noise = torch.empty(2 * n, agent.action_dim, dtype=torch.float32)
         noise[:n].normal_()
         noise[n:].normal_()
-        if not agent.has_actor_extra_loss:
-            self.update(batch, noise)
+        anchor_settings = getattr(agent, "anchor_settings", None)
+        if not agent.has_actor_extra_loss or anchor_settings is not None:
+            anchor = None if anchor_settings is None else self._anchor(anchor_settings())
+            self.update(batch, noise, anchor)
             metrics: dict = self.metrics()
             metrics["loss/actor"] = metrics["loss/sac"]
+            if anchor is not None:
+                metrics.update({"loss/anchor": anchor.anchor, "gate/mean": anchor.gate_mean,
+                                "planner/valid_fraction": anchor.valid_fraction,
+                                "imitation/logit_mse": anchor.logit_mse})
+                metrics["loss/actor"] += anchor.anchor
             return metrics
         alpha = agent.log_alpha.detach().exp()
         if agent.has_actor_extra_grad:
@@ -311,18 +326,52 @@ class CompiledSACUpdate:
             adam.beta1, adam.beta2 = opt.betas
         return n
 
-    def _run(self, fn, ws: int) -> None:
-        if fn(ctypes.byref(self.model), ws, ctypes.byref(self.call)) != 0:
-            raise RuntimeError("the compiled SAC update: batch size does not match its workspace")
+    def _row_view(self, batch: dict[str, torch.Tensor], key: str) -> int:
+        """The data pointer of batch[key], a view of the packed rows (the call's stride)."""
+        t = batch[key]
+        if t.dtype != torch.float32 or t.device.type != "cpu" or t.stride(0) != self.call.stride or (
+                t.dim() == 2 and t.stride(1) != 1):
+            raise ValueError(f"the compiled SAC update needs {key} in the packed float32 CPU rows "
+                             "of SACAgent.sample_batch")
+        return t.data_ptr()
 
-    def update(self, batch: dict[str, torch.Tensor], noise: torch.Tensor) -> None:
-        """The whole plain-SAC update (sac_update.c sac_update); results in self.call."""
+    def _run(self, fn, ws: int) -> None:
+        rc = fn(ctypes.byref(self.model), ws, ctypes.byref(self.call))
+        if rc == -1:
+            raise RuntimeError("the compiled SAC update: batch size does not match its workspace")
+        if rc:
+            raise RuntimeError("the compiled SAC update: the anchor without planner_action and "
+                               "planner_valid")
+
+    def _anchor(self, settings: dict) -> AnchorStruct:
+        """The AnchorStruct of agent.anchor_settings() (its bounds kept alive by the agent)."""
+        a = self._anchor_struct = getattr(self, "_anchor_struct", None) or AnchorStruct()
+        a.beta, a.gate_temperature = settings["beta"], settings["gate_temperature"]
+        a.logit_margin, a.maturity = settings["logit_margin"], int(settings["maturity"])
+        for name in ("u_low", "u_high"):
+            t = settings[name]
+            if t.dtype != torch.float32 or t.device.type != "cpu" or not t.is_contiguous() or \
+                    t.numel() != self.agent.action_dim:
+                raise ValueError(f"the compiled SAC update needs {name} as {self.agent.action_dim} "
+                                 "contiguous float32 CPU values")
+            setattr(a, name, t.data_ptr())
+        return a
+
+    def update(self, batch: dict[str, torch.Tensor], noise: torch.Tensor,
+               anchor: AnchorStruct | None = None) -> None:
+        """The whole plain-SAC update, or with `anchor` P2P-SAC's (sac_update.c sac_update);
+        results in self.call (and the anchor's in `anchor`)."""
         n = self._prepare(batch, noise)
         ws, _ = self._workspace(n)
         c = self.call
         c.out_mu = c.out_action = c.out_log_pi = c.out_q_pi = None
-        c.planner_action = c.out_q_dagger = None
+        c.planner_action = c.planner_valid = c.out_q_dagger = None
         c.g_action = c.g_log_pi = c.g_q_pi = c.g_mu = None
+        c.anchor = None
+        if anchor is not None:
+            c.planner_action, c.planner_valid = (self._row_view(batch, k)
+                                                 for k in ("planner_action", "planner_valid"))
+            c.anchor = ctypes.pointer(anchor)
         self._run(self.lib.sac_update, ws)
 
     def forward(self, batch: dict[str, torch.Tensor], noise: torch.Tensor,
@@ -336,13 +385,11 @@ class CompiledSACUpdate:
         c = self.call
         c.out_mu, c.out_action = heads["mu"].data_ptr(), heads["action"].data_ptr()
         c.out_log_pi, c.out_q_pi = heads["log_pi"].data_ptr(), heads["q_pi"].data_ptr()
-        c.planner_action = c.out_q_dagger = None
+        c.planner_action = c.planner_valid = c.out_q_dagger = None
+        c.anchor = None
         if planner_q:
-            u_dagger = batch["planner_action"]
-            if u_dagger.dtype != torch.float32 or u_dagger.stride() != (c.stride, 1):
-                raise ValueError("the compiled SAC update needs planner_action in the packed "
-                                 "float32 rows of SACAgent.sample_batch")
-            c.planner_action, c.out_q_dagger = u_dagger.data_ptr(), heads["q_dagger"].data_ptr()
+            c.planner_action = self._row_view(batch, "planner_action")
+            c.out_q_dagger = heads["q_dagger"].data_ptr()
         self._run(self.lib.sac_forward, ws)
         return heads if planner_q else {k: v for k, v in heads.items() if k != "q_dagger"}
 

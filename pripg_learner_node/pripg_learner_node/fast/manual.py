@@ -20,7 +20,8 @@ torch.randn in the order s', s):
                   tanh^2 z) for the log_std head's pre-activation z) and the heads and trunk
     temperature:  dL_alpha/d log_alpha = -alpha (E[log pi] + H_bar) = L_alpha itself
 
-A subclass's actor_extra_loss (P2P-SAC's anchor, Accelerated SAC's pseudo-label loss) gets
+A subclass's extra actor loss (P2P-SAC's anchor, Accelerated SAC's pseudo-label loss) adds
+its closed-form dL/dmu (actor_extra_grad) to the actor step's. Without one, actor_extra_loss gets
 mu, u~, log pi and q_pi as tensors of a small autograd graph: mu and z are leaves, and
 (u~, log pi, q_pi) come from one autograd.Function whose backward is the manual one above, so
 autograd only runs over the loss terms at the head outputs; its d/d(mu, z) then goes through
@@ -108,6 +109,15 @@ class ManualSACUpdate:
             sac_loss = torch.sub(alpha * log_pi, head_out.q_pi).mean()
             actor_loss, metrics = sac_loss, {}
             g_mu, g_z = head_out.backward(None, alpha / n, -1.0 / n)
+        elif agent.has_actor_extra_grad:  # the extra term's dL/dmu in closed form
+            q_dagger = (critic(obs, batch["planner_action"]).amin(0)
+                        if agent.extra_grad_needs_planner_q else None)
+            extra, g_extra, metrics = agent.actor_extra_grad(batch, mu, log_pi, head_out.q_pi,
+                                                             alpha, q_dagger)
+            sac_loss = torch.sub(alpha * log_pi, head_out.q_pi).mean()
+            actor_loss = sac_loss + extra
+            g_mu, g_z = head_out.backward(None, alpha / n, -1.0 / n)
+            g_mu = g_mu + g_extra
         else:  # autograd over the loss at the head outputs only, see _PolicyHead
             with torch.enable_grad():
                 mu_leaf = mu.detach().requires_grad_(True)

@@ -12,11 +12,12 @@
  *                 and mu (plain SAC: dL/dlog pi = alpha / B, dL/dq_pi = -1 / B), the actor's
  *                 Adam step, the temperature step and the Polyak step.
  *
- * Between the two, fast/kernel.py computes a subclass's extra actor loss (P2P-SAC's anchor,
- * Accelerated SAC's pseudo-label loss) from the head outputs written to the caller's tensors:
- * its gradient w.r.t. mu in closed form (actor_extra_grad), else by autograd over
- * actor_extra_loss. sac_forward also gives q_dagger = min_j Q_j(s, u_dagger) when asked (the
- * gate's critic values). Plain SAC calls sac_update (both).
+ * Plain SAC calls sac_update (both), and so does P2P-SAC: with call->anchor, sac_update adds
+ * the anchor term of its actor loss (p2p_anchor_grad below; p2p_sac.py is the reference), the
+ * gate's q_dagger = min_j Q_j(s, u_dagger) computed by sac_forward. For another subclass's extra
+ * actor loss (Accelerated SAC's pseudo-label loss) fast/kernel.py calls the two phases and
+ * computes the loss between them from the head outputs written to the caller's tensors: its
+ * gradient w.r.t. mu in closed form (actor_extra_grad), else by autograd over actor_extra_loss.
  *
  * The matmuls go to the BLAS sgemm that torch itself uses (MKL's sgemm_ in libtorch_cpu,
  * passed in by the caller); everything else is fused loops over the matmul outputs: bias +
@@ -69,6 +70,15 @@ typedef struct {
     sgemm_fn sgemm;
 } sac_model;
 
+/* P2P-SAC's anchor term of the actor loss in sac_update (p2p_sac.py, the reference): its
+ * settings, and its metrics written back */
+typedef struct {
+    float beta, gate_temperature, logit_margin; /* beta_t, tau_g, 1 - L of eq. (PlannerLogit) */
+    int maturity;                               /* M_t */
+    const float *u_low, *u_high;                /* (p) the action bounds */
+    float anchor, gate_mean, valid_fraction, logit_mse;
+} p2p_anchor;
+
 typedef struct {
     int n, stride; /* rows; floats between consecutive rows of the batch views */
     const float *obs, *action, *reward, *next_obs, *terminated;
@@ -83,10 +93,13 @@ typedef struct {
     /* sac_forward's head outputs for the actor step (may be NULL): mu, u~ (n, p), log pi,
      * q_pi (n) of the rows of s */
     float *out_mu, *out_action, *out_log_pi, *out_q_pi;
-    /* with both set: q_dagger = min_j Q_j(s, u_dagger) (n) through the updated critics, for
-     * P2P-SAC's gate (eq. PlannerAdvantage); u_dagger as rows of `stride` floats */
-    const float *planner_action;
+    /* u_dagger and h (planner_valid) as rows of `stride` floats. With out_q_dagger, or the
+     * anchor once mature, sac_forward computes q_dagger = min_j Q_j(s, u_dagger) (n) through
+     * the updated critics (P2P-SAC's gate, eq. PlannerAdvantage) */
+    const float *planner_action, *planner_valid;
     float *out_q_dagger;
+    /* sac_update with the anchor (NULL: plain SAC) */
+    p2p_anchor *anchor;
     /* results: critic loss, SAC actor loss, alpha loss, alpha, entropy, mean Q */
     float critic_loss, sac_loss, alpha_loss, alpha, entropy, q_mean;
 } sac_call;
@@ -105,6 +118,7 @@ typedef struct {
     int *argmin;                            /* (n) */
     float *d0, *d1;                         /* (n, hmax) backward scratch */
     float *g_u, *g_raw, *g_z;               /* (n, p) */
+    float *q_dagger, *g_anchor;             /* (n), (n, p) */
 } sac_workspace;
 
 /* sizeof the structs that the caller lays out (fast/kernel.py checks its ctypes copies) */
@@ -377,7 +391,8 @@ void sac_workspace_free(sac_workspace *ws) {
     if (!ws) return;
     float **all[] = {&ws->x2, &ws->head_t, &ws->u2, &ws->log_pi2, &ws->mu_s, &ws->du_draw,
                      &ws->dlogpi_draw, &ws->draw_dlogstd, &ws->dlogstd_dz, &ws->xc, &ws->q,
-                     &ws->y, &ws->dq, &ws->d0, &ws->d1, &ws->g_u, &ws->g_raw, &ws->g_z};
+                     &ws->y, &ws->dq, &ws->d0, &ws->d1, &ws->g_u, &ws->g_raw, &ws->g_z,
+                     &ws->q_dagger, &ws->g_anchor};
     for (size_t k = 0; k < sizeof(all) / sizeof(all[0]); k++) free(*all[k]);
     for (int i = 0; i < MAX_HIDDEN; i++) {
         free(ws->a[i]);
@@ -407,6 +422,7 @@ sac_workspace *sac_workspace_new(const sac_model *md, int n) {
              (ws->y = alloc(n)) && (ws->dq = alloc(n)) && (ws->d0 = alloc((long)n * hmax)) &&
              (ws->d1 = alloc((long)n * hmax)) && (ws->g_u = alloc((long)n * p)) &&
              (ws->g_raw = alloc((long)n * p)) && (ws->g_z = alloc((long)n * p)) &&
+             (ws->q_dagger = alloc(n)) && (ws->g_anchor = alloc((long)n * p)) &&
              (ws->argmin = calloc((size_t)n, sizeof(int)));
     for (int i = 0; ok && i < md->n_hidden; i++) {
         ok = (ws->a[i] = alloc((long)R * md->hidden[i])) != NULL;
@@ -482,14 +498,15 @@ int sac_forward(const sac_model *md, sac_workspace *ws, sac_call *call) {
 
     /* q_dagger through the updated critics (before the actor step's forward, whose
      * activations the backward reads) */
-    if (call->planner_action && call->out_q_dagger) {
+    if (call->planner_action && (call->out_q_dagger || (call->anchor && call->anchor->maturity))) {
         concat_rows(ws->xc, call->obs, st, od, call->planner_action, st, p, n);
         for (int j = 0; j < k; j++) critic_forward(md, ws, wp, bp, j, ws->q + (long)j * n);
         for (int r = 0; r < n; r++) {
             float qmin = ws->q[r];
             for (int j = 1; j < k; j++) qmin = fminf(qmin, ws->q[(long)j * n + r]);
-            call->out_q_dagger[r] = qmin;
+            ws->q_dagger[r] = qmin;
         }
+        if (call->out_q_dagger) memcpy(call->out_q_dagger, ws->q_dagger, sizeof(float) * n);
     }
 
     /* actor step forward: q_pi = min_j Q_j(s, u~) through the updated critics */
@@ -571,12 +588,62 @@ int sac_backward(const sac_model *md, sac_workspace *ws, sac_call *call) {
     return 0;
 }
 
-/* Plain SAC: L_pi = E[alpha log pi - q_pi], dL/dlog pi = alpha / B, dL/dq_pi = -1 / B. */
+/* P2P-SAC's anchor after sac_forward (p2p_sac.py: anchor_loss_and_grad, advantage_gate):
+ *   xi = atanh(clip(2 (u_dagger - u_low) / (u_high - u_low) - 1, -L, L))   eq. (PlannerLogit)
+ *   G  = 1 while M_t = 0, else sigma((q_dagger - (q_pi - alpha log pi)) / tau_g)
+ *                              eqs. (SoftValue), (PlannerAdvantage), (SigmoidGate), (CompositeGate)
+ *   L_anchor = (1/B) sum_b beta G_b h_b ell_b,  ell_b = (1/p) ||mu_b - xi_b||^2  eq. (ImitationLoss)
+ *   dL_anchor/dmu_b = beta G_b h_b (2/p) (mu_b - xi_b) / B  into ws->g_anchor
+ * G and h are constants (the stop-gradient of Algorithm line 13); h = 0 rows carry nothing. */
+static void p2p_anchor_grad(const sac_model *md, sac_workspace *ws, sac_call *call) {
+    p2p_anchor *an = call->anchor;
+    const int n = ws->n, p = md->act_dim, st = call->stride;
+    const float limit = 1.0f - an->logit_margin, *log_pi_s = ws->log_pi2 + n;
+    double loss = 0.0, gate_h = 0.0, h_sum = 0.0, ell_h = 0.0;
+    for (int r = 0; r < n; r++) {
+        const float h = call->planner_valid[(long)r * st];
+        float gate = 1.0f;
+        if (an->maturity) {
+            const float value = ws->y[r] - call->alpha * log_pi_s[r]; /* y holds q_pi */
+            const float m = 1.0f / (1.0f + expf(-((ws->q_dagger[r] - value) / an->gate_temperature)));
+            gate = (float)(1 - an->maturity) + (float)an->maturity * m;
+        }
+        float ell = 0.0f;
+        float *g = ws->g_anchor + (long)r * p;
+        for (int a = 0; a < p; a++) {
+            const float u = call->planner_action[(long)r * st + a];
+            float x = 2.0f * (u - an->u_low[a]) / (an->u_high[a] - an->u_low[a]) - 1.0f;
+            x = fminf(fmaxf(x, -limit), limit);
+            g[a] = ws->mu_s[(long)r * p + a] - atanhf(x);
+            ell += g[a] * g[a];
+        }
+        ell /= (float)p;
+        const float w = an->beta * gate * h;
+        for (int a = 0; a < p; a++) g[a] *= w * (2.0f / ((float)n * p));
+        loss += (double)w * ell;
+        gate_h += (double)gate * h;
+        h_sum += h;
+        ell_h += (double)ell * h;
+    }
+    const double h_div = h_sum > 1.0 ? h_sum : 1.0;
+    an->anchor = (float)(loss / n);
+    an->gate_mean = (float)(gate_h / h_div);
+    an->valid_fraction = (float)(h_sum / n);
+    an->logit_mse = (float)(ell_h / h_div);
+}
+
+/* Plain SAC: L_pi = E[alpha log pi - q_pi], dL/dlog pi = alpha / B, dL/dq_pi = -1 / B; with
+ * call->anchor, P2P-SAC's L_pi = L_SAC + L_anchor (eq. TotalActorLoss): dL/dmu = the anchor's. */
 int sac_update(const sac_model *md, sac_workspace *ws, sac_call *call) {
+    if (call->anchor && (!call->planner_action || !call->planner_valid)) return -2;
     int rc = sac_forward(md, ws, call);
     if (rc) return rc;
     call->g_action = call->g_log_pi = call->g_q_pi = call->g_mu = NULL;
     call->g_log_pi_scalar = call->alpha / ws->n;
     call->g_q_pi_scalar = -1.0f / ws->n;
+    if (call->anchor) {
+        p2p_anchor_grad(md, ws, call);
+        call->g_mu = ws->g_anchor;
+    }
     return sac_backward(md, ws, call);
 }
