@@ -193,3 +193,32 @@ def test_a_blas_that_does_not_take_our_calls_is_refused(monkeypatch):
     monkeypatch.setattr(kernel, "sgemm_agrees", kernel.sgemm_agrees.__wrapped__)
     auto = _agent("auto")
     assert "sgemm_" in kernel.unsupported_reason(auto) and auto.update_kernel_in_use == "manual"
+
+
+@pytest.mark.parametrize("hidden,activation", [((32, 32), "relu"), ((24, 16, 8), "tanh"),
+                                               ((16,), "elu"), ((), "relu")])
+def test_compiled_acting_is_the_actors_sample(hidden, activation):
+    """With the compiled update bound, policy_action runs sac_act: the actor's sample_action
+    (the same torch.randn draw, so the same action to float32 rounding) and act_deterministic,
+    asymmetric bounds included."""
+    cfg = small_config()
+    cfg.sac.update_kernel = "compiled"
+    cfg.network.hidden_sizes, cfg.network.activation = hidden, activation
+    agent = SACAgent(4, 2, [-1.0, 0.0], [3.0, 0.5], cfg, "cpu", seed=0)
+    _feed(agent, np.random.default_rng(0))
+    agent.update()
+    assert agent.update_kernel_in_use == "compiled" and agent.learning_started
+    obs = np.random.default_rng(1).normal(size=(7, 4)).astype(np.float32) * 3
+    for deterministic in (False, True):
+        torch.manual_seed(5)
+        got = agent.policy_action(obs, deterministic)
+        torch.manual_seed(5)
+        with torch.no_grad():
+            o = torch.from_numpy(obs)
+            want = (agent.actor.act_deterministic(o) if deterministic
+                    else agent.actor.sample_action(o)).numpy()
+        np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-6)
+        assert np.all(got >= [-1.0, 0.0]) and np.all(got <= [3.0, 0.5])
+    # the random draw moves on: two calls differ, deterministic ones do not
+    assert not np.array_equal(agent.policy_action(obs), agent.policy_action(obs))
+    np.testing.assert_array_equal(agent.policy_action(obs, True), agent.policy_action(obs, True))

@@ -128,6 +128,12 @@ class SquashedGaussianActor(nn.Module):
         action, log_prob, _, _ = self.sample_given_noise(mu, log_std, torch.randn_like(mu))
         return action, log_prob, mu
 
+    def sample_action(self, obs: torch.Tensor) -> torch.Tensor:
+        """The action of sample(obs) (the same noise draw) without log pi: what acting needs."""
+        mu, log_std = self(obs)
+        raw = torch.addcmul(mu, log_std.exp(), torch.randn_like(mu))
+        return torch.addcmul(self.action_bias, torch.tanh(raw), self.action_scale)
+
     def sample_given_noise(self, mu: torch.Tensor, log_std: torch.Tensor, noise: torch.Tensor
                            ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """u~ = scale tanh(raw) + bias with raw = mu + exp(log_std) noise. Returns (u~,

@@ -153,9 +153,12 @@ class SACAgent:
         if not deterministic and not self.learning_started:
             return self.rng.uniform(self.action_low, self.action_high,
                                     size=(obs.shape[0], self.action_dim)).astype(np.float32)
+        fast = self.fast_update()  # the compiled update also acts (a resumed run as the first)
         with torch.no_grad():
             o = torch.from_numpy(obs).to(self.device)
-            a = self.actor.act_deterministic(o) if deterministic else self.actor.sample(o)[0]
+            if fast is not None and fast.name == "compiled":
+                return fast.act(o, deterministic).numpy().copy()  # the same math in one C call
+            a = self.actor.act_deterministic(o) if deterministic else self.actor.sample_action(o)
         return a.cpu().numpy()
 
     def act(self, obs: np.ndarray, planner_action: np.ndarray | None = None,

@@ -7,6 +7,7 @@ costs ~180 us per 1024 floats, the buffer route ~2 us (measured with rclpy 7.1 h
 from __future__ import annotations
 
 import array
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -27,7 +28,7 @@ def u32(values: np.ndarray | Sequence[int]) -> array.array:
 def read_f32(field: Any, shape: tuple[int, ...]) -> np.ndarray:
     """A float32[] field as a numpy array of `shape`; ValueError if the size is wrong."""
     arr = np.frombuffer(field, dtype=np.float32) if isinstance(field, array.array) else np.asarray(field, np.float32)
-    expected = int(np.prod(shape))
+    expected = math.prod(shape)  # not np.prod: ~20x the time of this on a tuple
     if arr.size != expected:
         raise ValueError(f"expected {expected} values for shape {shape}, got {arr.size}")
     return arr.reshape(shape)

@@ -111,6 +111,10 @@ def _configure(lib: ctypes.CDLL) -> None:
         fn = getattr(lib, name)
         fn.argtypes = [ctypes.POINTER(ModelStruct), _vp, ctypes.POINTER(CallStruct)]
         fn.restype = _i
+    lib.sac_act_scratch.argtypes = [ctypes.POINTER(ModelStruct), _i]
+    lib.sac_act_scratch.restype = ctypes.c_long
+    lib.sac_act.argtypes = [ctypes.POINTER(ModelStruct), _i, _vp, _vp, _vp, _vp]
+    lib.sac_act.restype = _i
 
 
 LIBRARY = CLibrary("sac_update", SOURCE, _flags, "", _configure, BUILD_COMMAND)
@@ -235,6 +239,7 @@ class CompiledSACUpdate:
             adam.step = self._keep(opt.step_count)
         self._ptrs = [t.data_ptr() for t in self._tensors]
         self._workspaces: dict[int, tuple[int, dict[str, torch.Tensor]]] = {}
+        self._act_buffers: dict[int, tuple[torch.Tensor, torch.Tensor]] = {}
 
     def _keep(self, t: torch.Tensor) -> int:
         self._tensors.append(t)
@@ -410,6 +415,22 @@ class CompiledSACUpdate:
         c.g_mu, c.g_action, c.g_log_pi, c.g_q_pi = (_ptr(g) for g in grads)
         ws, _ = self._workspace(c.n)
         self._run(self.lib.sac_backward, ws)
+
+    def act(self, obs: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
+        """pi_theta's action for obs (B, obs_dim) float32 on the CPU, as the actor's
+        sample_action (the same torch.randn draw) or act_deterministic, in one C call. Returns
+        a tensor that the next act() of the same batch size overwrites."""
+        rows = obs.shape[0]
+        if rows not in self._act_buffers:
+            scratch = torch.empty(int(self.lib.sac_act_scratch(ctypes.byref(self.model), rows)))
+            self._act_buffers[rows] = (scratch, torch.empty(rows, self.agent.action_dim))
+        scratch, out = self._act_buffers[rows]
+        obs = obs.contiguous()
+        noise = None if deterministic else torch.randn(rows, self.agent.action_dim)
+        if self.lib.sac_act(ctypes.byref(self.model), rows, obs.data_ptr(), _ptr(noise),
+                            out.data_ptr(), scratch.data_ptr()) != 0:
+            raise RuntimeError("the compiled SAC update: sac_act refused the batch")
+        return out
 
     def metrics(self) -> dict[str, float]:
         c = self.call

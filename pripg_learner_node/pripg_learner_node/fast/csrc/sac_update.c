@@ -348,6 +348,49 @@ static void actor_forward_sample(const sac_model *md, sac_workspace *ws, const f
     }
 }
 
+/* Acting (networks.py SquashedGaussianActor.sample_action, act_deterministic): for `rows`
+ * observations, u = bias + tanh(raw) scale with raw = mu + std eps (eps from the caller), or
+ * raw = mu without noise. scratch: 2 rows hmax + 2 p rows floats (sac_act_scratch). */
+long sac_act_scratch(const sac_model *md, int rows) {
+    int hmax = 1;
+    for (int i = 0; i < md->n_hidden; i++) hmax = md->hidden[i] > hmax ? md->hidden[i] : hmax;
+    return 2L * rows * hmax + 2L * md->act_dim * rows;
+}
+
+int sac_act(const sac_model *md, int rows, const float *obs, const float *noise, float *out,
+            float *scratch) {
+    const int p = md->act_dim, L = md->n_hidden;
+    if (rows < 1 || L < 0 || L > MAX_HIDDEN) return -1;
+    int hmax = 1;
+    for (int i = 0; i < L; i++) hmax = md->hidden[i] > hmax ? md->hidden[i] : hmax;
+    float *buf[2] = {scratch, scratch + (long)rows * hmax};
+    float *head_t = scratch + 2L * rows * hmax; /* (2p, rows) */
+    const float *in = obs;
+    int fi = md->obs_dim;
+    for (int i = 0; i < L; i++) {
+        const int fo = md->hidden[i];
+        gemm(md, 0, 1, rows, fo, fi, 1.0f, in, fi, md->actor_w[i].p, fi, 0.0f, buf[i & 1], fo);
+        bias_act(buf[i & 1], md->actor_b[i].p, rows, fo, md->activation);
+        in = buf[i & 1];
+        fi = fo;
+    }
+    gemm(md, 0, 1, p, rows, fi, 1.0f, md->mean_w.p, fi, in, fi, 0.0f, head_t, rows);
+    if (noise)
+        gemm(md, 0, 1, p, rows, fi, 1.0f, md->log_std_w.p, fi, in, fi, 0.0f,
+             head_t + (long)p * rows, rows);
+    const float c = 0.5f * (md->log_std_max - md->log_std_min), lo = md->log_std_min;
+    for (int r = 0; r < rows; r++)
+        for (int a = 0; a < p; a++) {
+            float raw = head_t[(long)a * rows + r] + md->mean_b.p[a];
+            if (noise) {
+                const float z = head_t[(long)(p + a) * rows + r] + md->log_std_b.p[a];
+                raw += expf(lo + c * (tanhf(z) + 1.0f)) * noise[(long)r * p + a];
+            }
+            out[(long)r * p + a] = md->action_bias[a] + tanhf(raw) * md->action_scale[a];
+        }
+    return 0;
+}
+
 /* Backprop (g_mu, g_z) (n, p) of the rows of s through heads and trunk into the actor's g
  * (networks.py SquashedGaussianActor.params_backward). */
 static void actor_backward(const sac_model *md, sac_workspace *ws, const float *g_mu,
