@@ -119,6 +119,8 @@ typedef struct {
     float *d0, *d1;                         /* (n, hmax) backward scratch */
     float *g_u, *g_raw, *g_z;               /* (n, p) */
     float *q_dagger, *g_anchor;             /* (n), (n, p) */
+    int *rows;                              /* (n) the rows whose minimum is one critic */
+    float *gathered, *g_u_rows;             /* (n, hmax), (n, p) those rows' values */
 } sac_workspace;
 
 /* sizeof the structs that the caller lays out (fast/kernel.py checks its ctypes copies) */
@@ -257,49 +259,77 @@ static void critic_forward(const sac_model *md, sac_workspace *ws, float *const 
     for (int r = 0; r < n; r++) q[r] += b;
 }
 
-/* Backprop dq = dL/dQ_j (n) through critic j (activations of critic_forward): with params,
- * its weight and bias gradients into the g of critic_w/critic_b; with g_u, dL/du (the action
- * columns of the input) added to g_u (n, p) (networks.py TwinQCritic.backward). */
-static void critic_backward(const sac_model *md, sac_workspace *ws, int j, const float *dq,
-                            int params, float *g_u) {
-    const int n = ws->n, L = md->n_hidden, p = md->act_dim, od = md->obs_dim;
-    const int act = md->activation;
+/* Backprop dq = dL/dQ_j (n) through critic j (activations of critic_forward) into its weight
+ * and bias gradients, the g of critic_w/critic_b (networks.py TwinQCritic.backward); the critic
+ * step. The actor step's dL/du: critic_backward_rows. */
+static void critic_backward(const sac_model *md, sac_workspace *ws, int j, const float *dq) {
+    const int n = ws->n, L = md->n_hidden, act = md->activation;
     const int fL = critic_in(md, L);
     const float *inL = L ? ws->c[j][L - 1] : ws->xc;
     const float *wL = md->critic_w[L].p + (long)j * fL;
-    if (params) { /* output layer: dW = h^T dq, db = sum dq */
-        float *gw = md->critic_w[L].g + (long)j * fL, gb = 0.0f;
-        memset(gw, 0, sizeof(float) * fL);
-        for (int r = 0; r < n; r++) {
-            const float *h = inL + (long)r * fL;
-            for (int c = 0; c < fL; c++) gw[c] += h[c] * dq[r];
-            gb += dq[r];
-        }
-        md->critic_b[L].g[j] = gb;
+    /* output layer: dW = h^T dq, db = sum dq */
+    float *gw = md->critic_w[L].g + (long)j * fL, gb = 0.0f;
+    memset(gw, 0, sizeof(float) * fL);
+    for (int r = 0; r < n; r++) {
+        const float *h = inL + (long)r * fL;
+        for (int c = 0; c < fL; c++) gw[c] += h[c] * dq[r];
+        gb += dq[r];
     }
-    if (L == 0) { /* the output layer reads the input directly */
-        if (g_u)
-            for (int r = 0; r < n; r++)
-                for (int a = 0; a < p; a++) g_u[r * p + a] += dq[r] * wL[od + a];
-        return;
-    }
+    md->critic_b[L].g[j] = gb;
+    if (L == 0) return; /* the output layer reads the input directly */
     float *d = ws->d0, *dn = ws->d1;
     for (int r = 0; r < n; r++) /* D = dq w^T (an outer product) */
         for (int c = 0; c < fL; c++) d[(long)r * fL + c] = dq[r] * wL[c];
-    act_backward(d, inL, n, fL, act, params ? md->critic_b[L - 1].g + (long)j * fL : NULL);
+    act_backward(d, inL, n, fL, act, md->critic_b[L - 1].g + (long)j * fL);
     for (int i = L - 1; i >= 0; i--) {
         const int fi = critic_in(md, i), fo = md->hidden[i];
         const float *in = i ? ws->c[j][i - 1] : ws->xc;
         const float *w = md->critic_w[i].p + (long)j * fi * fo;
-        if (params)
-            gemm(md, 1, 0, fi, fo, n, 1.0f, in, fi, d, fo, 0.0f,
-                 md->critic_w[i].g + (long)j * fi * fo, fo);
+        gemm(md, 1, 0, fi, fo, n, 1.0f, in, fi, d, fo, 0.0f,
+             md->critic_w[i].g + (long)j * fi * fo, fo);
         if (i > 0) { /* D_prev = D W^T, times act' */
             gemm(md, 0, 1, n, fi, fo, 1.0f, d, fo, w, fo, 0.0f, dn, fi);
-            act_backward(dn, in, n, fi, act, params ? md->critic_b[i - 1].g + (long)j * fi : NULL);
+            act_backward(dn, in, n, fi, act, md->critic_b[i - 1].g + (long)j * fi);
             float *t = d; d = dn; dn = t;
-        } else if (g_u) { /* dL/du += D W_u^T, W_u the action rows of the first layer */
-            gemm(md, 0, 1, n, p, fo, 1.0f, d, fo, w + (long)od * fo, fo, 1.0f, g_u, p);
+        }
+    }
+}
+
+/* The actor step's dL/du through critic j for the m rows ws->rows[0, m) where it is the
+ * minimum (dL/dq_j is 0 on the others, torch's min subgradient), with dq (m) theirs: the rows'
+ * activations gathered, critic_backward's input path on m rows instead of n, the result added
+ * to g_u (n, p) of those rows. */
+static void critic_backward_rows(const sac_model *md, sac_workspace *ws, int j, int m,
+                                 const float *dq, float *g_u) {
+    const int L = md->n_hidden, p = md->act_dim, od = md->obs_dim, act = md->activation;
+    const int fL = critic_in(md, L);
+    const float *wL = md->critic_w[L].p + (long)j * fL;
+    const int *rows = ws->rows;
+    if (L == 0) {
+        for (int r = 0; r < m; r++)
+            for (int a = 0; a < p; a++) g_u[(long)rows[r] * p + a] += dq[r] * wL[od + a];
+        return;
+    }
+    float *d = ws->d0, *dn = ws->d1, *h = ws->gathered;
+    for (int r = 0; r < m; r++) {
+        memcpy(h + (long)r * fL, ws->c[j][L - 1] + (long)rows[r] * fL, sizeof(float) * fL);
+        for (int c = 0; c < fL; c++) d[(long)r * fL + c] = dq[r] * wL[c];
+    }
+    act_backward(d, h, m, fL, act, NULL);
+    for (int i = L - 1; i >= 0; i--) {
+        const int fi = critic_in(md, i), fo = md->hidden[i];
+        const float *w = md->critic_w[i].p + (long)j * fi * fo;
+        if (i > 0) {
+            gemm(md, 0, 1, m, fi, fo, 1.0f, d, fo, w, fo, 0.0f, dn, fi);
+            for (int r = 0; r < m; r++)
+                memcpy(h + (long)r * fi, ws->c[j][i - 1] + (long)rows[r] * fi, sizeof(float) * fi);
+            act_backward(dn, h, m, fi, act, NULL);
+            float *t = d; d = dn; dn = t;
+        } else {
+            gemm(md, 0, 1, m, p, fo, 1.0f, d, fo, w + (long)od * fo, fo, 0.0f, ws->g_u_rows, p);
+            for (int r = 0; r < m; r++)
+                for (int a = 0; a < p; a++)
+                    g_u[(long)rows[r] * p + a] += ws->g_u_rows[(long)r * p + a];
         }
     }
 }
@@ -435,13 +465,14 @@ void sac_workspace_free(sac_workspace *ws) {
     float **all[] = {&ws->x2, &ws->head_t, &ws->u2, &ws->log_pi2, &ws->mu_s, &ws->du_draw,
                      &ws->dlogpi_draw, &ws->draw_dlogstd, &ws->dlogstd_dz, &ws->xc, &ws->q,
                      &ws->y, &ws->dq, &ws->d0, &ws->d1, &ws->g_u, &ws->g_raw, &ws->g_z,
-                     &ws->q_dagger, &ws->g_anchor};
+                     &ws->q_dagger, &ws->g_anchor, &ws->gathered, &ws->g_u_rows};
     for (size_t k = 0; k < sizeof(all) / sizeof(all[0]); k++) free(*all[k]);
     for (int i = 0; i < MAX_HIDDEN; i++) {
         free(ws->a[i]);
         for (int j = 0; j < MAX_CRITICS; j++) free(ws->c[j][i]);
     }
     free(ws->argmin);
+    free(ws->rows);
     free(ws);
 }
 
@@ -466,6 +497,8 @@ sac_workspace *sac_workspace_new(const sac_model *md, int n) {
              (ws->d1 = alloc((long)n * hmax)) && (ws->g_u = alloc((long)n * p)) &&
              (ws->g_raw = alloc((long)n * p)) && (ws->g_z = alloc((long)n * p)) &&
              (ws->q_dagger = alloc(n)) && (ws->g_anchor = alloc((long)n * p)) &&
+             (ws->gathered = alloc((long)n * hmax)) && (ws->g_u_rows = alloc((long)n * p)) &&
+             (ws->rows = calloc((size_t)n, sizeof(int))) &&
              (ws->argmin = calloc((size_t)n, sizeof(int)));
     for (int i = 0; ok && i < md->n_hidden; i++) {
         ok = (ws->a[i] = alloc((long)R * md->hidden[i])) != NULL;
@@ -527,7 +560,7 @@ int sac_forward(const sac_model *md, sac_workspace *ws, sac_call *call) {
             qsum += q[r];
             ws->dq[r] = res * (2.0f / n);
         }
-        critic_backward(md, ws, j, ws->dq, 1, NULL);
+        critic_backward(md, ws, j, ws->dq);
     }
     call->critic_loss = (float)(loss / n);
     call->q_mean = (float)(qsum / ((double)k * n));
@@ -580,13 +613,13 @@ int sac_backward(const sac_model *md, sac_workspace *ws, sac_call *call) {
     if (call->g_action) memcpy(ws->g_u, call->g_action, sizeof(float) * n * p);
     else memset(ws->g_u, 0, sizeof(float) * n * p);
     for (int j = 0; j < k; j++) {
-        int any = 0;
-        for (int r = 0; r < n; r++) {
-            const float g = call->g_q_pi ? call->g_q_pi[r] : call->g_q_pi_scalar;
-            ws->dq[r] = ws->argmin[r] == j ? g : 0.0f;
-            any |= ws->argmin[r] == j;
-        }
-        if (any) critic_backward(md, ws, j, ws->dq, 0, ws->g_u);
+        int m = 0;
+        for (int r = 0; r < n; r++)
+            if (ws->argmin[r] == j) {
+                ws->rows[m] = r;
+                ws->dq[m++] = call->g_q_pi ? call->g_q_pi[r] : call->g_q_pi_scalar;
+            }
+        if (m) critic_backward_rows(md, ws, j, m, ws->dq, ws->g_u);
     }
     /* through the squashed sample: dL/draw = g_u du~/draw + g_log_pi dlog pi/draw = dL/dmu
      * (+ the upstream dL/dmu), dL/dz = (dL/draw draw/dlog_std - g_log_pi) dlog_std/dz */
