@@ -21,7 +21,10 @@ import tempfile
 from pathlib import Path
 
 
-def run_train(mode: str, args: argparse.Namespace, out: Path, domain: int) -> dict:
+def run_train(mode: str, args: argparse.Namespace, out: Path, domain: int,
+              transports: str = "UDPv4") -> dict:
+    """One `train` run; transports: FASTDDS_BUILTIN_TRANSPORTS ("DEFAULT": Fast DDS's shared
+    memory and UDP, what `make train` uses; "UDPv4": UDP only, as the tests run)."""
     ros2 = Path(sys.prefix) / "bin" / "ros2"
     argv = [str(ros2) if ros2.exists() else "ros2", "run", "pripg_learner_node", "train",
             "--backend", args.backend, "--num-envs", str(args.num_envs), "--steps", str(args.steps),
@@ -30,7 +33,7 @@ def run_train(mode: str, args: argparse.Namespace, out: Path, domain: int) -> di
     if mode == "in_process":
         argv.append("--in-process")
     env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-           "FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
+           "FASTDDS_BUILTIN_TRANSPORTS": transports}
     proc = subprocess.run(argv, capture_output=True, text=True, env=env, timeout=3600)
     lines = [line for line in proc.stdout.splitlines() if line.startswith("{")]
     if proc.returncode != 0 or not lines:

@@ -1,20 +1,26 @@
 """Training throughput against what two cores allow: the parts of a vector step, their two-core
 bound, and `train` (in-process and through the graph) as a ratio to it, all in one run.
 
-1. Parts, in this process on one thread, per vector step of --num-envs envs: the Runner of
-   `train --in-process` (same configuration, MuJoCo backend by default) runs --warmup-steps
-   env steps (past learning_starts, so updates run), then --parts-steps more with each part
-   timed inside Runner.step: the planner (reap_planner_fn: REAP at the default ReapConfig),
-   the update of the chosen algorithm (default p2p_sac), the env step, act. Medians; their
-   sum; the whole Runner.step.
+1. Parts, in this process, per vector step of --num-envs envs: the Runner of `train
+   --in-process` (same configuration, MuJoCo backend by default) runs --warmup-steps env steps
+   (past learning_starts, so updates run), then --parts-steps more with each part timed inside
+   Runner.step: the planner (reap_planner_fn: REAP at the default ReapConfig), the update of
+   the chosen algorithm (default p2p_sac), the env step, act. Medians; their sum; the whole
+   Runner.step. The parts run one after the other on this thread (RunConfig.update_thread
+   off), so that each is timed on its own; `train --in-process` below overlaps the update and
+   the env step on two threads.
 2. Two-core bound: max(sum / 2, update, env step, planner) per vector step: with the planner,
    the sim and the learner in separate processes on two cores, no schedule is faster.
-3. `train --in-process` and `train` through the graph (node processes started by train), short
-   runs of --train-steps env steps; the rate is measured from train.csv over the intervals
+3. `train --in-process` and `train` through the graph (node processes started by train, over
+   --transports: by default Fast DDS's own, shared memory and UDP, as `make train`), short runs
+   of --train-steps env steps; the rate is measured from train.csv over the intervals
    after learning_starts (start-up and the update-free collection excluded). Each as a ratio
-   to the bound: in_process_vs_bound (one core: about sum/2 over sum), graph_vs_bound.
+   to the bound: in_process_vs_bound, graph_vs_bound.
 4. reap_vs_sim_step (planner ms / env step ms) and p2p_update_vs_sac (the P2P-SAC update over
-   a plain SAC update on the same replay contents, timed alternately in this run).
+   a plain SAC update on the same replay contents, timed alternately in this run, while
+   immature as at the timed steps), and p2p_update_vs_sac_mature: the same once M_t = 1
+   (the schedule run out), where the gate's min_j Q_j(s, u_dagger) costs one more critic
+   forward per update (about a ninth of a SAC update's matmul work).
 
 The load average (os.getloadavg) at the start and the end is part of the JSON: on a shared
 machine the ratios, taken side by side, mean more than the absolute times.
@@ -40,7 +46,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_graph_cost import run_train  # noqa: E402  (the same `train` invocation)
 
 GOALS = {"reap_vs_sim_step": ("<=", 0.5), "p2p_update_vs_sac": ("<=", 1.1),
-         "graph_vs_bound": (">=", 0.8)}
+         "p2p_update_vs_sac_mature": ("<=", 1.1), "graph_vs_bound": (">=", 0.8)}
 
 
 def train_flags(args: argparse.Namespace, out: Path) -> list[str]:
@@ -77,6 +83,7 @@ def time_parts(args: argparse.Namespace, run_dir: Path) -> tuple[dict, dict]:
     configs = train_node.resolve_configs(flags)
     runner = train_node._in_process(configs, flags)  # the Runner that `train --in-process` runs
     config = runner.config
+    config.update_thread = False  # each part on its own, one after the other on this thread
     runner.obs, _ = runner.env.reset(seed=config.seed)
     agent, env = runner.agent, runner.env
     parts = {"planner": Timed(runner.planner_fn), "update": Timed(agent.update),
@@ -111,16 +118,27 @@ def time_parts(args: argparse.Namespace, run_dir: Path) -> tuple[dict, dict]:
                      env.single_action_space.high, runner.num_envs)
     for batch in observed:
         sac.observe(batch)
-    chosen, plain = [], []
-    for _ in range(args.update_rounds):
-        for agent_, out in ((agent, chosen), (sac, plain)):
-            fn = parts["update"].fn if agent_ is agent else agent_.update
-            t0 = time.perf_counter()
-            for _ in range(args.updates_per_round):
-                fn()
-            out.append((time.perf_counter() - t0) / args.updates_per_round)
-    result["update_alternating"] = 1e3 * statistics.median(chosen)
-    result["sac_update_alternating"] = 1e3 * statistics.median(plain)
+
+    def alternate() -> tuple[float, float]:
+        chosen, plain = [], []
+        for _ in range(args.update_rounds):
+            for agent_, out in ((agent, chosen), (sac, plain)):
+                fn = parts["update"].fn if agent_ is agent else agent_.update
+                t0 = time.perf_counter()
+                for _ in range(args.updates_per_round):
+                    fn()
+                out.append((time.perf_counter() - t0) / args.updates_per_round)
+        return 1e3 * statistics.median(chosen), 1e3 * statistics.median(plain)
+
+    result["update_alternating"], result["sac_update_alternating"] = alternate()
+    schedule = getattr(agent, "schedule", None)
+    if schedule is not None and hasattr(agent, "maturity"):
+        # the same agent once its schedule has run out (M_t = 1: P2P-SAC's gate evaluates
+        # min_j Q_j(s, u_dagger), one more critic forward per update), the same replay contents
+        schedule.load_state_dict({**schedule.state_dict(),
+                                  "t": schedule.config.plateau_steps + schedule.config.anneal_steps + 1})
+        assert agent.maturity == 1
+        result["update_alternating_mature"], result["sac_update_alternating_mature"] = alternate()
     info = {"reap_kernel": reap_kernel, "update_kernel": getattr(agent, "update_kernel_in_use", None),
             "env_steps_before_timing": int(warmup), "learning_starts": int(config.sac.learning_starts),
             "timed_vector_steps": int(args.parts_steps)}
@@ -156,7 +174,7 @@ def time_training(args: argparse.Namespace, tmp: Path, learning_starts: int, dom
         order = ["in_process", "graph"] if r % 2 == 0 else ["graph", "in_process"]
         for mode in order:
             run_dir = tmp / f"{mode}-{r}"
-            summary = run_train(mode, run_args, run_dir, domain)
+            summary = run_train(mode, run_args, run_dir, domain, args.transports)
             rate = rate_after_learning_starts(run_dir, learning_starts)
             out[mode].append({**rate, "whole_run_env_steps_per_s": summary["env_steps_per_s"]})
             print(f"[bench_train_throughput] {mode} round {r}: "
@@ -178,6 +196,9 @@ def main() -> None:
     p.add_argument("--train-steps", type=int, default=10_000,
                    help="env steps of each `train` run (learning_starts of them without updates)")
     p.add_argument("--rounds", type=int, default=1, help="`train` runs per mode")
+    p.add_argument("--transports", default="DEFAULT", choices=["DEFAULT", "UDPv4"],
+                   help="FASTDDS_BUILTIN_TRANSPORTS of the `train` runs: DEFAULT (shared memory "
+                        "and UDP) is what `make train` uses; UDPv4 is how the tests run")
     p.add_argument("--no-train", action="store_true", help="only the parts and the bound")
     p.add_argument("--smoke", action="store_true",
                    help="small sizes: 60 timed vector steps, 2 update rounds, 4000-step runs")
@@ -212,6 +233,9 @@ def main() -> None:
             "reap_vs_sim_step": parts["planner"] / parts["env_step"],
             "p2p_update_vs_sac": parts["update_alternating"] / parts["sac_update_alternating"],
         }
+        if "update_alternating_mature" in parts:
+            result["p2p_update_vs_sac_mature"] = (parts["update_alternating_mature"]
+                                                  / parts["sac_update_alternating_mature"])
         if not args.no_train:
             from pripg_ros.graph_harness import reserve_domain_id
 
