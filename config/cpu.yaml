@@ -2,7 +2,7 @@
 # 8 envs, 300k env steps; maturity schedule T_p = 80k, T_d = 20k with the paper's
 # beta_0 = beta_f = 10, so beta_t stays 10 and the annealing phase acts as 20k more plateau
 # (M_t = 0: behaviour substitution, transitions to D_P, the anchor ungated); maturity from 100k
-# (M_t = 1: the policy acts, transitions to D_O, the advantage gate on). About 8 min on the
+# (M_t = 1: the policy acts, transitions to D_O, the advantage gate on). About 5 min on the
 # 2-core development CPU.
 #
 # A protocol file, like every run's config.json: RunConfig fields (pripg_learner_node/config.py)
