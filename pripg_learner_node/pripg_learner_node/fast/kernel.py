@@ -6,7 +6,10 @@ on the 2-core development CPU: ~530 small ATen calls (bias, activation, masks, s
 Adam, Polyak) and the Python between them, each a few microseconds
 (benchmarks/bench_sac_update.py --profile). sac_update.c runs the same update, the same
 matmuls through the same MKL sgemm that torch calls (the `sgemm_` that libtorch_cpu exports),
-and everything else as fused loops over the matmul outputs, in one or two calls per update.
+and everything else as fused loops over the matmul outputs, in one or two calls per update:
+one for plain SAC and for P2P-SAC (its anchor and gate in C as well, p2p_sac.py the
+reference), two for Accelerated SAC (its pseudo-label gradient in torch between them). With
+it bound, acting is one C call too (act: the actor's sample_action, the same noise draw).
 
 It writes into the agent's own tensors (parameters, Adam moments and step counters, target
 critics; gradients into buffers of its own), so checkpoints, resume and the optimizers' state
