@@ -7,6 +7,7 @@ sections to the nodes it starts."""
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 from pathlib import Path
 
@@ -182,14 +183,17 @@ def test_train_hands_task_and_planner_sections_to_the_nodes_it_starts(processes,
 
     arenas = ros.collect(ArenaGeometry, topics.PRIVILEGED_ARENA, qos.LATCHED_QOS)
     run = tmp_path / "run"
+    # a long run, stopped with Ctrl-C once the arena is seen: a 40-step run ended (on CI) before
+    # this node had the started sim's latched arena, and the sim went with it
     train = processes.ros2_run("pripg_learner_node", "train", "--backend", "kinematic", "--num-envs", "2",
-                               "--steps", "40", "--eval-every", "0", "--no-progress", "--discovery-timeout", "2",
+                               "--steps", "100000", "--eval-every", "0", "--no-progress", "--discovery-timeout", "2",
                                "--set", "task.arena.goal=[0.5, 2.5]", "--set", "reap.horizon=7",
                                "--out", str(run))
     ros.spin_until(lambda: bool(arenas) or not train.alive(), 120, "the started sim's arena")
     assert arenas, train.output()[-3000:]
     np.testing.assert_allclose(arenas[-1].goal, [0.5, 2.5])
-    train.popen.wait(timeout=120)
+    ros.spin_until(lambda: (run / "config.json").exists() or not train.alive(), 120, "training to start")
+    train.stop(signal.SIGINT, timeout=60)
     assert train.popen.returncode == 0, train.output()[-3000:]
     assert "N=7" in (run / "nodes" / "reap-default.log").read_text()
     assert json.loads((run / "config.json").read_text())["task"]["arena"]["goal"] == [0.5, 2.5]
