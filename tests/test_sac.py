@@ -179,7 +179,7 @@ def _agent_for(kind, hidden=(64, 64), activation="relu", kernel="autograd"):
     from pripg_learner_node.accel_sac import AccelSACAgent
     from pripg_learner_node.p2p_sac import P2PSACAgent
     algo = kind.split("-")[0]
-    cfg = RunConfig(algo="sac" if algo == "custom" else algo)
+    cfg = RunConfig(algo={"custom": "sac", "p2p_own": "p2p_sac"}.get(algo, algo))
     cfg.sac.update_kernel = kernel
     cfg.network.hidden_sizes, cfg.network.activation = hidden, activation
     cfg.sac.batch_size, cfg.sac.learning_starts, cfg.sac.buffer_capacity = 128, 0, 2000
@@ -188,6 +188,15 @@ def _agent_for(kind, hidden=(64, 64), activation="relu", kernel="autograd"):
         cfg.p2p.planner_capacity = 1000
         cfg.p2p.schedule.plateau_steps = 0 if kind.endswith("-mature") else 10_000
         agent = P2PSACAgent(4, 2, low, high, cfg, "cpu", seed=0)
+    elif algo == "p2p_own":  # mature: the gate's critic forward in autograd too
+        cfg.p2p.planner_capacity, cfg.p2p.schedule.plateau_steps = 1000, 0
+
+        class OwnLoss(P2PSACAgent):  # not the anchor of the C code or the closed form
+            def actor_extra_loss(self, batch, mu, action, log_pi, q_pi, alpha):
+                loss, metrics = super().actor_extra_loss(batch, mu, action, log_pi, q_pi, alpha)
+                return 2.0 * loss, metrics
+        agent = OwnLoss(4, 2, low, high, cfg, "cpu", seed=0)
+        assert agent.anchor_settings() is None
     elif algo == "accel_sac":
         cfg.accel.schedule.beta_0 = 0.0 if kind.endswith("beta0") else 10.0
         agent = AccelSACAgent(4, 2, low, high, cfg, "cpu", seed=0)
@@ -274,7 +283,7 @@ def test_autograd_update_computes_the_papers_losses():
     ("sac", (), "relu"),
     ("p2p_sac-immature", (64, 64), "relu"), ("p2p_sac-mature", (64, 64), "relu"),
     ("accel_sac", (64, 64), "relu"), ("accel_sac-beta0", (64, 64), "relu"),
-    ("custom", (64, 64), "relu")])
+    ("custom", (64, 64), "relu"), ("p2p_own", (64, 64), "relu")])
 def test_fast_update_matches_autograd(kind, hidden, activation, kernel):
     """One update of a fast kernel (fast/manual.py's hand-written backward, or fast/kernel.py's
     compiled one) == sac.py's autograd update: same start (after a few updates, so Adam's

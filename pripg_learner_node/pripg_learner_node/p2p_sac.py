@@ -171,9 +171,12 @@ class P2PSACAgent(SACAgent):
         anchor, g_mu, ell = anchor_loss_and_grad(mu, xi, gate, h, self.beta)
         return anchor, g_mu, self._anchor_metrics(anchor, gate, h, ell)
 
-    def anchor_settings(self) -> dict:
+    def anchor_settings(self) -> dict | None:
         """What the compiled update (fast/kernel.py) needs to compute the anchor in C, the same
-        math as actor_extra_grad: beta_t, M_t, tau_g, the logit margin, the action bounds."""
+        math as actor_extra_grad: beta_t, M_t, tau_g, the logit margin, the action bounds.
+        None for a subclass with its own actor_extra_loss (not the anchor the C code has)."""
+        if type(self).actor_extra_loss is not P2PSACAgent.actor_extra_loss:
+            return None
         return {"beta": self.beta, "maturity": self.maturity,
                 "gate_temperature": self.p2p.gate_temperature,
                 "logit_margin": self.p2p.logit_margin, "u_low": self._u_low, "u_high": self._u_high}
@@ -183,6 +186,8 @@ class P2PSACAgent(SACAgent):
         xi = planner_logit(batch["planner_action"], self._u_low, self._u_high,
                            self.p2p.logit_margin)
         maturity = self.maturity
+        if maturity and q_dagger is None:
+            raise ValueError("the gate of a mature P2P-SAC needs q_dagger = min_j Q_j(s, u_dagger)")
         gate = advantage_gate(q_pi if q_dagger is None else q_dagger, q_pi, log_pi, alpha,
                               maturity, self.p2p.gate_temperature)
         return xi, gate

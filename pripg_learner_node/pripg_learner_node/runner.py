@@ -16,12 +16,12 @@ vector step of B envs, batched end to end (no per-env Python loop in the hot pat
 The SAC family's update samples the replay buffer as it stands before this step's transition
 (one vector step of B transitions out of thousands), so that it overlaps the env's step instead
 of waiting for it: through ROS the sim nodes step in their processes, and in-process, with
-config.update_thread (the default), the update runs on a second thread while this one steps the
-env (update_thread.py: two cores at work, the same order of operations). A planner_fn with request(env)
-(ros_vector_env.RosPlanner) is asked for the plan of s' right after step_async: the planner node
-plans s' as soon as the sim publishes it, while the learner still updates, and the next step's
-planner_fn(env) finds the answer waiting (a pipelined step: sim, planner and learner at work at
-once). The transition is the same either way: u_dagger and h are those planned for s, a late
+config.update_thread (the default), the update runs on a second thread while this one steps
+the env (update_thread.py: two cores at work, the same order of operations). A planner_fn with
+request(env) (ros_vector_env.RosPlanner) is asked for the plan of s' right after step_async:
+the planner node plans s' as soon as the sim publishes it, while the learner still updates,
+and the next step's planner_fn(env) finds the answer waiting (a pipelined step: sim, planner
+and learner at work at once). The transition is the same either way: u_dagger and h are those planned for s, a late
 answer is h = 0. In-process (no step_async) the plan of s' is computed at the start of the next
 step, the same position in the order of operations.
 

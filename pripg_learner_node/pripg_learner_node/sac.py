@@ -126,8 +126,9 @@ class SACAgent:
         """actor_extra_loss where it depends on the actor's parameters only through mu (its
         other inputs under stop-gradient): (its value, its gradient w.r.t. mu (B, p), the
         metrics of actor_extra_loss), no autograd. q_dagger = min_j Q_j(s, u_dagger) through
-        the updated critics where extra_grad_needs_planner_q, else None. The compiled update
-        uses it where a subclass defines it; sac.py's update always runs actor_extra_loss."""
+        the updated critics where extra_grad_needs_planner_q, else None. The fast updates use
+        it where a subclass defines it (the compiled one computes P2P-SAC's anchor in C
+        instead: P2PSACAgent.anchor_settings); sac.py's update always runs actor_extra_loss."""
         raise NotImplementedError
 
     def substitute(self, policy_action: np.ndarray, planner_action: np.ndarray | None,
@@ -192,8 +193,13 @@ class SACAgent:
 
     @property
     def has_actor_extra_grad(self) -> bool:
-        """Whether a subclass gives that term's gradient in closed form (actor_extra_grad)."""
-        return type(self).actor_extra_grad is not SACAgent.actor_extra_grad
+        """Whether a subclass gives that term's gradient in closed form (actor_extra_grad),
+        defined with the actor_extra_loss it differentiates or below it (a subclass that
+        redefines only actor_extra_loss goes through autograd)."""
+        def owner(name: str) -> type:
+            return next(c for c in type(self).__mro__ if name in c.__dict__)
+        grad_owner = owner("actor_extra_grad")
+        return grad_owner is not SACAgent and issubclass(grad_owner, owner("actor_extra_loss"))
 
     def fast_update(self):
         """The faster update (fast/) that runs instead of autograd_update, bound to this agent,

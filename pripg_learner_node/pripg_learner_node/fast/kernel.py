@@ -243,6 +243,7 @@ class CompiledSACUpdate:
         self._ptrs = [t.data_ptr() for t in self._tensors]
         self._workspaces: dict[int, tuple[int, dict[str, torch.Tensor]]] = {}
         self._act_buffers: dict[int, tuple[torch.Tensor, torch.Tensor]] = {}
+        self._anchor_struct = AnchorStruct()  # P2P-SAC's anchor settings and results
 
     def _keep(self, t: torch.Tensor) -> int:
         self._tensors.append(t)
@@ -265,8 +266,9 @@ class CompiledSACUpdate:
         noise[:n].normal_()
         noise[n:].normal_()
         anchor_settings = getattr(agent, "anchor_settings", None)
-        if not agent.has_actor_extra_loss or anchor_settings is not None:
-            anchor = None if anchor_settings is None else self._anchor(anchor_settings())
+        settings = None if anchor_settings is None else anchor_settings()
+        if not agent.has_actor_extra_loss or settings is not None:
+            anchor = None if settings is None else self._anchor(settings)
             self.update(batch, noise, anchor)
             metrics: dict = self.metrics()
             metrics["loss/actor"] = metrics["loss/sac"]
@@ -353,7 +355,7 @@ class CompiledSACUpdate:
 
     def _anchor(self, settings: dict) -> AnchorStruct:
         """The AnchorStruct of agent.anchor_settings() (its bounds kept alive by the agent)."""
-        a = self._anchor_struct = getattr(self, "_anchor_struct", None) or AnchorStruct()
+        a = self._anchor_struct
         a.beta, a.gate_temperature = settings["beta"], settings["gate_temperature"]
         a.logit_margin, a.maturity = settings["logit_margin"], int(settings["maturity"])
         for name in ("u_low", "u_high"):
