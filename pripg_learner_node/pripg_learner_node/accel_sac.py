@@ -76,11 +76,12 @@ class AccelSACAgent(SACAgent):
             return zero, torch.zeros_like(mu), {"loss/pseudo_label": zero}
         n, p = mu.shape
         t = torch.tanh(mu)
-        diff = t * self.actor.action_scale + self.actor.action_bias - batch["planner_action"]
-        weight = beta * batch["planner_valid"]
-        loss = (weight * diff.pow(2).mean(-1)).mean()
-        g_mu = diff * (1.0 - t * t) * self.actor.action_scale * (weight * (2.0 / (n * p))).unsqueeze(-1)
-        return loss, g_mu, {"loss/pseudo_label": loss}
+        u_det = t * self.actor.action_scale + self.actor.action_bias  # actor.squash(mu)
+        h = batch["planner_valid"]
+        loss = pseudo_label_loss(u_det, batch["planner_action"], h, beta)
+        weight = (beta * (2.0 / (n * p))) * h
+        g_mu = (u_det - batch["planner_action"]) * (1.0 - t * t) * self.actor.action_scale
+        return loss, g_mu * weight.unsqueeze(-1), {"loss/pseudo_label": loss}
 
     def train_metrics(self) -> dict[str, float]:
         return {"schedule/beta": self.beta, "schedule/substituting": float(self.substituting),

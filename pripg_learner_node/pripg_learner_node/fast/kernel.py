@@ -317,15 +317,9 @@ class CompiledSACUpdate:
         agent, c = self.agent, self.call
         obs = batch["obs"]
         n = obs.shape[0]
-        fields = [batch[k] for k in ("obs", "action", "reward", "next_obs", "terminated")]
-        stride = obs.stride(0)
-        for t in fields:
-            if t.dtype != torch.float32 or t.device.type != "cpu" or t.stride(0) != stride or (
-                    t.dim() == 2 and t.stride(1) != 1):
-                raise ValueError("the compiled SAC update needs the packed float32 CPU rows "
-                                 "of SACAgent.sample_batch")
-        c.n, c.stride = n, stride
-        c.obs, c.action, c.reward, c.next_obs, c.terminated = (t.data_ptr() for t in fields)
+        c.n, c.stride = n, obs.stride(0)
+        c.obs, c.action, c.reward, c.next_obs, c.terminated = (
+            self._row_view(batch, k) for k in ("obs", "action", "reward", "next_obs", "terminated"))
         c.noise = noise.data_ptr()
         cfg = agent.cfg
         c.gamma, c.polyak, c.target_entropy = cfg.gamma, cfg.polyak, agent.target_entropy

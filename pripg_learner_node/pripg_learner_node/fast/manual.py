@@ -105,19 +105,17 @@ class ManualSACUpdate:
         # Actor: eq. (SACactor) / (SACLoss) through the updated, frozen critics, plus the
         # subclass's term (eq. TotalActorLoss).
         head_out = _PolicyHead(agent, critic_ws, obs, jacobian, u_all[s], log_pi)
-        if not agent.has_actor_extra_loss:  # dL/d log pi = alpha / B, dL/dq_pi = -1 / B
+        if not agent.has_actor_extra_loss or agent.has_actor_extra_grad:
+            # dL/d log pi = alpha / B, dL/dq_pi = -1 / B, plus the extra term's closed-form dL/dmu
             sac_loss = torch.sub(alpha * log_pi, head_out.q_pi).mean()
             actor_loss, metrics = sac_loss, {}
             g_mu, g_z = head_out.backward(None, alpha / n, -1.0 / n)
-        elif agent.has_actor_extra_grad:  # the extra term's dL/dmu in closed form
-            q_dagger = (critic(obs, batch["planner_action"]).amin(0)
-                        if agent.extra_grad_needs_planner_q else None)
-            extra, g_extra, metrics = agent.actor_extra_grad(batch, mu, log_pi, head_out.q_pi,
-                                                             alpha, q_dagger)
-            sac_loss = torch.sub(alpha * log_pi, head_out.q_pi).mean()
-            actor_loss = sac_loss + extra
-            g_mu, g_z = head_out.backward(None, alpha / n, -1.0 / n)
-            g_mu = g_mu + g_extra
+            if agent.has_actor_extra_loss:
+                q_dagger = (critic(obs, batch["planner_action"]).amin(0)
+                            if agent.extra_grad_needs_planner_q else None)
+                extra, g_extra, metrics = agent.actor_extra_grad(batch, mu, log_pi,
+                                                                 head_out.q_pi, alpha, q_dagger)
+                actor_loss, g_mu = sac_loss + extra, g_mu + g_extra
         else:  # autograd over the loss at the head outputs only, see _PolicyHead
             with torch.enable_grad():
                 mu_leaf = mu.detach().requires_grad_(True)

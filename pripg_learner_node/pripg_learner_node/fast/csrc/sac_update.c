@@ -130,6 +130,23 @@ void sac_struct_sizes(long *out) {
 }
 
 /* ------------------------------------------------------------------------- helpers */
+/* The widest hidden layer (1 without hidden layers): the row width of the scratch buffers. */
+static int max_hidden(const sac_model *md) {
+    int hmax = 1;
+    for (int i = 0; i < md->n_hidden && i < MAX_HIDDEN; i++)
+        hmax = md->hidden[i] > hmax ? md->hidden[i] : hmax;
+    return hmax;
+}
+
+/* q[r] = min_j q_j[r] over the k rows of (k, n) */
+static void min_over_critics(const float *q, int k, int n, float *out) {
+    for (int r = 0; r < n; r++) {
+        float qmin = q[r];
+        for (int j = 1; j < k; j++) qmin = fminf(qmin, q[(long)j * n + r]);
+        out[r] = qmin;
+    }
+}
+
 /* Row-major C (M x N, ldc) = alpha op(A) op(B) + beta C with op(A) M x K: the column-major
  * sgemm of C^T = op(B)^T op(A)^T, i.e. the operands swapped. */
 static void gemm(const sac_model *md, int ta, int tb, int M, int N, int K, float alpha,
@@ -382,17 +399,14 @@ static void actor_forward_sample(const sac_model *md, sac_workspace *ws, const f
  * observations, u = bias + tanh(raw) scale with raw = mu + std eps (eps from the caller), or
  * raw = mu without noise. scratch: 2 rows hmax + 2 p rows floats (sac_act_scratch). */
 long sac_act_scratch(const sac_model *md, int rows) {
-    int hmax = 1;
-    for (int i = 0; i < md->n_hidden; i++) hmax = md->hidden[i] > hmax ? md->hidden[i] : hmax;
-    return 2L * rows * hmax + 2L * md->act_dim * rows;
+    return 2L * rows * max_hidden(md) + 2L * md->act_dim * rows;
 }
 
 int sac_act(const sac_model *md, int rows, const float *obs, const float *noise, float *out,
             float *scratch) {
     const int p = md->act_dim, L = md->n_hidden;
     if (rows < 1 || L < 0 || L > MAX_HIDDEN) return -1;
-    int hmax = 1;
-    for (int i = 0; i < L; i++) hmax = md->hidden[i] > hmax ? md->hidden[i] : hmax;
+    const int hmax = max_hidden(md);
     float *buf[2] = {scratch, scratch + (long)rows * hmax};
     float *head_t = scratch + 2L * rows * hmax; /* (2p, rows) */
     const float *in = obs;
@@ -484,8 +498,7 @@ sac_workspace *sac_workspace_new(const sac_model *md, int n) {
     sac_workspace *ws = calloc(1, sizeof(sac_workspace));
     if (!ws) return NULL;
     const int p = md->act_dim, k = md->n_critics, R = 2 * n;
-    int hmax = 1;
-    for (int i = 0; i < md->n_hidden; i++) hmax = md->hidden[i] > hmax ? md->hidden[i] : hmax;
+    const int hmax = max_hidden(md);
     ws->n = n;
     int ok = (ws->x2 = alloc((long)R * md->obs_dim)) && (ws->head_t = alloc(2L * p * R)) &&
              (ws->u2 = alloc((long)R * p)) && (ws->log_pi2 = alloc(R)) &&
@@ -536,9 +549,9 @@ int sac_forward(const sac_model *md, sac_workspace *ws, sac_call *call) {
     concat_rows(ws->xc, call->next_obs, st, od, ws->u2, p, p, n);
     for (int j = 0; j < k; j++)
         critic_forward(md, ws, md->target_w, md->target_b, j, ws->q + (long)j * n);
+    min_over_critics(ws->q, k, n, ws->dq); /* dq is free until the critic step */
     for (int r = 0; r < n; r++) {
-        float qmin = ws->q[r];
-        for (int j = 1; j < k; j++) qmin = fminf(qmin, ws->q[(long)j * n + r]);
+        const float qmin = ws->dq[r];
         const float discount = (1.0f - call->terminated[(long)r * st]) * call->gamma;
         ws->y[r] = call->reward[(long)r * st] + discount * (qmin - alpha * ws->log_pi2[r]);
     }
@@ -577,11 +590,7 @@ int sac_forward(const sac_model *md, sac_workspace *ws, sac_call *call) {
     if (call->planner_action && (call->out_q_dagger || (call->anchor && call->anchor->maturity))) {
         concat_rows(ws->xc, call->obs, st, od, call->planner_action, st, p, n);
         for (int j = 0; j < k; j++) critic_forward(md, ws, wp, bp, j, ws->q + (long)j * n);
-        for (int r = 0; r < n; r++) {
-            float qmin = ws->q[r];
-            for (int j = 1; j < k; j++) qmin = fminf(qmin, ws->q[(long)j * n + r]);
-            ws->q_dagger[r] = qmin;
-        }
+        min_over_critics(ws->q, k, n, ws->q_dagger);
         if (call->out_q_dagger) memcpy(call->out_q_dagger, ws->q_dagger, sizeof(float) * n);
     }
 
