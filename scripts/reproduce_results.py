@@ -125,6 +125,20 @@ def _train_process(cmd: list[str], log: Path) -> tuple[int, str]:
     return proc.returncode, stdout
 
 
+def code_commit() -> str | None:
+    """The commit of the code that runs (git HEAD, "+dirty" when tracked files outside
+    results/ differ from it), or None outside a git checkout: a protocol run in parts says
+    which code trained each part."""
+    try:
+        head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short=12", "HEAD"], capture_output=True,
+                              text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "--untracked-files=no", "--",
+                                ".", ":(exclude)results"], capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return head + ("+dirty" if dirty else "")
+
+
 def _clear_run(run: Path) -> None:
     """Empty a run folder that has no resume checkpoint (an attempt lost before its first
     one), keeping train.log: the fresh start must not append to the lost attempt's metrics."""
@@ -186,7 +200,8 @@ def train_run(algo: str, seed: int, proto: dict, out: Path, backend: str, device
         raise RuntimeError(f"train failed (exit status {status}): {log[-1] if log else ''} "
                            f"(see {run / TRAIN_LOG})")
     resumed = [int(step) for step in RESUMED.findall((run / TRAIN_LOG).read_text())]
-    summary |= {"wall_s": round(time.time() - t0, 1), "host": platform.node(), "resumed_at_steps": resumed}
+    summary |= {"wall_s": round(time.time() - t0, 1), "host": platform.node(), "commit": code_commit(),
+                "resumed_at_steps": resumed}
     done.write_text(json.dumps(summary, indent=2))
     return summary
 
@@ -526,6 +541,7 @@ def main() -> int:
     train_s, eval_s = done["train_s"], done["eval_s"]
     # each run's own training time (cached runs: as trained), and the runs that were resumed
     run_wall = {f"{a}-s{s}": summary.get("wall_s") for (a, s), summary in sorted(done["summaries"].items())}
+    run_commit = {f"{a}-s{s}": summary.get("commit") for (a, s), summary in sorted(done["summaries"].items())}
     resumed = {f"{a}-s{s}": summary["resumed_at_steps"] for (a, s), summary in sorted(done["summaries"].items())
                if summary.get("resumed_at_steps")}
     write_table({a: [done["rows"][(a, s)] for s in row] for a, row in table.items()}, out)
@@ -535,11 +551,13 @@ def main() -> int:
         copy_eval_curves(out, learners)
     planner_s = None if args.no_planner_benchmark else \
         planner_benchmark(out / "planner", quick=args.protocol == "smoke")
-    record = {"started": time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(t0)),
+    record = {"started": time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(t0)), "commit": code_commit(),
               # training until the last run finished; evaluations from then on (they overlap it)
               "train_wall_s": round(train_s, 1), "eval_wall_s": round(eval_s, 1),
               "planner_benchmark_wall_s": planner_s, "total_wall_s": round(time.time() - t0, 1),
-              "run_wall_s": run_wall, "resumed_at_steps": resumed, "scheduler": scheduler}
+              "run_wall_s": run_wall,
+              "run_commit": run_commit,  # the code each run trained with (None: not recorded then)
+              "resumed_at_steps": resumed, "scheduler": scheduler}
     path = out / "protocol.json"
     previous = json.loads(path.read_text()).get("invocations", []) if path.exists() else []
     path.write_text(json.dumps({
