@@ -370,6 +370,37 @@ def test_the_update_thread_overlaps_the_env_step(tmp_path):
         torch.testing.assert_close(p, q, rtol=0, atol=0)
 
 
+@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="one core: a BLAS team of one thread is the default")
+def test_the_update_thread_computes_with_the_callers_threads_and_flushing():
+    """The worker thread runs the BLAS and torch as the training thread does: one thread for
+    the compiled update's sgemm calls (a new thread starts with one per core, and the extra
+    BLAS thread spun on the core that the env step or the sim and planner nodes need), and
+    FTZ/DAZ."""
+    from pripg_learner_node.fast import kernel
+    from pripg_learner_node.update_thread import UpdateThread
+
+    lib, address = kernel.load(), kernel.sgemm_address()
+    assert lib is not None and address is not None, kernel.load_error()
+    a, b, c = torch.randn(256, 256), torch.randn(256, 256), torch.empty(256, 256)
+
+    def products() -> tuple[int, bool]:
+        for _ in range(20):  # a size MKL would split across threads
+            lib.sac_gemm_check(address, 256, 256, 256, a.data_ptr(), b.data_ptr(), c.data_ptr())
+        return len(os.listdir("/proc/self/task")), float(torch.tensor([1e-39]) * 1.0) == 0.0
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        products()  # this thread's own BLAS threads, if any, exist from here on
+        threads = len(os.listdir("/proc/self/task"))
+        with UpdateThread(flush_denormals=True) as thread:
+            (in_worker, flushed), _ = thread.run(products, lambda: None)
+    finally:
+        torch.set_num_threads(before)
+    assert in_worker == threads + 1, "the update's BLAS started threads of its own"
+    assert flushed
+
+
 class _PipelinedPlanner:
     """A planner_fn with request(env), like ros_vector_env.RosPlanner: the Runner asks for the
     next state's plan right after step_async and collects it at the start of the next step.

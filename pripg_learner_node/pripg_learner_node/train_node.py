@@ -58,7 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=_HelpFormatter,
         description="Train P2P-SAC (paper Algorithm 1) or a baseline on the Go2 arena. Defaults: "
         "the CPU protocol, config/cpu.yaml (P2P-SAC, MuJoCo Go2, 8 envs, 300k env steps: plateau "
-        "T_p = 80k, annealing T_d = 20k, then maturity; about 8 min on the 2-core development CPU); "
+        "T_p = 80k, annealing T_d = 20k, then maturity; about 5 min on the 2-core development CPU); "
         "--paper gives the paper's (config/paper.yaml: 1M, T_p = 1e5, T_d = 0). Precedence: the "
         "protocol file < these flags < --set. The run's config.json holds the resolved configuration.",
     )

@@ -25,15 +25,24 @@ import torch
 T = TypeVar("T")
 
 
+def _like_caller(flush_denormals: bool, torch_threads: int) -> None:
+    """The worker's per-thread settings, as the training thread's: FTZ/DAZ
+    (RunConfig.flush_denormals) and the BLAS / intra-op thread count (torch_threads). MKL keeps
+    the count per thread, and a new thread starts at one per core: without this, each sgemm
+    of the compiled update woke a second MKL thread that spun on the other core, the one the
+    env step (in-process) needs. Measured: in-process train 1.09-1.13x faster with it."""
+    if flush_denormals:
+        torch.set_flush_denormal(True)
+    torch.set_num_threads(torch_threads)
+
+
 class UpdateThread:
     """One worker thread for update(); run(update, env_work) -> (update(), env_work())."""
 
     def __init__(self, flush_denormals: bool) -> None:
         self._pool = concurrent.futures.ThreadPoolExecutor(
-            max_workers=1, thread_name_prefix="pripg-update",
-            # FTZ/DAZ is per thread (RunConfig.flush_denormals): this one runs the updates
-            initializer=torch.set_flush_denormal if flush_denormals else None,
-            initargs=(True,) if flush_denormals else ())
+            max_workers=1, thread_name_prefix="pripg-update", initializer=_like_caller,
+            initargs=(flush_denormals, torch.get_num_threads()))
 
     def run(self, update: Callable[[], dict], env_work: Callable[[], T]) -> tuple[dict, T]:
         """update() on the worker while env_work() runs here; both results once both ended.
