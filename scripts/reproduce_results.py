@@ -188,7 +188,7 @@ def train_run(algo: str, seed: int, proto: dict, out: Path, backend: str, device
     ros2 = Path(sys.prefix) / "bin" / "ros2"
     cmd = [str(ros2) if ros2.exists() else "ros2", "run", "pripg_learner_node", "train", "--in-process",
            "--no-progress", "--backend", backend, "--torch-threads", str(threads), *argv]
-    t0 = time.time()
+    t0, commit = time.time(), code_commit()  # the code this attempt loads
     status, stdout = _train_process(cmd, run / TRAIN_LOG)
     lines = [line for line in stdout.splitlines() if line.startswith("{")]
     summary = json.loads(lines[-1]) if lines else None
@@ -200,7 +200,7 @@ def train_run(algo: str, seed: int, proto: dict, out: Path, backend: str, device
         raise RuntimeError(f"train failed (exit status {status}): {log[-1] if log else ''} "
                            f"(see {run / TRAIN_LOG})")
     resumed = [int(step) for step in RESUMED.findall((run / TRAIN_LOG).read_text())]
-    summary |= {"wall_s": round(time.time() - t0, 1), "host": platform.node(), "commit": code_commit(),
+    summary |= {"wall_s": round(time.time() - t0, 1), "host": platform.node(), "commit": commit,
                 "resumed_at_steps": resumed}
     done.write_text(json.dumps(summary, indent=2))
     return summary
