@@ -18,13 +18,51 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
+
+ROLES = {"pripg_learner_node/train": "learner", "pripg_sim_node/sim": "sim", "pripg_planner_node/reap": "planner"}
+
+
+def node_cpu_s(root: int) -> dict[str, float]:
+    """CPU seconds (user + system) so far of each node process under `root` (the `ros2 run`
+    of train and what it started), per role (ROLES, by command line), from Linux's /proc."""
+    tick, parent, stat = os.sysconf("SC_CLK_TCK"), {}, {}
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+            cmdline = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        parent[int(pid)] = int(fields[1])
+        stat[int(pid)] = (cmdline, (int(fields[11]) + int(fields[12])) / tick)
+    out: dict[str, float] = {}
+    for pid, (cmdline, cpu) in stat.items():
+        ancestor = pid
+        while ancestor not in (root, 0, 1) and ancestor in parent:
+            ancestor = parent[ancestor]
+        role = next((r for key, r in ROLES.items() if key in cmdline), None)
+        if ancestor == root and role is not None:
+            out[role] = out.get(role, 0.0) + cpu
+    return out
+
+
+def _last_env_steps(csv_path: Path) -> int | None:
+    try:
+        lines = csv_path.read_text().splitlines()
+    except OSError:
+        return None
+    last = lines[-1].split(",", 1)[0] if len(lines) > 1 else ""
+    return int(last) if last.isdigit() else None
 
 
 def run_train(mode: str, args: argparse.Namespace, out: Path, domain: int,
-              transports: str = "UDPv4") -> dict:
+              transports: str = "UDPv4", cpu_from_steps: int | None = None) -> dict:
     """One `train` run; transports: FASTDDS_BUILTIN_TRANSPORTS ("DEFAULT": Fast DDS's shared
-    memory and UDP, what `make train` uses; "UDPv4": UDP only, as the tests run)."""
+    memory and UDP, what `make train` uses; "UDPv4": UDP only, as the tests run).
+    cpu_from_steps (Linux): also the CPU time per vector step of each node process
+    (cpu_ms_per_vector_step: learner, sim, planner) between the first train.csv row at or
+    after that many env steps and the last row before the run ends."""
     ros2 = Path(sys.prefix) / "bin" / "ros2"
     argv = [str(ros2) if ros2.exists() else "ros2", "run", "pripg_learner_node", "train",
             "--backend", args.backend, "--num-envs", str(args.num_envs), "--steps", str(args.steps),
@@ -34,13 +72,32 @@ def run_train(mode: str, args: argparse.Namespace, out: Path, domain: int,
         argv.append("--in-process")
     env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
            "FASTDDS_BUILTIN_TRANSPORTS": transports}
-    proc = subprocess.run(argv, capture_output=True, text=True, env=env, timeout=3600)
-    lines = [line for line in proc.stdout.splitlines() if line.startswith("{")]
+    first = latest = None  # (env steps, node_cpu_s) when the first and the latest row appeared
+    with tempfile.TemporaryFile("w+") as err:
+        proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=err, text=True, env=env)
+        if cpu_from_steps is not None and sys.platform == "linux":
+            while proc.poll() is None:
+                steps = _last_env_steps(out / "train.csv")
+                if steps is not None and steps >= cpu_from_steps and steps != (latest or first or (None,))[0]:
+                    sample = (steps, node_cpu_s(proc.pid))
+                    first, latest = (sample, None) if first is None else (first, sample)
+                time.sleep(0.01)
+        stdout, _ = proc.communicate(timeout=3600)
+        err.seek(0)
+        stderr = err.read()
+    lines = [line for line in stdout.splitlines() if line.startswith("{")]
     if proc.returncode != 0 or not lines:
-        raise RuntimeError(f"{mode} run failed ({proc.returncode}): {proc.stderr[-2000:]}")
+        raise RuntimeError(f"{mode} run failed ({proc.returncode}): {stderr[-2000:]}")
     summary = json.loads(lines[-1])
-    return {"env_steps": summary["env_steps"], "wall_time_s": summary["wall_time_s"],
-            "env_steps_per_s": summary["env_steps"] / summary["wall_time_s"]}
+    result = {"env_steps": summary["env_steps"], "wall_time_s": summary["wall_time_s"],
+              "env_steps_per_s": summary["env_steps"] / summary["wall_time_s"]}
+    if first is not None and latest is not None:
+        (s0, c0), (s1, c1) = first, latest
+        vector_steps = (s1 - s0) / args.num_envs
+        result["cpu_ms_per_vector_step"] = {role: 1e3 * (c1[role] - c0.get(role, 0.0)) / vector_steps
+                                            for role in c1}
+        result["cpu_measured_env_steps"] = s1 - s0
+    return result
 
 
 def main() -> None:

@@ -15,7 +15,10 @@ bound, and `train` (in-process and through the graph) as a ratio to it, all in o
    --transports: by default Fast DDS's own, shared memory and UDP, as `make train`), short runs
    of --train-steps env steps; the rate is measured from train.csv over the intervals
    after learning_starts (start-up and the update-free collection excluded). Each as a ratio
-   to the bound: in_process_vs_bound, graph_vs_bound.
+   to the bound: in_process_vs_bound, graph_vs_bound. On Linux, also the CPU time per vector
+   step of each process (cpu_ms_per_vector_step: learner, sim, planner; from /proc, over the
+   same part of the run): through the graph it includes each node's ROS work (messages, the
+   executor), which the bound leaves out.
 4. reap_vs_sim_step (planner ms / env step ms) and p2p_update_vs_sac (the P2P-SAC update over
    a plain SAC update on the same replay contents, timed alternately in this run, while
    immature as at the timed steps), and p2p_update_vs_sac_mature: the same once M_t = 1
@@ -174,9 +177,12 @@ def time_training(args: argparse.Namespace, tmp: Path, learning_starts: int, dom
         order = ["in_process", "graph"] if r % 2 == 0 else ["graph", "in_process"]
         for mode in order:
             run_dir = tmp / f"{mode}-{r}"
-            summary = run_train(mode, run_args, run_dir, domain, args.transports)
+            summary = run_train(mode, run_args, run_dir, domain, args.transports,
+                                cpu_from_steps=learning_starts + 1000)
             rate = rate_after_learning_starts(run_dir, learning_starts)
-            out[mode].append({**rate, "whole_run_env_steps_per_s": summary["env_steps_per_s"]})
+            out[mode].append({**rate, "whole_run_env_steps_per_s": summary["env_steps_per_s"],
+                              **{k: summary[k] for k in ("cpu_ms_per_vector_step", "cpu_measured_env_steps")
+                                 if k in summary}})
             print(f"[bench_train_throughput] {mode} round {r}: "
                   f"{rate['env_steps_per_s']:.0f} env steps/s", file=sys.stderr, flush=True)
     return out
@@ -246,6 +252,11 @@ def main() -> None:
                 rate = statistics.median(r["env_steps_per_s"] for r in rows)
                 result[mode] = {"env_steps_per_s": rate, "runs": rows}
                 result[f"{mode}_vs_bound"] = rate / bound_rate
+                cpu = [r["cpu_ms_per_vector_step"] for r in rows if "cpu_ms_per_vector_step" in r]
+                if cpu:  # what each process computes per vector step, ROS work included
+                    per_role = {role: statistics.median(c.get(role, 0.0) for c in cpu) for role in cpu[0]}
+                    result[mode]["cpu_ms_per_vector_step"] = per_role
+                    result[mode]["cpu_ms_per_vector_step_total"] = sum(per_role.values())
     result["goals"] = {f"{key} {op} {value}": (result[key] <= value if op == "<=" else result[key] >= value)
                        for key, (op, value) in GOALS.items() if key in result}
     result["load_average_start"] = list(load_start)
