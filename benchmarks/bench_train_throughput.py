@@ -18,7 +18,9 @@ bound, and `train` (in-process and through the graph) as a ratio to it, all in o
    to the bound: in_process_vs_bound, graph_vs_bound. On Linux, also the CPU time per vector
    step of each process (cpu_ms_per_vector_step: learner, sim, planner; from /proc, over the
    same part of the run): through the graph it includes each node's ROS work (messages, the
-   executor), which the bound leaves out.
+   executor), which the bound leaves out; graph_cpu_floor_ms is max(half their sum, the
+   learner's), what two cores allow the graph as it computes, and graph_vs_cpu_floor its
+   rate against that.
 4. reap_vs_sim_step (planner ms / env step ms) and p2p_update_vs_sac (the P2P-SAC update over
    a plain SAC update on the same replay contents, timed alternately in this run, while
    immature as at the timed steps), and p2p_update_vs_sac_mature: the same once M_t = 1
@@ -257,6 +259,11 @@ def main() -> None:
                     per_role = {role: statistics.median(c.get(role, 0.0) for c in cpu) for role in cpu[0]}
                     result[mode]["cpu_ms_per_vector_step"] = per_role
                     result[mode]["cpu_ms_per_vector_step_total"] = sum(per_role.values())
+            graph_cpu = result["graph"].get("cpu_ms_per_vector_step")
+            if graph_cpu:  # no schedule on two cores beats half the graph's own CPU work, nor its learner's
+                floor_ms = max(result["graph"]["cpu_ms_per_vector_step_total"] / 2, graph_cpu.get("learner", 0.0))
+                result["graph_cpu_floor_ms"] = floor_ms
+                result["graph_vs_cpu_floor"] = result["graph"]["env_steps_per_s"] / (args.num_envs / (floor_ms / 1e3))
     result["goals"] = {f"{key} {op} {value}": (result[key] <= value if op == "<=" else result[key] >= value)
                        for key, (op, value) in GOALS.items() if key in result}
     result["load_average_start"] = list(load_start)
