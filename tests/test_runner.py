@@ -376,6 +376,8 @@ def test_the_update_thread_computes_with_the_callers_threads_and_flushing():
     the compiled update's sgemm calls (a new thread starts with one per core, and the extra
     BLAS thread spun on the core that the env step or the sim and planner nodes need), and
     FTZ/DAZ."""
+    import threading
+
     from pripg_learner_node.fast import kernel
     from pripg_learner_node.update_thread import UpdateThread
 
@@ -383,21 +385,21 @@ def test_the_update_thread_computes_with_the_callers_threads_and_flushing():
     assert lib is not None and address is not None, kernel.load_error()
     a, b, c = torch.randn(256, 256), torch.randn(256, 256), torch.empty(256, 256)
 
-    def products() -> tuple[int, bool]:
+    def products() -> tuple[set[int], int, bool]:
         for _ in range(20):  # a size MKL would split across threads
             lib.sac_gemm_check(address, 256, 256, 256, a.data_ptr(), b.data_ptr(), c.data_ptr())
-        return len(os.listdir("/proc/self/task")), float(torch.tensor([1e-39]) * 1.0) == 0.0
+        return (set(map(int, os.listdir("/proc/self/task"))), threading.get_native_id(),
+                float(torch.tensor([1e-39]) * 1.0) == 0.0)
 
     before = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        products()  # this thread's own BLAS threads, if any, exist from here on
-        threads = len(os.listdir("/proc/self/task"))
+        threads, _, _ = products()  # this thread's own BLAS threads, if any, exist from here on
         with UpdateThread(flush_denormals=True) as thread:
-            (in_worker, flushed), _ = thread.run(products, lambda: None)
+            (in_worker, worker, flushed), _ = thread.run(products, lambda: None)
     finally:
         torch.set_num_threads(before)
-    assert in_worker == threads + 1, "the update's BLAS started threads of its own"
+    assert in_worker - threads == {worker}, "the update's BLAS started threads of its own"
     assert flushed
 
 
