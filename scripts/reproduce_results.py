@@ -523,7 +523,7 @@ def main() -> int:
     table = {a: sorted(set(earlier.get(a, [])) | set(seeds if a in args.algos else [])) for a in ALGOS}
     table = {a: row for a, row in table.items() if row}
     table["reap"] = sorted(set(seeds).union(*table.values()))
-    t0 = time.time()
+    t0, commit = time.time(), code_commit()  # the code this invocation started with
     ray = start_ray(args)
     try:
         done = run_protocol(ray, args, proto, out, seeds, table, task, reap, configs_key)
@@ -551,7 +551,7 @@ def main() -> int:
         copy_eval_curves(out, learners)
     planner_s = None if args.no_planner_benchmark else \
         planner_benchmark(out / "planner", quick=args.protocol == "smoke")
-    record = {"started": time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(t0)), "commit": code_commit(),
+    record = {"started": time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(t0)), "commit": commit,
               # training until the last run finished; evaluations from then on (they overlap it)
               "train_wall_s": round(train_s, 1), "eval_wall_s": round(eval_s, 1),
               "planner_benchmark_wall_s": planner_s, "total_wall_s": round(time.time() - t0, 1),
