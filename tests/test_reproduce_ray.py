@@ -122,6 +122,11 @@ def test_smoke_protocol_on_embedded_ray_resumes_a_run_whose_worker_was_killed(tm
     assert set(record["run_wall_s"]) == {"p2p_sac-s0", "ppo-s0"}
     assert record["resumed_at_steps"] == {"p2p_sac-s0": [resumed_at]}
     assert record["scheduler"]["address"] == "embedded" and record["scheduler"]["cpus"] == 2
+    # the code that trained: this checkout's commit, for the invocation and for each run
+    head = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short=12", "HEAD"], capture_output=True,
+                          text=True).stdout.strip() or None
+    assert (record["commit"] or "").split("+")[0] == (head or ""), (record["commit"], head)
+    assert record["run_commit"] == {"p2p_sac-s0": record["commit"], "ppo-s0": record["commit"]}
 
     # Ray shut down: none of its processes (gcs_server, raylet, workers) nor a train is left
     assert any("raylet" in line for line in seen.values()), seen
