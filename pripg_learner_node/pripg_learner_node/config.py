@@ -198,8 +198,9 @@ class RunConfig:
         update_thread: in-process (an env without step_async), the SAC family's update on a
             second thread while the env steps (update_thread.py); False runs it on the main
             thread, in the same order. Through ROS (RosVectorEnv) the update stays on the main
-            thread: the sim and planner nodes hold the other core there, and a second thread
-            here gave 0.70-0.77x the env steps/s of one (three side-by-side runs, 10k steps).
+            thread: the sim and planner nodes hold the other core there, the executor's
+            Python work and the update's contend for the GIL, and a second thread here gave
+            0.82-0.88x the env steps/s of one (side by side, 16k-step runs).
         progress: show a tqdm progress bar.
         tensorboard: also write TensorBoard events.
         network: the actor and critic networks.
