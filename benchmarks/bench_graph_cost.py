@@ -72,15 +72,14 @@ def run_train(mode: str, args: argparse.Namespace, out: Path, domain: int,
         argv.append("--in-process")
     env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
            "FASTDDS_BUILTIN_TRANSPORTS": transports}
-    first = latest = None  # (env steps, node_cpu_s) when the first and the latest row appeared
+    samples: list[tuple[int, dict]] = []  # (env steps, node_cpu_s) each time a new row appeared
     with tempfile.TemporaryFile("w+") as err:
         proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=err, text=True, env=env)
         if cpu_from_steps is not None and sys.platform == "linux":
             while proc.poll() is None:
                 steps = _last_env_steps(out / "train.csv")
-                if steps is not None and steps >= cpu_from_steps and steps != (latest or first or (None,))[0]:
-                    sample = (steps, node_cpu_s(proc.pid))
-                    first, latest = (sample, None) if first is None else (first, sample)
+                if steps is not None and steps >= cpu_from_steps and (not samples or steps != samples[-1][0]):
+                    samples.append((steps, node_cpu_s(proc.pid)))
                 time.sleep(0.01)
         stdout, _ = proc.communicate(timeout=3600)
         err.seek(0)
@@ -91,8 +90,8 @@ def run_train(mode: str, args: argparse.Namespace, out: Path, domain: int,
     summary = json.loads(lines[-1])
     result = {"env_steps": summary["env_steps"], "wall_time_s": summary["wall_time_s"],
               "env_steps_per_s": summary["env_steps"] / summary["wall_time_s"]}
-    if first is not None and latest is not None:
-        (s0, c0), (s1, c1) = first, latest
+    if len(samples) >= 2:
+        (s0, c0), (s1, c1) = samples[0], samples[-1]
         vector_steps = (s1 - s0) / args.num_envs
         result["cpu_ms_per_vector_step"] = {role: 1e3 * (c1[role] - c0.get(role, 0.0)) / vector_steps
                                             for role in c1}
