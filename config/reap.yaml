@@ -9,6 +9,7 @@
     state_timeout: 0.05      # s a plan request waits for its step's state before h = 0
     stats_period: 10.0       # s between compute-time log lines, 0: off
     viz_rate: 5.0            # Hz of the live markers, 0: off
+    executor: events         # events | single (rclpy executor)
     # ReapConfig (pripg_planner_node/config.py; paper Sections II-C, II-D, III)
     # model and cost
     dt: 0.02

@@ -10,6 +10,7 @@
     seed: 0
     tick: auto               # auto | compiled | python (MuJoCo control tick)
     viz_rate: 5.0            # Hz of the live markers, 0: off
+    executor: events         # events | single (rclpy executor)
     # the task, TaskConfig (pripg_core/task.py; paper Section VI-B)
     control_dt: 0.02
     step_cost: 1.0

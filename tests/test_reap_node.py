@@ -1,5 +1,7 @@
 """Graph tests of `ros2 run pripg_planner_node reap` against a running sim node: a learner-side
-client gets plans for a whole batch; missing states give h = 0 instead of blocking."""
+client gets plans for a whole batch; missing states give h = 0 instead of blocking. The planner
+runs on each of its executors (--executor): a request that waits for its state is answered
+from the node's own callbacks on both."""
 
 from __future__ import annotations
 
@@ -39,10 +41,10 @@ def _plan(ros, step, num_envs=B):
     return ros.call(Plan, topics.PLAN, Plan.Request(step=step, num_envs=num_envs), timeout=30)
 
 
-@pytest.fixture
-def graph(processes):
+@pytest.fixture(params=["events", "single"])
+def graph(processes, request):
     sim = processes.ros2_run("pripg_sim_node", "sim", "--backend", "kinematic", "--num-envs", str(B))
-    reap = processes.ros2_run("pripg_planner_node", "reap", "--state-timeout", "0.2")
+    reap = processes.ros2_run("pripg_planner_node", "reap", "--state-timeout", "0.2", "--executor", request.param)
     return sim, reap
 
 
@@ -81,6 +83,8 @@ def test_missing_state_gives_h_zero_quickly(graph, ros):
     assert np.all(codecs.read_f32(response.u_dagger, (B, 2)) == 0)
     assert "no privileged state" in response.message or "no arena" in response.message
     assert waited < 5.0
+    if "no privileged state" in response.message:  # it waited its state_timeout, then h = 0
+        assert waited >= 0.2
 
 
 def test_planner_without_sim_answers_invalid(processes, ros):

@@ -19,7 +19,9 @@ import time
 from typing import TYPE_CHECKING
 
 from rclpy.duration import Duration
-from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.executors import Executor
+
+from pripg_ros.executors import make_executor
 
 from .stop_guard import StopGuard
 
@@ -76,15 +78,6 @@ def run(node: Go2DeployNode, stop: list[str]) -> int:
     if recorder is not None:
         stop_recording(recorder)
     return node.exit_code
-
-
-def make_executor(kind: str) -> Executor:
-    """single: SingleThreadedExecutor; events: rclpy's EventsExecutor (faster; its spin_once
-    without a timeout hangs, so the loop always passes one)."""
-    if kind == "events":
-        from rclpy.experimental import EventsExecutor
-        return EventsExecutor()
-    return SingleThreadedExecutor()
 
 
 def start(node: Go2DeployNode) -> subprocess.Popen | None:

@@ -16,25 +16,24 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import time
 from collections import OrderedDict
 from collections.abc import Sequence
 
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.task import Future
 
 from pripg_core import topics
-from pripg_ros import codecs, entry, markers, parameters, qos
+from pripg_ros import codecs, entry, executors, markers, parameters, qos
 from pripg_ros.live_viz import LiveMarkers
 
 from .config import ReapConfig
 from .reap import PlanResult, ReapPlanner
 
 # The node's own flags, ROS parameters of the same names (config/reap.yaml).
-PARAMETERS = ["state_timeout", "stats_period", "viz_rate"]
+PARAMETERS = ["state_timeout", "stats_period", "viz_rate", "executor"]
 RANGES = {"state_timeout": (0.0, None), "stats_period": (0.0, None), "viz_rate": (0.0, None)}
 # Flags that set a ReapConfig field (flag -> field). Every one of the ReapConfig fields is a ROS
 # parameter of its own name (max_iterations for --iterations).
@@ -74,6 +73,7 @@ class ReapNode(Node):
 
         parameters.declare_flags(self, flags, build_parser(), PARAMETERS, ranges=RANGES, dynamic=["state_timeout"])
         self.flags = flags
+        self.executor_kind = flags.executor  # entry.spin_until_stopped spins on it
         self.config = parameters.declare_config(self, config_from_flags(flags), ranges=CONFIG_RANGES,
                                                 choices=CONFIG_CHOICES, dynamic=DYNAMIC)
         parameters.warn_unused_overrides(self)
@@ -81,16 +81,19 @@ class ReapNode(Node):
         self.planners: list[ReapPlanner] = []  # one for a shared arena, else one per env
         self.arena_version = -1
         self.plans: OrderedDict[int, tuple[PlanResult, int]] = OrderedDict()
-        self.waiting: dict[int, list[Future]] = {}
+        # Requests that came before their state: step -> [(deadline, request, response, header)].
+        self.waiting: dict[int, list[tuple[float, object, object, object]]] = {}
         self.stats = {"calls": 0, "invalid": 0, "late": 0, "time": 0.0, "iterations": 0.0}
-        # Reentrant: a plan request that awaits its state must not block the state callback
-        # (a mutually exclusive group would deadlock). Still one thread: no MultiThreadedExecutor.
-        self.group = ReentrantCallbackGroup()
-        self.create_subscription(ArenaGeometry, topics.PRIVILEGED_ARENA, self.on_arena, qos.LATCHED_QOS,
-                                 callback_group=self.group)
-        self.create_subscription(PrivilegedStateBatch, topics.PRIVILEGED_STATE, self.on_state, STATE_QOS,
-                                 callback_group=self.group)
-        self.create_service(Plan, topics.PLAN, self.on_plan, callback_group=self.group)
+        self.create_subscription(ArenaGeometry, topics.PRIVILEGED_ARENA, self.on_arena, qos.LATCHED_QOS)
+        self.create_subscription(PrivilegedStateBatch, topics.PRIVILEGED_STATE, self.on_state, STATE_QOS)
+        self.plan_service = self.create_service(Plan, topics.PLAN, self.on_plan)
+        # A request that waits for its state is answered later, from on_state or the deadline
+        # timer: both executors (SingleThreaded and Events) send what the callback returns
+        # through service.send_response, which holds a waiting request's header instead.
+        self._send_response = self.plan_service.send_response
+        self.plan_service.send_response = self._respond
+        # runs only while a request waits
+        self.deadline_timer = self.create_timer(_tick(flags.state_timeout), self._expire_waiting, autostart=False)
         if flags.stats_period > 0:
             self.create_timer(float(flags.stats_period), self.log_stats)
         self.last_plan: tuple[np.ndarray, PlanResult] | None = None  # live markers (viz_rate)
@@ -135,9 +138,8 @@ class ReapNode(Node):
         self.last_plan = (position, result)
         while len(self.plans) > KEEP_STEPS:
             self.plans.popitem(last=False)
-        for future in self.waiting.pop(int(msg.step), []):
-            if not future.done():
-                future.set_result(True)
+        for _deadline, request, response, header in self.waiting.pop(int(msg.step), []):
+            self._send_response(self._answer(request, response), header)
 
     def _plan(self, position: np.ndarray, yaw: np.ndarray, episode_start: np.ndarray) -> PlanResult:
         if len(self.planners) == 1:
@@ -176,18 +178,39 @@ class ReapNode(Node):
         return out
 
     # ------------------------------------------------------------------------ service
-    async def on_plan(self, request, response):
+    def on_plan(self, request, response):
+        """The plan of the requested step; a request before its state waits (_Waiting) until
+        on_state plans it or state_timeout passes."""
+        if int(request.step) not in self.plans and self.planners:
+            return _Waiting(time.monotonic() + float(self.flags.state_timeout), request, response)
+        return self._answer(request, response)
+
+    def _respond(self, result, header) -> None:
+        """service.send_response: a waiting request is held with its header, an answer sent."""
+        if isinstance(result, _Waiting):
+            self.waiting.setdefault(int(result.request.step), []).append(
+                (result.deadline, result.request, result.response, header))
+            if self.deadline_timer.is_canceled():
+                self.deadline_timer.reset()
+            return
+        self._send_response(result, header)
+
+    def _expire_waiting(self) -> None:
+        """The deadline timer: requests whose state did not come within state_timeout get h = 0."""
+        now = time.monotonic()
+        for step in list(self.waiting):
+            expired = [w for w in self.waiting[step] if w[0] <= now]
+            if expired:
+                self.waiting[step] = [w for w in self.waiting[step] if w[0] > now]
+                for _deadline, request, response, header in expired:
+                    self._send_response(self._answer(request, response), header)
+            if not self.waiting[step]:
+                del self.waiting[step]
+        if not self.waiting:
+            self.deadline_timer.cancel()
+
+    def _answer(self, request, response):
         step, b = int(request.step), int(request.num_envs)
-        if step not in self.plans:
-            future = Future(executor=self.executor)  # wakes the executor when set
-            self.waiting.setdefault(step, []).append(future)
-            timer = self.create_timer(float(self.flags.state_timeout),
-                                      lambda: future.done() or future.set_result(False),
-                                      callback_group=self.group)
-            await future
-            timer.cancel()
-            self.destroy_timer(timer)
-            self.waiting.pop(step, None)
         response.step = step
         response.num_envs = b
         response.action_dim = 2
@@ -229,6 +252,7 @@ class ReapNode(Node):
         for p in params:
             if p.name == "state_timeout":
                 self.flags.state_timeout = float(p.value)
+                self.deadline_timer.timer_period_ns = round(1e9 * _tick(self.flags.state_timeout))
         return SetParametersResult(successful=True)
 
     def log_stats(self) -> None:
@@ -242,6 +266,20 @@ class ReapNode(Node):
             )
         self.stats = dict.fromkeys(s, 0)
         self.stats["time"] = 0.0
+
+
+@dataclasses.dataclass
+class _Waiting:
+    """on_plan's result for a request whose state has not arrived (answered by _respond)."""
+
+    deadline: float  # time.monotonic() when it gets h = 0
+    request: object
+    response: object
+
+
+def _tick(state_timeout: float) -> float:
+    """Period of the deadline timer: a request's h = 0 goes out at most this late."""
+    return max(1e-4, min(0.005, float(state_timeout) / 4))
 
 
 def config_from_flags(flags: argparse.Namespace) -> ReapConfig:
@@ -284,6 +322,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help=f"Hz of the live markers on {topics.VIZ_PLAN} (each env's predicted horizon, "
                         "the inflated cylinders; published only while someone subscribes), 0: off "
                         "(default: %(default)s)")
+    executors.add_executor_flag(parser)
     return parser
 
 

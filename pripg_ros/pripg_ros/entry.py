@@ -73,11 +73,12 @@ def run_node(prog: str, make_node: Callable[[argparse.Namespace], Any], parser: 
 
 
 def spin_until_stopped(node: Any, stop: list[str]) -> int:
-    """The loop of a node that only reacts to its subscriptions, timers and services: spin on a
-    SingleThreadedExecutor until SIGINT/SIGTERM, exit code 0."""
-    from rclpy.executors import SingleThreadedExecutor
+    """The loop of a node that only reacts to its subscriptions, timers and services: spin until
+    SIGINT/SIGTERM, exit code 0, on the executor named by the node's `executor_kind` (its
+    --executor flag, executors.py), else on a SingleThreadedExecutor."""
+    from .executors import make_executor
 
-    executor = SingleThreadedExecutor()
+    executor = make_executor(getattr(node, "executor_kind", "single"))
     executor.add_node(node)
     try:
         while not stop:

@@ -22,7 +22,7 @@ from rclpy.node import Node
 
 from pripg_core import topics
 from pripg_core.task import TaskConfig
-from pripg_ros import codecs, entry, markers, parameters, qos
+from pripg_ros import codecs, entry, executors, markers, parameters, qos
 from pripg_ros.live_viz import LiveMarkers
 
 from . import env_state
@@ -30,7 +30,7 @@ from .env_state import EnvStateError
 from .vector_env import NavigationVectorEnv, make_vector_env
 
 # The node's own flags, ROS parameters of the same names (config/sim.yaml).
-PARAMETERS = ["backend", "num_envs", "seed", "tick", "viz_rate"]
+PARAMETERS = ["backend", "num_envs", "seed", "tick", "viz_rate", "executor"]
 # Flags that set the TaskConfig field of the same name. Every TaskConfig field is a ROS parameter
 # of its own name too (the arena's as arena.<field>; arena.obstacles flattened x0, y0, x1, ...).
 TASK_FLAGS = ["randomize_obstacles", "obstacle_jitter", "t_max"]
@@ -52,6 +52,7 @@ class SimNode(Node):
             self, dataclasses.replace(TaskConfig(), **{name: getattr(flags, name) for name in TASK_FLAGS}),
             ranges=TASK_RANGES)
         parameters.warn_unused_overrides(self)
+        self.executor_kind = flags.executor  # entry.spin_until_stopped spins on it
         backend_kwargs = {}
         if flags.backend == "mujoco":
             from .go2_mujoco import Go2Config
@@ -250,6 +251,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--viz-rate", dest="viz_rate", type=float, default=5.0,
                         help=f"Hz of the live markers on {topics.VIZ} (arena, robots, recent paths; "
                         "published only while someone subscribes), 0: off (default: %(default)s)")
+    executors.add_executor_flag(parser)
     return parser
 
 
