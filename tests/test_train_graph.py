@@ -5,6 +5,7 @@ its own nodes and stopping them, and Ctrl-C + resume (on the other SAC update)."
 from __future__ import annotations
 
 import json
+import os
 import signal
 import time
 
@@ -86,9 +87,15 @@ def test_training_goes_on_when_the_planner_dies(processes, ros, tmp_path):
 
 def test_brings_up_missing_nodes_and_stops_them(processes, ros, tmp_path):
     train = processes.ros2_run("pripg_learner_node", "train", *TRAIN, "--steps", "300",
-                               "--discovery-timeout", "1", "--out", str(tmp_path / "run"))
+                               "--discovery-timeout", "1", "--pin-cpus", "on", "--executor", "single",
+                               "--out", str(tmp_path / "run"))
     assert _wait_exit(train, 120) == 0, train.output()[-3000:]
     assert "started: sim:default, reap:default" in train.output()
+    if hasattr(os, "sched_getaffinity") and len(os.sched_getaffinity(0)) >= 2:
+        assert "--pin-cpus on: learner thread on CPU" in train.output()
+    # the nodes it starts spin on the learner's --executor
+    assert "pripg_planner_node reap --executor single" in train.output()
+    assert "--num-envs 3 --executor single" in train.output()
     assert (tmp_path / "run/nodes/sim-default.log").exists()
     # the children are gone: nobody publishes observations any more
     ros.spin_until(lambda: ros.node.count_publishers("/" + topics.OBSERVATION) == 0, 15, "sim to stop")

@@ -4,7 +4,8 @@ For each sim namespace, a sim node is present when something subscribes to its a
 and a planner when its plan service answers discovery. Missing ones are started as child
 processes with `ros2 run`, in their own process group (so a Ctrl-C in the terminal reaches
 the learner first, which saves its checkpoint and then stops them), and with a parent-death
-signal (so they never outlive a killed learner). stop() ends them: SIGINT, then SIGKILL.
+signal (so they never outlive a killed learner), on the CPUs `node_cpus` where given
+(cpu_pinning.py). stop() ends them: SIGINT, then SIGKILL.
 """
 
 from __future__ import annotations
@@ -36,9 +37,15 @@ def ros2_executable() -> str:
 
 
 class GraphLauncher:
-    def __init__(self, log_dir: Path) -> None:
+    def __init__(self, log_dir: Path, node_cpus: frozenset[int] | None = None) -> None:
         self.log_dir = Path(log_dir)
+        self.node_cpus = node_cpus
         self.children: list[tuple[str, subprocess.Popen]] = []
+
+    def _in_child(self) -> None:  # between fork and exec: every thread of the node inherits it
+        _die_with_parent()
+        if self.node_cpus:
+            os.sched_setaffinity(0, self.node_cpus)
 
     def start(self, name: str, package: str, executable: str, args: list[str], namespace: str) -> None:
         ros_args = ["--ros-args", "-r", f"__ns:=/{namespace.strip('/')}"] if namespace.strip("/") else []
@@ -50,7 +57,7 @@ class GraphLauncher:
         logfile = open(self.log_dir / f"{name}.log", "w")
         log.info("starting %s: %s (log: %s)", name, " ".join(argv), logfile.name)
         proc = subprocess.Popen(argv, stdout=logfile, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                start_new_session=True, preexec_fn=_die_with_parent)
+                                start_new_session=True, preexec_fn=self._in_child)
         logfile.close()
         self.children.append((name, proc))
 

@@ -22,12 +22,12 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from pripg_core import config_io
-from pripg_ros import entry
+from pripg_ros import entry, executors
 
+from . import cpu_pinning
 from .config import ALGORITHMS, RunConfig
 
 log = logging.getLogger("pripg_learner_node.train")
@@ -111,6 +111,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="seconds a sim may take to answer one step before training stops")
     p.add_argument("--plan-timeout", type=float, default=0.5,
                    help="seconds to wait for the planner; later answers count as h = 0")
+    p.add_argument("--pin-cpus", dest="pin_cpus", choices=cpu_pinning.MODES, default="auto",
+                   help="pin the learner's training thread to one CPU and the nodes train starts to the "
+                   "others: auto (where this process has exactly 2 CPUs and trains on one sim), on, off "
+                   "(cpu_pinning.py)")
+    p.add_argument("--executor", choices=executors.EXECUTORS, default=executors.DEFAULT,
+                   help="rclpy executor of the learner and of the sim and planner nodes it starts: events "
+                   "(rclpy.experimental.EventsExecutor, faster) or single (SingleThreadedExecutor)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--record", nargs="?", const="", default=None, metavar="DIR",
                    help="record the training graph's topics (public and privileged, by a separate "
@@ -354,16 +361,23 @@ class LearnerNode(Node):
         from .runner import Runner
 
         config, flags = self.config, self.flags
-        executor = SingleThreadedExecutor()
+        executor = executors.make_executor(flags.executor)
         executor.add_node(self)
-        launcher = GraphLauncher(Path(config.run_dir) / "nodes")
+        pinning = cpu_pinning.cpu_plan(flags.pin_cpus, sims=len(flags.sim_namespaces or [""]))
+        launcher = GraphLauncher(Path(config.run_dir) / "nodes", node_cpus=pinning.nodes if pinning else None)
+        unpinned = None  # the thread's CPUs before pinning, restored at the end
         try:
             env = RosVectorEnv(self, executor, flags.sim_namespaces, timeout=flags.step_timeout)
             sim_params, reap_params = _node_params_args(self.configs, launcher.log_dir)
-            sim_args = ["--backend", flags.backend, "--num-envs", str(config.num_envs), *sim_params]
+            own = ["--executor", flags.executor]
+            sim_args = ["--backend", flags.backend, "--num-envs", str(config.num_envs), *own, *sim_params]
+            reap_params = [*own, *reap_params]
             started = ensure_graph(launcher, env, flags.sim_namespaces, sim_args, reap_params,
                                    flags.discovery_timeout, start_timeout=120.0, need_planner=not flags.no_planner)
             self.get_logger().info(f"graph ready (started: {', '.join(started) or 'nothing, all running'})")
+            if pinning is not None:
+                unpinned = cpu_pinning.pin_this_thread(pinning.learner)
+                self.get_logger().info(f"--pin-cpus {flags.pin_cpus}: {pinning.describe()}")
             if flags.record is not None:
                 _start_recording(self, executor, launcher, env, flags, config)
             eval_env = make_arena_env(flags.backend, min(config.num_envs, config.eval_episodes),
@@ -384,6 +398,8 @@ class LearnerNode(Node):
         finally:
             launcher.stop()
             executor.shutdown()
+            if unpinned is not None:
+                cpu_pinning.pin_this_thread(unpinned)
 
 
 def make_trainer(flags: argparse.Namespace) -> LearnerNode | InProcessTraining:
