@@ -19,6 +19,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 ROLES = {"pripg_learner_node/train": "learner", "pripg_sim_node/sim": "sim", "pripg_planner_node/reap": "planner"}
@@ -57,19 +58,25 @@ def _last_env_steps(csv_path: Path) -> int | None:
 
 
 def run_train(mode: str, args: argparse.Namespace, out: Path, domain: int,
-              transports: str = "UDPv4", cpu_from_steps: int | None = None) -> dict:
+              transports: str = "UDPv4", cpu_from_steps: int | None = None, graph_flags: Sequence[str] = (),
+              plateau_steps: int | None = None) -> dict:
     """One `train` run; transports: FASTDDS_BUILTIN_TRANSPORTS ("DEFAULT": Fast DDS's shared
-    memory and UDP, what `make train` uses; "UDPv4": UDP only, as the tests run).
+    memory and UDP, what `make train` uses; "UDPv4": UDP only, as the tests run); graph_flags:
+    more train flags of a graph run (none: train's defaults); plateau_steps: --plateau-steps
+    (default: half the run, so that P2P-SAC runs both immature and mature).
     cpu_from_steps (Linux): also the CPU time per vector step of each node process
     (cpu_ms_per_vector_step: learner, sim, planner) between the first train.csv row at or
     after that many env steps and the last row before the run ends."""
     ros2 = Path(sys.prefix) / "bin" / "ros2"
     argv = [str(ros2) if ros2.exists() else "ros2", "run", "pripg_learner_node", "train",
             "--backend", args.backend, "--num-envs", str(args.num_envs), "--steps", str(args.steps),
-            "--plateau-steps", str(args.steps // 2), "--eval-every", "0", "--no-progress",
+            "--plateau-steps", str(args.steps // 2 if plateau_steps is None else plateau_steps),
+            "--eval-every", "0", "--no-progress",
             "--seed", "0", "--out", str(out), "--discovery-timeout", "1"]
     if mode == "in_process":
         argv.append("--in-process")
+    else:
+        argv += list(graph_flags)
     env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
            "FASTDDS_BUILTIN_TRANSPORTS": transports}
     samples: list[tuple[int, dict]] = []  # (env steps, node_cpu_s) each time a new row appeared

@@ -13,14 +13,18 @@ bound, and `train` (in-process and through the graph) as a ratio to it, all in o
    the sim and the learner in separate processes on two cores, no schedule is faster.
 3. `train --in-process` and `train` through the graph (node processes started by train, over
    --transports: by default Fast DDS's own, shared memory and UDP, as `make train`), short runs
-   of --train-steps env steps; the rate is measured from train.csv over the intervals
+   of --train-steps env steps, P2P-SAC immature throughout (its plateau longer than the run),
+   as in the timed parts; the rate is measured from train.csv over the intervals
    after learning_starts (start-up and the update-free collection excluded). Each as a ratio
    to the bound: in_process_vs_bound, graph_vs_bound. On Linux, also the CPU time per vector
    step of each process (cpu_ms_per_vector_step: learner, sim, planner; from /proc, over the
    same part of the run): through the graph it includes each node's ROS work (messages, the
    executor), which the bound leaves out; graph_cpu_floor_ms is max(half their sum, the
    learner's), what two cores allow the graph as it computes, and graph_vs_cpu_floor its
-   rate against that.
+   rate against that. The graph runs are `make train`'s `train` (its defaults: the
+   EventsExecutor, --pin-cpus auto) with --graph-flags added; --compare-flags "--executor single
+   --pin-cpus off" adds graph runs with those flags instead, alternated with the first
+   (graph_compare, and graph_vs_graph_compare: the ratio of their rates).
 4. reap_vs_sim_step (planner ms / env step ms) and p2p_update_vs_sac (the P2P-SAC update over
    a plain SAC update on the same replay contents, timed alternately in this run, while
    immature as at the timed steps), and p2p_update_vs_sac_mature: the same once M_t = 1
@@ -41,6 +45,7 @@ import csv
 import json
 import os
 import platform
+import shlex
 import statistics
 import sys
 import tempfile
@@ -172,15 +177,19 @@ def rate_after_learning_starts(run_dir: Path, learning_starts: int) -> dict:
 def time_training(args: argparse.Namespace, tmp: Path, learning_starts: int, domain: int) -> dict:
     """`train --in-process` and `train` through the graph, --train-steps each, --rounds times
     (alternating which goes first)."""
-    out: dict[str, list] = {"in_process": [], "graph": []}
+    modes = {"in_process": [], "graph": shlex.split(args.graph_flags)}
+    if args.compare_flags is not None:
+        modes["graph_compare"] = shlex.split(args.compare_flags)
+    out: dict[str, list] = {mode: [] for mode in modes}
     run_args = argparse.Namespace(backend=args.backend, num_envs=args.num_envs,
                                   steps=args.train_steps)
     for r in range(args.rounds):
-        order = ["in_process", "graph"] if r % 2 == 0 else ["graph", "in_process"]
+        order = list(modes) if r % 2 == 0 else list(reversed(modes))
         for mode in order:
             run_dir = tmp / f"{mode}-{r}"
-            summary = run_train(mode, run_args, run_dir, domain, args.transports,
-                                cpu_from_steps=learning_starts + 1000)
+            summary = run_train("in_process" if mode == "in_process" else "graph", run_args, run_dir, domain,
+                                args.transports, cpu_from_steps=learning_starts + 1000, graph_flags=modes[mode],
+                                plateau_steps=2 * args.train_steps)  # immature throughout, as the parts
             rate = rate_after_learning_starts(run_dir, learning_starts)
             out[mode].append({**rate, "whole_run_env_steps_per_s": summary["env_steps_per_s"],
                               **{k: summary[k] for k in ("cpu_ms_per_vector_step", "cpu_measured_env_steps")
@@ -207,6 +216,10 @@ def main() -> None:
     p.add_argument("--transports", default="DEFAULT", choices=["DEFAULT", "UDPv4"],
                    help="FASTDDS_BUILTIN_TRANSPORTS of the `train` runs: DEFAULT (shared memory "
                         "and UDP) is what `make train` uses; UDPv4 is how the tests run")
+    p.add_argument("--graph-flags", default="", help="more train flags of the graph runs")
+    p.add_argument("--compare-flags", default=None,
+                   help="also graph runs with these train flags, side by side (graph_compare), e.g. "
+                   "\"--executor single --pin-cpus off\"")
     p.add_argument("--no-train", action="store_true", help="only the parts and the bound")
     p.add_argument("--smoke", action="store_true",
                    help="small sizes: 60 timed vector steps, 2 update rounds, 4000-step runs")
@@ -264,6 +277,9 @@ def main() -> None:
                 floor_ms = max(result["graph"]["cpu_ms_per_vector_step_total"] / 2, graph_cpu.get("learner", 0.0))
                 result["graph_cpu_floor_ms"] = floor_ms
                 result["graph_vs_cpu_floor"] = result["graph"]["env_steps_per_s"] / (args.num_envs / (floor_ms / 1e3))
+            if args.compare_flags is not None:
+                result["graph_vs_graph_compare"] = (result["graph"]["env_steps_per_s"]
+                                                    / result["graph_compare"]["env_steps_per_s"])
     result["goals"] = {f"{key} {op} {value}": (result[key] <= value if op == "<=" else result[key] >= value)
                        for key, (op, value) in GOALS.items() if key in result}
     result["load_average_start"] = list(load_start)
