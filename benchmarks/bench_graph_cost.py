@@ -87,7 +87,7 @@ def run_train(mode: str, args: argparse.Namespace, out: Path, domain: int,
                 steps = _last_env_steps(out / "train.csv")
                 if steps is not None and steps >= cpu_from_steps and (not samples or steps != samples[-1][0]):
                     samples.append((steps, node_cpu_s(proc.pid)))
-                time.sleep(0.01)
+                time.sleep(0.05)  # rows come every ~0.5 s; a busier poll costs the cores it measures
         stdout, _ = proc.communicate(timeout=3600)
         err.seek(0)
         stderr = err.read()

@@ -5,8 +5,9 @@ Each state batch is planned as soon as it arrives (so planning overlaps the lear
 work), and the plan service answers the batch of the requested step from that result. A
 request may come before its state: the pipelined learner asks for step t + 1 right after it
 sends step t's actions, and the answer goes out as soon as that state is planned, while the
-learner still updates. When the state of a requested step does not arrive within
-`state_timeout` seconds of the request, or no arena is known yet, the answer is valid = false
+learner still updates. A state that comes before any arena (the two topics race at start-up)
+is kept and planned when the arena comes. When the requested step is not planned within
+`state_timeout` seconds of the request (no state, or no arena yet), the answer is valid = false
 (h_t = 0) with a zero action for every env, so the learner goes on without the planner (the
 learner asks once more after the step's observation, when it was early: ros_vector_env).
 The node holds no algorithm: REAP is reap.ReapPlanner.
@@ -81,6 +82,8 @@ class ReapNode(Node):
         self.planners: list[ReapPlanner] = []  # one for a shared arena, else one per env
         self.arena_version = -1
         self.plans: OrderedDict[int, tuple[PlanResult, int]] = OrderedDict()
+        # States that came before any arena (at start-up the two topics race): planned when it comes.
+        self.early_states: OrderedDict[int, object] = OrderedDict()
         # Requests that came before their state: step -> [(deadline, request, response, header)].
         self.waiting: dict[int, list[tuple[float, object, object, object]]] = {}
         self.stats = {"calls": 0, "invalid": 0, "late": 0, "time": 0.0, "iterations": 0.0}
@@ -116,10 +119,17 @@ class ReapNode(Node):
             self.planners = [ReapPlanner(a, self.config) for a in arenas]
         self.arena_version = int(msg.version)
         self.get_logger().info(f"arena version {msg.version}: {len(arenas[0].obstacles)} cylinders")
+        early, self.early_states = list(self.early_states.values()), OrderedDict()
+        for state in early:  # in step order; their waiting requests are answered now
+            self.on_state(state)
 
     def on_state(self, msg) -> None:
         if not self.planners:
-            self.get_logger().warning("state received before any arena geometry", throttle_duration_sec=5.0)
+            self.get_logger().warning("state received before any arena geometry: planned when the arena comes",
+                                      throttle_duration_sec=5.0)
+            self.early_states[int(msg.step)] = msg
+            while len(self.early_states) > KEEP_STEPS:
+                self.early_states.popitem(last=False)
             return
         b = int(msg.num_envs)
         try:
@@ -179,9 +189,9 @@ class ReapNode(Node):
 
     # ------------------------------------------------------------------------ service
     def on_plan(self, request, response):
-        """The plan of the requested step; a request before its state waits (_Waiting) until
-        on_state plans it or state_timeout passes."""
-        if int(request.step) not in self.plans and self.planners:
+        """The plan of the requested step; a request before its state (or before any arena)
+        waits (_Waiting) until on_state plans it or state_timeout passes."""
+        if int(request.step) not in self.plans:
             return _Waiting(time.monotonic() + float(self.flags.state_timeout), request, response)
         return self._answer(request, response)
 
