@@ -16,7 +16,10 @@ bound, and `train` (in-process and through the graph) as a ratio to it, all in o
    of --train-steps env steps, P2P-SAC immature throughout (its plateau longer than the run),
    as in the timed parts; the rate is measured from train.csv over the intervals
    after learning_starts (start-up and the update-free collection excluded). Each as a ratio
-   to the bound: in_process_vs_bound, graph_vs_bound. On Linux, also the CPU time per vector
+   to the bound: in_process_vs_bound, graph_vs_bound. The update is timed again right before
+   each run (the same agent and replay contents); *_vs_bound_before_run is the median of each
+   run's rate against the bound with that update (the machine's speed drifts between the
+   parts and the runs). On Linux, also the CPU time per vector
    step of each process (cpu_ms_per_vector_step: learner, sim, planner; from /proc, over the
    same part of the run): through the graph it includes each node's ROS work (messages, the
    executor), which the bound leaves out; graph_cpu_floor_ms is max(half their sum, the
@@ -50,6 +53,7 @@ import statistics
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -82,10 +86,11 @@ class Timed:
         return 1e3 * statistics.median(self.times)
 
 
-def time_parts(args: argparse.Namespace, run_dir: Path) -> tuple[dict, dict]:
+def time_parts(args: argparse.Namespace, run_dir: Path) -> tuple[dict, dict, Callable[[], float]]:
     """Runner.step of `train --in-process` with its parts timed (see the module docstring):
     (ms per vector step of each part, their sum, the whole step, the alternating update
-    timings; what ran: kernels, step counts)."""
+    timings; what ran: kernels, step counts; a function that times the update again, median
+    ms of 5 x --updates-per-round updates of the same agent on the same replay contents)."""
     from pripg_learner_node import train_node
     from pripg_learner_node.runner import make_agent
 
@@ -142,6 +147,7 @@ def time_parts(args: argparse.Namespace, run_dir: Path) -> tuple[dict, dict]:
 
     result["update_alternating"], result["sac_update_alternating"] = alternate()
     schedule = getattr(agent, "schedule", None)
+    immature = None if schedule is None else schedule.state_dict()
     if schedule is not None and hasattr(agent, "maturity"):
         # the same agent once its schedule has run out (M_t = 1: P2P-SAC's gate evaluates
         # min_j Q_j(s, u_dagger), one more critic forward per update), the same replay contents
@@ -149,11 +155,21 @@ def time_parts(args: argparse.Namespace, run_dir: Path) -> tuple[dict, dict]:
                                   "t": schedule.config.plateau_steps + schedule.config.anneal_steps + 1})
         assert agent.maturity == 1
         result["update_alternating_mature"], result["sac_update_alternating_mature"] = alternate()
+        schedule.load_state_dict(immature)  # as at the timed steps, for update_again
+
+    def update_again() -> float:
+        times = []
+        for _ in range(5):
+            t0 = time.perf_counter()
+            for _ in range(args.updates_per_round):
+                parts["update"].fn()
+            times.append((time.perf_counter() - t0) / args.updates_per_round)
+        return 1e3 * statistics.median(times)
     info = {"reap_kernel": reap_kernel, "update_kernel": getattr(agent, "update_kernel_in_use", None),
             "env_steps_before_timing": int(warmup), "learning_starts": int(config.sac.learning_starts),
             "timed_vector_steps": int(args.parts_steps)}
     env.close()
-    return result, info
+    return result, info, update_again
 
 
 def rate_after_learning_starts(run_dir: Path, learning_starts: int) -> dict:
@@ -174,9 +190,10 @@ def rate_after_learning_starts(run_dir: Path, learning_starts: int) -> dict:
     return {"env_steps_measured": int(steps), "env_steps_per_s": steps / time_s}
 
 
-def time_training(args: argparse.Namespace, tmp: Path, learning_starts: int, domain: int) -> dict:
+def time_training(args: argparse.Namespace, tmp: Path, learning_starts: int, domain: int,
+                  bound_now: Callable[[], float]) -> dict:
     """`train --in-process` and `train` through the graph, --train-steps each, --rounds times
-    (alternating which goes first)."""
+    (alternating which goes first); bound_now() gives the bound (ms) just before each run."""
     modes = {"in_process": [], "graph": shlex.split(args.graph_flags)}
     if args.compare_flags is not None:
         modes["graph_compare"] = shlex.split(args.compare_flags)
@@ -187,11 +204,14 @@ def time_training(args: argparse.Namespace, tmp: Path, learning_starts: int, dom
         order = list(modes) if r % 2 == 0 else list(reversed(modes))
         for mode in order:
             run_dir = tmp / f"{mode}-{r}"
+            bound_ms = bound_now()
             summary = run_train("in_process" if mode == "in_process" else "graph", run_args, run_dir, domain,
                                 args.transports, cpu_from_steps=learning_starts + 1000, graph_flags=modes[mode],
                                 plateau_steps=2 * args.train_steps)  # immature throughout, as the parts
             rate = rate_after_learning_starts(run_dir, learning_starts)
             out[mode].append({**rate, "whole_run_env_steps_per_s": summary["env_steps_per_s"],
+                              "bound_ms_before": bound_ms,
+                              "vs_bound_before": rate["env_steps_per_s"] / (args.num_envs / (bound_ms / 1e3)),
                               **{k: summary[k] for k in ("cpu_ms_per_vector_step", "cpu_measured_env_steps")
                                  if k in summary}})
             print(f"[bench_train_throughput] {mode} round {r}: "
@@ -237,7 +257,7 @@ def main() -> None:
     t_start = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="pripg-throughput-") as tmp:
         tmp = Path(tmp)
-        parts, info = time_parts(args, tmp / "parts")
+        parts, info, update_again = time_parts(args, tmp / "parts")
         print(f"[bench_train_throughput] parts done at {time.perf_counter() - t_start:.0f} s",
               file=sys.stderr, flush=True)
         bound_ms = max(parts["sum"] / 2, parts["update"], parts["env_step"], parts["planner"])
@@ -262,11 +282,18 @@ def main() -> None:
 
             learning_starts = info["learning_starts"]
             domain = reserve_domain_id() if args.domain is None else args.domain
-            runs = time_training(args, tmp, learning_starts, domain)
+
+            def bound_now() -> float:  # the parts' bound with the update timed again now
+                update = update_again()
+                return max((parts["sum"] - parts["update"] + update) / 2, update, parts["env_step"], parts["planner"])
+
+            runs = time_training(args, tmp, learning_starts, domain, bound_now)
             for mode, rows in runs.items():
                 rate = statistics.median(r["env_steps_per_s"] for r in rows)
                 result[mode] = {"env_steps_per_s": rate, "runs": rows}
                 result[f"{mode}_vs_bound"] = rate / bound_rate
+                # against the bound timed again right before each run (the machine's speed drifts)
+                result[f"{mode}_vs_bound_before_run"] = statistics.median(r["vs_bound_before"] for r in rows)
                 cpu = [r["cpu_ms_per_vector_step"] for r in rows if "cpu_ms_per_vector_step" in r]
                 if cpu:  # what each process computes per vector step, ROS work included
                     per_role = {role: statistics.median(c.get(role, 0.0) for c in cpu) for role in cpu[0]}
