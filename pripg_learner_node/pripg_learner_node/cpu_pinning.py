@@ -5,7 +5,8 @@ On two cores the graph is three busy processes: the learner, whose update is the
 path of every step, the sim node and the planner node. Unpinned, a node woken by a message
 often runs on the learner's core and preempts the update while the other core idles. Pinned,
 the two nodes share the other core (their work per step is less than the learner's), and the
-learner's thread runs alone on its own (docs/results.md, Training throughput, has the rates).
+learner's thread runs alone on its own (with the EventsExecutor: docs/results.md, Benchmarks,
+training throughput).
 
 - auto (the default): pin where this process may run on exactly two CPUs and trains on one sim
   (one sim node and one planner share the other core; two of each would not fit in it). With

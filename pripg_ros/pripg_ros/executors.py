@@ -3,7 +3,8 @@
 `--executor events` (the default of sim, reap and train) is rclpy.experimental.EventsExecutor:
 callbacks dispatched from C++, without the wait set that the SingleThreadedExecutor rebuilds in
 Python on every spin. In the training graph it cut the three nodes' CPU time per vector step
-by about a tenth (docs/results.md, Training throughput). `--executor single` is the
+by 12-15% (side by side here; with train's CPU pinning, docs/results.md, Benchmarks, has the
+rates). `--executor single` is the
 SingleThreadedExecutor, where an rclpy has no EventsExecutor. Never the MultiThreadedExecutor:
 it busy-loops in this rclpy (FACTS.md).
 
