@@ -134,15 +134,17 @@ def time_parts(args: argparse.Namespace, run_dir: Path) -> tuple[dict, dict, Cal
     for batch in observed:
         sac.observe(batch)
 
+    def round_s(fn) -> float:  # seconds per update over one round of --updates-per-round
+        t0 = time.perf_counter()
+        for _ in range(args.updates_per_round):
+            fn()
+        return (time.perf_counter() - t0) / args.updates_per_round
+
     def alternate() -> tuple[float, float]:
         chosen, plain = [], []
         for _ in range(args.update_rounds):
-            for agent_, out in ((agent, chosen), (sac, plain)):
-                fn = parts["update"].fn if agent_ is agent else agent_.update
-                t0 = time.perf_counter()
-                for _ in range(args.updates_per_round):
-                    fn()
-                out.append((time.perf_counter() - t0) / args.updates_per_round)
+            chosen.append(round_s(parts["update"].fn))
+            plain.append(round_s(sac.update))
         return 1e3 * statistics.median(chosen), 1e3 * statistics.median(plain)
 
     result["update_alternating"], result["sac_update_alternating"] = alternate()
@@ -158,18 +160,20 @@ def time_parts(args: argparse.Namespace, run_dir: Path) -> tuple[dict, dict, Cal
         schedule.load_state_dict(immature)  # as at the timed steps, for update_again
 
     def update_again() -> float:
-        times = []
-        for _ in range(5):
-            t0 = time.perf_counter()
-            for _ in range(args.updates_per_round):
-                parts["update"].fn()
-            times.append((time.perf_counter() - t0) / args.updates_per_round)
-        return 1e3 * statistics.median(times)
+        return 1e3 * statistics.median(round_s(parts["update"].fn) for _ in range(5))
+
     info = {"reap_kernel": reap_kernel, "update_kernel": getattr(agent, "update_kernel_in_use", None),
             "env_steps_before_timing": int(warmup), "learning_starts": int(config.sac.learning_starts),
             "timed_vector_steps": int(args.parts_steps)}
     env.close()
     return result, info, update_again
+
+
+def two_core_bound(parts: dict, update: float | None = None) -> float:
+    """max(sum / 2, update, env step, planner) in ms per vector step; `update` replaces the
+    parts' update time (timed again later)."""
+    update = parts["update"] if update is None else update
+    return max((parts["sum"] - parts["update"] + update) / 2, update, parts["env_step"], parts["planner"])
 
 
 def rate_after_learning_starts(run_dir: Path, learning_starts: int) -> dict:
@@ -260,7 +264,7 @@ def main() -> None:
         parts, info, update_again = time_parts(args, tmp / "parts")
         print(f"[bench_train_throughput] parts done at {time.perf_counter() - t_start:.0f} s",
               file=sys.stderr, flush=True)
-        bound_ms = max(parts["sum"] / 2, parts["update"], parts["env_step"], parts["planner"])
+        bound_ms = two_core_bound(parts)
         bound_rate = args.num_envs / (bound_ms / 1e3)
         result = {
             "benchmark": "train_throughput",
@@ -283,11 +287,8 @@ def main() -> None:
             learning_starts = info["learning_starts"]
             domain = reserve_domain_id() if args.domain is None else args.domain
 
-            def bound_now() -> float:  # the parts' bound with the update timed again now
-                update = update_again()
-                return max((parts["sum"] - parts["update"] + update) / 2, update, parts["env_step"], parts["planner"])
-
-            runs = time_training(args, tmp, learning_starts, domain, bound_now)
+            runs = time_training(args, tmp, learning_starts, domain,
+                                 lambda: two_core_bound(parts, update=update_again()))
             for mode, rows in runs.items():
                 rate = statistics.median(r["env_steps_per_s"] for r in rows)
                 result[mode] = {"env_steps_per_s": rate, "runs": rows}

@@ -84,8 +84,8 @@ class ReapNode(Node):
         self.plans: OrderedDict[int, tuple[PlanResult, int]] = OrderedDict()
         # States that came before any arena (at start-up the two topics race): planned when it comes.
         self.early_states: OrderedDict[int, object] = OrderedDict()
-        # Requests that came before their state: step -> [(deadline, request, response, header)].
-        self.waiting: dict[int, list[tuple[float, object, object, object]]] = {}
+        # Requests that came before their state: step -> [(_Waiting, the request's header)].
+        self.waiting: dict[int, list[tuple[_Waiting, object]]] = {}
         self.stats = {"calls": 0, "invalid": 0, "late": 0, "time": 0.0, "iterations": 0.0}
         self.create_subscription(ArenaGeometry, topics.PRIVILEGED_ARENA, self.on_arena, qos.LATCHED_QOS)
         self.create_subscription(PrivilegedStateBatch, topics.PRIVILEGED_STATE, self.on_state, STATE_QOS)
@@ -148,8 +148,8 @@ class ReapNode(Node):
         self.last_plan = (position, result)
         while len(self.plans) > KEEP_STEPS:
             self.plans.popitem(last=False)
-        for _deadline, request, response, header in self.waiting.pop(int(msg.step), []):
-            self._send_response(self._answer(request, response), header)
+        for waiting, header in self.waiting.pop(int(msg.step), []):
+            self._send_response(self._answer(waiting.request, waiting.response), header)
 
     def _plan(self, position: np.ndarray, yaw: np.ndarray, episode_start: np.ndarray) -> PlanResult:
         if len(self.planners) == 1:
@@ -198,8 +198,7 @@ class ReapNode(Node):
     def _respond(self, result, header) -> None:
         """service.send_response: a waiting request is held with its header, an answer sent."""
         if isinstance(result, _Waiting):
-            self.waiting.setdefault(int(result.request.step), []).append(
-                (result.deadline, result.request, result.response, header))
+            self.waiting.setdefault(int(result.request.step), []).append((result, header))
             if self.deadline_timer.is_canceled():
                 self.deadline_timer.reset()
             return
@@ -209,11 +208,11 @@ class ReapNode(Node):
         """The deadline timer: requests whose state did not come within state_timeout get h = 0."""
         now = time.monotonic()
         for step in list(self.waiting):
-            expired = [w for w in self.waiting[step] if w[0] <= now]
+            expired = [w for w in self.waiting[step] if w[0].deadline <= now]
             if expired:
-                self.waiting[step] = [w for w in self.waiting[step] if w[0] > now]
-                for _deadline, request, response, header in expired:
-                    self._send_response(self._answer(request, response), header)
+                self.waiting[step] = [w for w in self.waiting[step] if w[0].deadline > now]
+                for waiting, header in expired:
+                    self._send_response(self._answer(waiting.request, waiting.response), header)
             if not self.waiting[step]:
                 del self.waiting[step]
         if not self.waiting:
