@@ -94,8 +94,17 @@ def make_sb3(device):
     return lambda n: model.train(gradient_steps=n, batch_size=BATCH)
 
 
-def update_flops(batch=BATCH):
-    """Matmul FLOPs of one SAC update (2 * m * k * n per matmul).
+def _layers(obs: int, act: int, hidden: tuple[int, ...]) -> tuple[list, list]:
+    """(in, out) of the actor's layers (trunk, then the mean and log_std heads as one) and of
+    one critic's."""
+    actor = list(zip((obs, *hidden), hidden)) + [(hidden[-1], 2 * act)]
+    critic = list(zip((obs + act, *hidden), hidden)) + [(hidden[-1], 1)]
+    return actor, critic
+
+
+def update_flops(batch: int = BATCH, obs: int = OBS, act: int = ACT,
+                 hidden: tuple[int, ...] = (HID, HID)) -> int:
+    """Matmul FLOPs of one SAC update with twin critics (2 * m * k * n per matmul).
 
     actor layers (4->256->256->2 mean, ->2 log_std) forward A; one critic (6->256->256->1)
     forward C. target: A + 2C (no grad); critic step: 2C forward + 2C weight grads + 2C input
@@ -104,16 +113,23 @@ def update_flops(batch=BATCH):
     first layer's input gradient only for its ACT action columns: the update computes no
     gradient w.r.t. the observation), actor weight grads A + input grads of its hidden
     layers."""
-    actor = [(OBS, HID), (HID, HID), (HID, 2 * ACT)]
-    critic = [(OBS + ACT, HID), (HID, HID), (HID, 1)]
+    actor, critic = _layers(obs, act, hidden)
     f = lambda layers: sum(2 * batch * i * o for i, o in layers)  # noqa: E731
     A, C = f(actor), f(critic)
     A_in, C_in = f(actor[1:]), f(critic[1:])  # input grads skip the first layer
-    C_to_action = C_in + f([(ACT, HID)])  # ... or, down to the action, its action rows only
+    C_to_action = C_in + f([(act, hidden[0])])  # ... or, down to the action, its action rows only
     target = A + 2 * C
     critic_step = 2 * C + 2 * C + 2 * C_in
     actor_step = A + 2 * C + 2 * C_to_action + A + A_in
     return target + critic_step + actor_step
+
+
+def gate_flops(batch: int = BATCH, obs: int = OBS, act: int = ACT,
+               hidden: tuple[int, ...] = (HID, HID)) -> int:
+    """Matmul FLOPs that a mature P2P-SAC update adds to update_flops: the gate's
+    min_j Q_j(s, u_dagger) (eq. PlannerAdvantage), a forward of both critics, no gradient."""
+    _, critic = _layers(obs, act, hidden)
+    return 2 * sum(2 * batch * i * o for i, o in critic)
 
 
 def sgemm_rate(threads):

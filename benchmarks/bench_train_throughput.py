@@ -31,8 +31,12 @@ bound, and `train` (in-process and through the graph) as a ratio to it, all in o
 4. reap_vs_sim_step (planner ms / env step ms) and p2p_update_vs_sac (the P2P-SAC update over
    a plain SAC update on the same replay contents, timed alternately in this run, while
    immature as at the timed steps), and p2p_update_vs_sac_mature: the same once M_t = 1
-   (the schedule run out), where the gate's min_j Q_j(s, u_dagger) costs one more critic
-   forward per update (about a ninth of a SAC update's matmul work).
+   (the schedule run out), where the gate's min_j Q_j(s, u_dagger) costs one more forward of
+   both critics per update. p2p_update_vs_sac_mature_matmul_floor is what that forward alone
+   adds, counted in matmul FLOPs (bench_sac_update.py's update_flops and gate_flops, at the
+   agent's sizes): (SAC's + the gate's) / SAC's, 1.126 at the default 2 x 256 and batch 256.
+   An update that spends all its time in matmuls at one rate has exactly this ratio; the
+   update's other work (Adam, activations, sampling) is the same for both and lowers it.
 
 The load average (os.getloadavg) at the start and the end is part of the JSON: on a shared
 machine the ratios, taken side by side, mean more than the absolute times.
@@ -58,6 +62,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_graph_cost import run_train  # noqa: E402  (the same `train` invocation)
+from bench_sac_update import gate_flops, update_flops  # noqa: E402  (the matmul FLOP counts)
 
 GOALS = {"reap_vs_sim_step": ("<=", 0.5), "p2p_update_vs_sac": ("<=", 1.1),
          "p2p_update_vs_sac_mature": ("<=", 1.1), "graph_vs_bound": (">=", 0.8)}
@@ -162,7 +167,11 @@ def time_parts(args: argparse.Namespace, run_dir: Path) -> tuple[dict, dict, Cal
     def update_again() -> float:
         return 1e3 * statistics.median(round_s(parts["update"].fn) for _ in range(5))
 
-    info = {"reap_kernel": reap_kernel, "update_kernel": getattr(agent, "update_kernel_in_use", None),
+    sizes = {"batch": config.sac.batch_size, "obs": agent.obs_dim, "act": agent.action_dim,
+             "hidden": tuple(config.network.hidden_sizes)}
+    info = {"matmul_gflop_sac_update": update_flops(**sizes) / 1e9,
+            "matmul_gflop_gate": gate_flops(**sizes) / 1e9,
+            "reap_kernel": reap_kernel, "update_kernel": getattr(agent, "update_kernel_in_use", None),
             "env_steps_before_timing": int(warmup), "learning_starts": int(config.sac.learning_starts),
             "timed_vector_steps": int(args.parts_steps)}
     env.close()
@@ -281,6 +290,8 @@ def main() -> None:
         if "update_alternating_mature" in parts:
             result["p2p_update_vs_sac_mature"] = (parts["update_alternating_mature"]
                                                   / parts["sac_update_alternating_mature"])
+            result["p2p_update_vs_sac_mature_matmul_floor"] = 1.0 + (
+                info["matmul_gflop_gate"] / info["matmul_gflop_sac_update"])
         if not args.no_train:
             from pripg_ros.graph_harness import reserve_domain_id
 
