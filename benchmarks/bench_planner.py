@@ -2,6 +2,8 @@
 
 One command:  .venv/bin/python benchmarks/bench_planner.py --out DIR [--mujoco-episodes 500]
               (prints JSON, writes DIR/gap_curves.png and DIR/result.json)
+REAP runs as ReapConfig's default (the compiled iterations where they load: config.kernel in
+the JSON); PRIPG_REAP_KERNEL=python runs reap.py's NumPy path instead.
 
 Measures, all in one run on the same machine:
 1. feasibility: violations of eq. (Constraintall) at EVERY iterate over >= 1e4 random
@@ -295,7 +297,10 @@ def run(args: argparse.Namespace) -> dict:
     result = {"machine": platform.processor() or platform.machine(), "numpy": np.__version__,
               "config": {"beta": cfg.beta, "omega": cfg.omega, "horizon": cfg.horizon,
                          "max_iterations": cfg.max_iterations, "terminal_weight": cfg.terminal_weight,
-                         "n_rows": pl.problem.n_rows, "n_u": pl.problem.n_u}}
+                         "n_rows": pl.problem.n_rows, "n_u": pl.problem.n_u,
+                         # ReapConfig.kernel: "auto" runs the compiled iterations where they load;
+                         # PRIPG_REAP_KERNEL=python times reap.py's NumPy path instead
+                         "kernel": "python" if pl.kernel is None else "compiled"}}
     result["feasibility"] = bench_feasibility(pl, rng, args.feasibility_states)
     progress("feasibility", t_start)
     curves, z, u_star = bench_gap_curves(pl, rng)
