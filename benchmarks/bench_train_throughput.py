@@ -32,11 +32,12 @@ bound, and `train` (in-process and through the graph) as a ratio to it, all in o
    a plain SAC update on the same replay contents, timed alternately in this run, while
    immature as at the timed steps), and p2p_update_vs_sac_mature: the same once M_t = 1
    (the schedule run out), where the gate's min_j Q_j(s, u_dagger) costs one more forward of
-   both critics per update. p2p_update_vs_sac_mature_matmul_floor is what that forward alone
-   adds, counted in matmul FLOPs (bench_sac_update.py's update_flops and gate_flops, at the
-   agent's sizes): (SAC's + the gate's) / SAC's, 1.126 at the default 2 x 256 and batch 256.
-   An update that spends all its time in matmuls at one rate has exactly this ratio; the
-   update's other work (Adam, activations, sampling) is the same for both and lowers it.
+   both critics per update. p2p_update_vs_sac_mature_matmul_ratio is the ratio of the two
+   updates' matmul FLOPs (bench_sac_update.py's update_flops and gate_flops, at the agent's
+   sizes): (SAC's + the gate's) / SAC's, 1.126 at the default 2 x 256 and batch 256. Two
+   updates that spent all their time in matmuls at one rate would measure exactly this; the
+   work besides the matmuls (Adam, activations, sampling), mostly the same in both, brings
+   the measured ratio below it.
 
 The load average (os.getloadavg) at the start and the end is part of the JSON: on a shared
 machine the ratios, taken side by side, mean more than the absolute times.
@@ -290,7 +291,7 @@ def main() -> None:
         if "update_alternating_mature" in parts:
             result["p2p_update_vs_sac_mature"] = (parts["update_alternating_mature"]
                                                   / parts["sac_update_alternating_mature"])
-            result["p2p_update_vs_sac_mature_matmul_floor"] = 1.0 + (
+            result["p2p_update_vs_sac_mature_matmul_ratio"] = 1.0 + (
                 info["matmul_gflop_gate"] / info["matmul_gflop_sac_update"])
         if not args.no_train:
             from pripg_ros.graph_harness import reserve_domain_id
