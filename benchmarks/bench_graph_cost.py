@@ -25,18 +25,28 @@ from pathlib import Path
 ROLES = {"pripg_learner_node/train": "learner", "pripg_sim_node/sim": "sim", "pripg_planner_node/reap": "planner"}
 
 
+TRAINING_THREAD = "learner_training_thread"
+
+
+def _cpu_s(stat_path: str) -> tuple[int, float]:
+    """(parent pid, CPU seconds: user + system) from a /proc stat file."""
+    fields = Path(stat_path).read_text().rsplit(")", 1)[1].split()
+    return int(fields[1]), (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def node_cpu_s(root: int) -> dict[str, float]:
     """CPU seconds (user + system) so far of each node process under `root` (the `ros2 run`
-    of train and what it started), per role (ROLES, by command line), from Linux's /proc."""
-    tick, parent, stat = os.sysconf("SC_CLK_TCK"), {}, {}
+    of train and what it started), per role (ROLES, by command line), from Linux's /proc; and
+    TRAINING_THREAD: the learner's main thread alone, the one that runs the training loop
+    (part of "learner")."""
+    parent, stat = {}, {}
     for pid in filter(str.isdigit, os.listdir("/proc")):
         try:
-            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+            parent[int(pid)], cpu = _cpu_s(f"/proc/{pid}/stat")
             cmdline = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
         except OSError:
             continue
-        parent[int(pid)] = int(fields[1])
-        stat[int(pid)] = (cmdline, (int(fields[11]) + int(fields[12])) / tick)
+        stat[int(pid)] = (cmdline, cpu)
     out: dict[str, float] = {}
     for pid, (cmdline, cpu) in stat.items():
         ancestor = pid
@@ -45,6 +55,11 @@ def node_cpu_s(root: int) -> dict[str, float]:
         role = next((r for key, r in ROLES.items() if key in cmdline), None)
         if ancestor == root and role is not None:
             out[role] = out.get(role, 0.0) + cpu
+            if role == "learner":
+                try:
+                    out[TRAINING_THREAD] = _cpu_s(f"/proc/{pid}/task/{pid}/stat")[1]
+                except OSError:
+                    pass
     return out
 
 
@@ -79,14 +94,14 @@ def run_train(mode: str, args: argparse.Namespace, out: Path, domain: int,
         argv += list(graph_flags)
     env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
            "FASTDDS_BUILTIN_TRANSPORTS": transports}
-    samples: list[tuple[int, dict]] = []  # (env steps, node_cpu_s) each time a new row appeared
+    samples: list[tuple[int, float, dict]] = []  # (env steps, time, node_cpu_s) at each new row
     with tempfile.TemporaryFile("w+") as err:
         proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=err, text=True, env=env)
         if cpu_from_steps is not None and sys.platform == "linux":
             while proc.poll() is None:
                 steps = _last_env_steps(out / "train.csv")
                 if steps is not None and steps >= cpu_from_steps and (not samples or steps != samples[-1][0]):
-                    samples.append((steps, node_cpu_s(proc.pid)))
+                    samples.append((steps, time.monotonic(), node_cpu_s(proc.pid)))
                 time.sleep(0.05)  # rows come every ~0.5 s; a busier poll costs the cores it measures
         stdout, _ = proc.communicate(timeout=3600)
         err.seek(0)
@@ -98,11 +113,16 @@ def run_train(mode: str, args: argparse.Namespace, out: Path, domain: int,
     result = {"env_steps": summary["env_steps"], "wall_time_s": summary["wall_time_s"],
               "env_steps_per_s": summary["env_steps"] / summary["wall_time_s"]}
     if len(samples) >= 2:
-        (s0, c0), (s1, c1) = samples[0], samples[-1]
+        (s0, t0, c0), (s1, t1, c1) = samples[0], samples[-1]
         vector_steps = (s1 - s0) / args.num_envs
-        result["cpu_ms_per_vector_step"] = {role: 1e3 * (c1[role] - c0.get(role, 0.0)) / vector_steps
-                                            for role in c1}
+        ms = {role: 1e3 * (c1[role] - c0.get(role, 0.0)) / vector_steps for role in c1}
+        thread_ms = ms.pop(TRAINING_THREAD, None)
+        result["cpu_ms_per_vector_step"] = ms
         result["cpu_measured_env_steps"] = s1 - s0
+        result["wall_ms_per_vector_step"] = 1e3 * (t1 - t0) / vector_steps
+        if thread_ms is not None:  # how busy the training loop's thread is over the same steps
+            result["training_thread_cpu_ms_per_vector_step"] = thread_ms
+            result["training_thread_busy"] = thread_ms / result["wall_ms_per_vector_step"]
     return result
 
 

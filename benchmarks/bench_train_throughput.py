@@ -24,7 +24,11 @@ bound, and `train` (in-process and through the graph) as a ratio to it, all in o
    same part of the run): through the graph it includes each node's ROS work (messages, the
    executor), which the bound leaves out; graph_cpu_floor_ms is max(half their sum, the
    learner's), what two cores allow the graph as it computes, and graph_vs_cpu_floor its
-   rate against that. The graph runs are `make train`'s `train` (its defaults: the
+   rate against that. training_thread_busy: the CPU time of the learner's training thread (its
+   process's main thread, part of "learner") over the wall time of the same steps; near 1
+   through the graph, the learner's thread is the critical path, and what it computes besides
+   the update and act (training_thread_cpu_ms_per_vector_step minus them) is its ROS work.
+   The graph runs are `make train`'s `train` (its defaults: the
    EventsExecutor, --pin-cpus auto) with --graph-flags added; --compare-flags "--executor single
    --pin-cpus off" adds graph runs with those flags instead, alternated with the first
    (graph_compare, and graph_vs_graph_compare: the ratio of their rates).
@@ -226,8 +230,10 @@ def time_training(args: argparse.Namespace, tmp: Path, learning_starts: int, dom
             out[mode].append({**rate, "whole_run_env_steps_per_s": summary["env_steps_per_s"],
                               "bound_ms_before": bound_ms,
                               "vs_bound_before": rate["env_steps_per_s"] / (args.num_envs / (bound_ms / 1e3)),
-                              **{k: summary[k] for k in ("cpu_ms_per_vector_step", "cpu_measured_env_steps")
-                                 if k in summary}})
+                              **{k: summary[k] for k in ("cpu_ms_per_vector_step", "cpu_measured_env_steps",
+                                                         "wall_ms_per_vector_step",
+                                                         "training_thread_cpu_ms_per_vector_step",
+                                                         "training_thread_busy") if k in summary}})
             print(f"[bench_train_throughput] {mode} round {r}: "
                   f"{rate['env_steps_per_s']:.0f} env steps/s", file=sys.stderr, flush=True)
     return out
@@ -312,6 +318,12 @@ def main() -> None:
                     per_role = {role: statistics.median(c.get(role, 0.0) for c in cpu) for role in cpu[0]}
                     result[mode]["cpu_ms_per_vector_step"] = per_role
                     result[mode]["cpu_ms_per_vector_step_total"] = sum(per_role.values())
+                busy = [r["training_thread_busy"] for r in rows if "training_thread_busy" in r]
+                if busy:  # the share of the wall time the training loop's thread computes
+                    result[mode]["training_thread_busy"] = statistics.median(busy)
+                    result[mode]["training_thread_cpu_ms_per_vector_step"] = statistics.median(
+                        r["training_thread_cpu_ms_per_vector_step"] for r in rows
+                        if "training_thread_cpu_ms_per_vector_step" in r)
             graph_cpu = result["graph"].get("cpu_ms_per_vector_step")
             if graph_cpu:  # no schedule on two cores beats half the graph's own CPU work, nor its learner's
                 floor_ms = max(result["graph"]["cpu_ms_per_vector_step_total"] / 2, graph_cpu.get("learner", 0.0))
