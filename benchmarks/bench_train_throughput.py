@@ -230,10 +230,9 @@ def time_training(args: argparse.Namespace, tmp: Path, learning_starts: int, dom
             out[mode].append({**rate, "whole_run_env_steps_per_s": summary["env_steps_per_s"],
                               "bound_ms_before": bound_ms,
                               "vs_bound_before": rate["env_steps_per_s"] / (args.num_envs / (bound_ms / 1e3)),
-                              **{k: summary[k] for k in ("cpu_ms_per_vector_step", "cpu_measured_env_steps",
-                                                         "wall_ms_per_vector_step",
-                                                         "training_thread_cpu_ms_per_vector_step",
-                                                         "training_thread_busy") if k in summary}})
+                              # the CPU and wall measurements of run_train (Linux)
+                              **{k: v for k, v in summary.items()
+                                 if k not in ("env_steps", "wall_time_s", "env_steps_per_s")}})
             print(f"[bench_train_throughput] {mode} round {r}: "
                   f"{rate['env_steps_per_s']:.0f} env steps/s", file=sys.stderr, flush=True)
     return out

@@ -115,9 +115,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="pin the learner's training thread to one CPU and the nodes train starts to the "
                    "others: auto (where this process has exactly 2 CPUs and trains on one sim), on, off "
                    "(cpu_pinning.py)")
-    p.add_argument("--executor", choices=executors.EXECUTORS, default=executors.DEFAULT,
-                   help="rclpy executor of the learner and of the sim and planner nodes it starts: events "
-                   "(rclpy.experimental.EventsExecutor, faster) or single (SingleThreadedExecutor)")
+    executors.add_executor_flag(p, "of the learner and of the sim and planner nodes it starts")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--record", nargs="?", const="", default=None, metavar="DIR",
                    help="record the training graph's topics (public and privileged, by a separate "

@@ -43,8 +43,9 @@ def make_executor(kind: str = DEFAULT, context: Any = None) -> Any:
     return SingleThreadedExecutor(context=context)
 
 
-def add_executor_flag(parser: argparse.ArgumentParser) -> None:
-    """The --executor flag of a node that spins in the training graph."""
+def add_executor_flag(parser: argparse.ArgumentParser, whose: str = "") -> None:
+    """The --executor flag of a node that spins in the training graph; `whose` names, in its
+    help, which nodes it sets when that is more than the node itself."""
     parser.add_argument("--executor", choices=EXECUTORS, default=DEFAULT,
-                        help="rclpy executor: events (rclpy.experimental.EventsExecutor, faster) or single "
-                        "(SingleThreadedExecutor)")
+                        help=f"rclpy executor{' ' + whose if whose else ''}: events "
+                        "(rclpy.experimental.EventsExecutor, faster) or single (SingleThreadedExecutor)")
