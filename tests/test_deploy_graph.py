@@ -41,14 +41,21 @@ class Rig:
         self.ros = ros
         self.pose_pub = ros.node.create_publisher(PoseStamped, POSE_TOPIC, qos_profile_sensor_data)
         self.commands: list[tuple[float, object]] = []
+        # each command's publication sequence number (counted per publisher: the node's run in
+        # the hundreds by its last Move, the stop guard's own publisher starts at 1)
+        self.command_seq: list[int | None] = []
         msg_type, topic = (Request, "/api/sport/request") if output == "sport" else (Twist, "cmd_vel")
         self.topic = topic
-        ros.node.create_subscription(msg_type, topic, lambda m: self.commands.append((time.monotonic(), m)), RELIABLE)
+        ros.node.create_subscription(msg_type, topic, self._on_command, RELIABLE)
         self.status: list[dict] = []
         self.k = 0  # poses published so far (callables of stream() get it)
         self.frame_id = "world"  # of the poses published
         ros.node.create_subscription(String, "/pripg/deploy/status",
                                      lambda m: self.status.append(json.loads(m.data)), RELIABLE)
+
+    def _on_command(self, msg, info) -> None:
+        self.commands.append((time.monotonic(), msg))
+        self.command_seq.append(info.get("publication_sequence_number"))
 
     def publish(self, x: float, y: float, yaw: float = math.pi / 2) -> float:
         msg = PoseStamped()
@@ -220,7 +227,11 @@ def test_clean_exit_releases_the_guard_without_a_second_stop(processes, ros, pol
     ros.spin_until(lambda: _group_gone(proc.popen.pid), 10.0, "the stop guard to exit")
     rig.ros.spin_for(0.5)
     last_move = max(k for k, (_, m) in enumerate(rig.commands) if is_move(m))
-    assert [is_stop(m) for _, m in rig.commands[last_move + 1:]] == [True]  # the node's one stop
+    after = list(zip(rig.commands[last_move + 1:], rig.command_seq[last_move + 1:]))
+    assert after and all(is_stop(m) for (_, m), _ in after), "the node's final stop"
+    # all from the node's publisher (its sequence goes on past its last Move's), none from the
+    # guard's: on a loaded machine the node may stop once more itself, for a pose sent late
+    assert all(seq > rig.command_seq[last_move] for _, seq in after), (rig.command_seq[last_move], after)
     assert "died without stopping" not in proc.output()
 
 
