@@ -32,9 +32,15 @@ def test_stale_pose_stops_within_one_cycle_and_stays_stopped_until_fresh_poses(p
     # timeout 0.1 s + one 20 ms cycle, plus scheduling slack on a shared machine
     assert stops[0] - t_last < 0.1 + 0.02 + 0.06, stops[0] - t_last
     assert not any(is_move(m) for t, m in after if t >= stops[0]), "moved while the pose was stale"
+    # 50 Hz in both triggers (the test publishes poses at 50 Hz): the median interval between
+    # Moves, not their count. On a loaded machine a stall of this process's pose stream makes
+    # the node stop for stale poses (correctly), and a stall of the node drops timer ticks;
+    # either leaves a gap (a CI run counted 34.7 Moves/s), neither changes the cycle's period
     moves = [t for t, m in rig.commands if is_move(m) and t < t_last]
-    rate = (len(moves) - 1) / (moves[-1] - moves[0])
-    assert 40 < rate < 60, rate  # 50 Hz in both triggers (the test publishes poses at 50 Hz)
+    assert len(moves) > 25, len(moves)
+    gaps = sorted(b - a for a, b in zip(moves, moves[1:]))
+    median = gaps[len(gaps) // 2]
+    assert 1 / 60 < median < 1 / 40, (median, gaps)
     n = len(rig.commands)
     rig.stream(0.5, 0.0)
     assert any(is_move(m) for _, m in rig.commands[n:]), "did not resume with fresh poses"
