@@ -76,13 +76,16 @@ def test_learner_client_gets_plans_for_the_batch(graph, ros):
 def test_missing_state_gives_h_zero_quickly(graph, ros):
     sim, reap = graph
     _reset_and_wait(ros, sim)
+    # the first call on a new client pays discovery and, with Fast DDS, maybe a resend
+    # (RosClient.call; 6.4 s once on a loaded machine): time the second
+    assert not any(_plan(ros, step=12344).valid)
     t0 = time.monotonic()
     response = _plan(ros, step=12345)
     waited = time.monotonic() - t0
     assert not any(response.valid) and len(response.valid) == B
     assert np.all(codecs.read_f32(response.u_dagger, (B, 2)) == 0)
     assert "no privileged state" in response.message or "no arena" in response.message
-    assert waited < 5.0
+    assert waited < 3.0, waited  # answered by the first send, after its state_timeout
     if "no privileged state" in response.message:  # it waited its state_timeout, then h = 0
         assert waited >= 0.2
 
