@@ -254,7 +254,12 @@ def test_bag_record_then_play(sim, ros, tmp_path):
     count = int(row.split("Count: ")[1].split(" |")[0])
     assert "Type: visualization_msgs/msg/MarkerArray" in row and count >= 3
 
-    received = ros.collect(ObservationBatch, "/pripg/observation", qos.BATCH_QOS)
+    # the graph's depth of 10 would drop what arrives while this process waits for the CPU (a
+    # loaded run got 25): a reader that holds the whole bag
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    received = ros.collect(ObservationBatch, "/pripg/observation",
+                           QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
     play = ros2_popen("bag", "play", str(DATA / "rollout_bag"), "--rate", "4", "--wait-for-subscribers", "30",
                       "--topics", "/pripg/observation")
     ros.spin_until(lambda: play.poll() is not None, 40, "the end of play")
