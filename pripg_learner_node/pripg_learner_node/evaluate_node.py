@@ -35,6 +35,8 @@ from pathlib import Path
 
 import numpy as np
 
+from pripg_core.atomic_file import replace_atomically, write_text_atomically
+
 log = logging.getLogger("pripg_learner_node.evaluate")
 
 REAP_LABEL = "REAP"
@@ -194,7 +196,7 @@ def write_outputs(out: Path, methods: list[dict], spawns: np.ndarray, meta: dict
     doc = dict(meta, spawns=spawns.tolist(), methods=[
         {"label": m["label"], "policy": m["policy"], "summary": m["result"].summary(),
          "episodes": m["result"].episode_rows()} for m in methods])
-    (out / "metrics.json").write_text(json.dumps(_plain(doc), indent=1) + "\n")
+    write_text_atomically(out / "metrics.json", json.dumps(_plain(doc), indent=1) + "\n")
     rows = [{"method": m["label"], "policy": m["policy"] or "", **m["result"].summary()} for m in methods]
     _write_csv(out / "summary.csv", rows)
     _write_csv(out / "episodes.csv", [{"method": m["label"], **row} for m in methods
@@ -203,10 +205,11 @@ def write_outputs(out: Path, methods: list[dict], spawns: np.ndarray, meta: dict
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:
-    with open(path, "w", newline="") as f:
+    def write(f):
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
+    replace_atomically(path, write)
 
 
 def _format_summary(label: str, s: dict) -> str:

@@ -14,6 +14,8 @@ import math
 import os
 from pathlib import Path
 
+from pripg_core.atomic_file import replace_atomically
+
 log = logging.getLogger(__name__)
 
 
@@ -84,12 +86,11 @@ class MetricsWriter:
             if len(keep) == len(rows):
                 continue
             dropped += len(rows) - len(keep)
-            tmp = path.with_suffix(".csv.tmp")
-            with open(tmp, "w", newline="") as f:
+            def write(f, cols=cols, keep=keep):
                 w = csv.DictWriter(f, fieldnames=cols, restval="")
                 w.writeheader()
                 w.writerows(keep)
-            os.replace(tmp, path)
+            replace_atomically(path, write)
         return dropped
 
     def read(self, group: str) -> list[dict[str, str]]:

@@ -55,6 +55,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from pripg_core.atomic_file import write_text_atomically
+
 from .accel_sac import AccelSACAgent
 from .checkpoint import CheckpointError, load_checkpoint, restore_agent, save_checkpoint, save_policy, set_rng_states
 from .config import RunConfig, validate
@@ -197,8 +199,9 @@ class Runner:
                 self.load(path)
         if self.obs is None:
             self.obs, _ = self.env.reset(seed=self.config.seed)
-        with open(self.run_dir / "config.json", "w") as f:
-            json.dump(self.config.to_dict() | self.sections, f, indent=2)
+        # atomically: a Ctrl-C during the write (or on --resume) must not leave half a config
+        write_text_atomically(self.run_dir / "config.json",
+                              json.dumps(self.config.to_dict() | self.sections, indent=2))
         writer = MetricsWriter(self.run_dir, tensorboard=self.config.tensorboard,
                                sinks=self.metrics_sinks)
         if resume and (dropped := writer.truncate_after(self.env_steps)):

@@ -25,6 +25,7 @@ from typing import Any
 from rclpy.node import Node
 
 from pripg_core import config_io
+from pripg_core.atomic_file import write_text_atomically
 from pripg_ros import entry, executors
 
 from . import cpu_pinning
@@ -325,7 +326,7 @@ def _node_params_args(configs: config_io.ConfigSet, folder: Path) -> tuple[list[
     out = []
     for name in ("task", "reap"):
         path = folder / f"{name}.params.yaml"
-        path.write_text(parameters.params_file(parameters.parameter_values(configs.sections[name])))
+        write_text_atomically(path, parameters.params_file(parameters.parameter_values(configs.sections[name])))
         out.append(["--ros-args", "--params-file", str(path), "--"])
     return out[0], out[1]
 
