@@ -19,6 +19,7 @@ from pripg_learner_node.p2p_sac import (
     sigmoid_gate,
 )
 from pripg_learner_node.replay import TransitionBatch
+from pripg_learner_node.runner import AGENTS
 
 LOW, HIGH = torch.tensor([-0.7, -0.7]), torch.tensor([0.7, 0.7])
 
@@ -147,6 +148,36 @@ def test_agent_substitutes_and_routes_by_maturity():
     u, u_dagger, h = _step(agent, rng)
     assert not np.any(np.all(u[h] == u_dagger[h], axis=1))  # own actions now
     assert len(agent.buffer.planner_buffer) == 80 and len(agent.buffer.online_buffer) == 16
+
+
+@pytest.mark.parametrize("algo", ["p2p_sac", "accel_sac"])
+@pytest.mark.parametrize("learning", [False, True])
+def test_act_where_the_planner_replaces_every_action_draws_the_same_noise(algo, learning):
+    """act() skips pi's forward pass where u_dagger replaces every action, but makes the draws
+    of a full act: the actions and everything drawn after them stay those of a seeded run."""
+    cfg = RunConfig(algo=algo)  # default sizes: the compiled act where it is built
+    cfg.sac.learning_starts = 0 if learning else 10**6
+    cfg.accel.substitute_during_plateau = True
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(8, 4)).astype(np.float32)
+    u_dagger = rng.uniform(-0.5, 0.5, (8, 2)).astype(np.float32)
+    every, some = np.ones(8, bool), np.arange(8) != 5
+    outputs = []
+    for skip in (True, False):
+        torch.manual_seed(1)  # the weights, then the noise, as a seeded run
+        agent = AGENTS[algo](4, 2, [-0.7] * 2, [0.7] * 2, cfg, "cpu", seed=3)
+        assert agent.replaces_every_action(u_dagger, every)
+        assert not agent.replaces_every_action(u_dagger, some)
+        assert not agent.replaces_every_action(None, None)
+        # the old act: pi's sample, then eq. (BehaviorSubstitution)
+        first = agent.act(obs, u_dagger, every) if skip else \
+            agent.substitute(agent.policy_action(obs), u_dagger, every)
+        outputs.append((first, agent.act(obs, u_dagger, some), torch.rand(3)))
+    (a1, a2, ta), (b1, b2, tb) = outputs
+    np.testing.assert_array_equal(a1, u_dagger)
+    np.testing.assert_array_equal(a1, b1)
+    np.testing.assert_array_equal(a2, b2)  # env 5 is pi's own sample: the same draw in both
+    assert torch.equal(ta, tb)
 
 
 def test_agent_update_logs_gate_and_uses_anchor():

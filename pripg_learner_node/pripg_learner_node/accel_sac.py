@@ -21,7 +21,7 @@ from __future__ import annotations
 import torch
 
 from .config import RunConfig
-from .p2p_sac import behavior_substitution
+from .p2p_sac import behavior_substitution, substitutes_every_env
 from .sac import SACAgent
 from .schedule import PLATEAU, MaturitySchedule
 
@@ -54,6 +54,9 @@ class AccelSACAgent(SACAgent):
     def substitute(self, policy_action, planner_action, planner_valid):
         return behavior_substitution(policy_action, planner_action, planner_valid,
                                      maturity=0 if self.substituting else 1)
+
+    def replaces_every_action(self, planner_action, planner_valid):
+        return substitutes_every_env(planner_action, planner_valid, maturity=0 if self.substituting else 1)
 
     def observe(self, batch) -> None:
         super().observe(batch)

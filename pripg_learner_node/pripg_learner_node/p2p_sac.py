@@ -109,6 +109,13 @@ def behavior_substitution(policy_action: np.ndarray, planner_action: np.ndarray 
     return np.where(h, planner_action, policy_action)
 
 
+def substitutes_every_env(planner_action: np.ndarray | None, planner_valid: np.ndarray | None,
+                          maturity: int) -> bool:
+    """Whether eq. (BehaviorSubstitution) executes u_dagger in every env: M_t = 0, h = 1 for all."""
+    return (planner_action is not None and planner_valid is not None and not maturity
+            and bool(np.all(planner_valid)))
+
+
 # ---------------------------------------------------------------------- the agent
 class P2PSACAgent(SACAgent):
     """Algorithm P2P-SAC. planner_action/planner_valid come from outside (planner_fn or the
@@ -140,6 +147,9 @@ class P2PSACAgent(SACAgent):
 
     def substitute(self, policy_action, planner_action, planner_valid):
         return behavior_substitution(policy_action, planner_action, planner_valid, self.maturity)
+
+    def replaces_every_action(self, planner_action, planner_valid):
+        return substitutes_every_env(planner_action, planner_valid, self.maturity)
 
     def store(self, batch: TransitionBatch) -> None:
         # Routing by M_t of this vector step (Definition Schedule): 0 -> D_P, 1 -> D_O.

@@ -136,6 +136,12 @@ class SACAgent:
         """Behaviour substitution; plain SAC always executes its own action."""
         return policy_action
 
+    def replaces_every_action(self, planner_action: np.ndarray | None,
+                              planner_valid: np.ndarray | None) -> bool:
+        """Whether substitute() executes the planner's action in every env (act() then draws
+        pi's noise but computes no sample); plain SAC never does."""
+        return False
+
     # ------------------------------------------------------------------ agent interface
     @property
     def alpha(self) -> float:
@@ -145,16 +151,22 @@ class SACAgent:
     def learning_started(self) -> bool:
         return self.env_steps >= self.cfg.learning_starts
 
-    def policy_action(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
+    def policy_action(self, obs: np.ndarray, deterministic: bool = False,
+                      draws_only: bool = False) -> np.ndarray:
         """pi_theta's action (B, p), in the env bounds. Before learning_starts (and not
-        deterministic) a uniform random action."""
+        deterministic) a uniform random action. draws_only: the same random draws, in the same
+        order, but zeros instead of the action (no forward pass; for a sampled action)."""
         obs = np.asarray(obs, np.float32)
         if obs.ndim != 2 or obs.shape[1] != self.obs_dim:
             raise ValueError(f"obs must have shape (B, {self.obs_dim}), got {obs.shape}")
         if not deterministic and not self.learning_started:
-            return self.rng.uniform(self.action_low, self.action_high,
-                                    size=(obs.shape[0], self.action_dim)).astype(np.float32)
+            u = self.rng.uniform(self.action_low, self.action_high,
+                                 size=(obs.shape[0], self.action_dim)).astype(np.float32)
+            return np.zeros_like(u) if draws_only else u
         fast = self.fast_update()  # the compiled update also acts (a resumed run as the first)
+        if draws_only:
+            torch.randn(obs.shape[0], self.action_dim, device=self.device)  # either path's draw
+            return np.zeros((obs.shape[0], self.action_dim), np.float32)
         with torch.no_grad():
             o = torch.from_numpy(obs).to(self.device)
             if fast is not None and fast.name == "compiled":
@@ -166,9 +178,11 @@ class SACAgent:
             planner_valid: np.ndarray | None = None, deterministic: bool = False) -> np.ndarray:
         """Actions to execute for B envs (eq. BehaviorSubstitution in the planner-guided
         subclasses)."""
-        u = self.policy_action(obs, deterministic)
         if deterministic:
-            return u
+            return self.policy_action(obs, deterministic=True)
+        # where u_dagger replaces every env's action, pi's sample would be discarded: only its
+        # noise is drawn (a seeded run stays the same) and the forward pass is skipped
+        u = self.policy_action(obs, draws_only=self.replaces_every_action(planner_action, planner_valid))
         return self.substitute(u, planner_action, planner_valid)
 
     def observe(self, batch: TransitionBatch) -> None:
