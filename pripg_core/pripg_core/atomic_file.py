@@ -10,9 +10,10 @@ temporary file behind.
 
 from __future__ import annotations
 
+import csv
 import os
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import IO, Any
 
@@ -46,3 +47,14 @@ def replace_atomically(path: str | os.PathLike, write: Callable[[IO[Any]], None]
 def write_text_atomically(path: str | os.PathLike, text: str) -> None:
     """Path.write_text, replace_atomically."""
     replace_atomically(path, lambda f: f.write(text))
+
+
+def write_csv_atomically(path: str | os.PathLike, rows: Sequence[Mapping[str, Any]],
+                         fieldnames: Sequence[str] | None = None) -> None:
+    """A CSV of `rows` under a header of `fieldnames` (default: the first row's keys; a
+    missing cell is empty), replace_atomically."""
+    def write(f: IO[Any]) -> None:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]) if fieldnames is None else list(fieldnames))
+        w.writeheader()
+        w.writerows(rows)
+    replace_atomically(path, write)

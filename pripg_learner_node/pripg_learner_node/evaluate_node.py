@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pripg_core.atomic_file import replace_atomically, write_text_atomically
+from pripg_core.atomic_file import write_csv_atomically, write_text_atomically
 
 log = logging.getLogger("pripg_learner_node.evaluate")
 
@@ -198,18 +198,10 @@ def write_outputs(out: Path, methods: list[dict], spawns: np.ndarray, meta: dict
          "episodes": m["result"].episode_rows()} for m in methods])
     write_text_atomically(out / "metrics.json", json.dumps(_plain(doc), indent=1) + "\n")
     rows = [{"method": m["label"], "policy": m["policy"] or "", **m["result"].summary()} for m in methods]
-    _write_csv(out / "summary.csv", rows)
-    _write_csv(out / "episodes.csv", [{"method": m["label"], **row} for m in methods
+    write_csv_atomically(out / "summary.csv", rows)
+    write_csv_atomically(out / "episodes.csv", [{"method": m["label"], **row} for m in methods
                                       for row in m["result"].episode_rows()])
-    _write_csv(out / "spawns.csv", [{"x": float(x), "y": float(y)} for x, y in spawns])
-
-
-def _write_csv(path: Path, rows: list[dict]) -> None:
-    def write(f):
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
-    replace_atomically(path, write)
+    write_csv_atomically(out / "spawns.csv", [{"x": float(x), "y": float(y)} for x, y in spawns])
 
 
 def _format_summary(label: str, s: dict) -> str:

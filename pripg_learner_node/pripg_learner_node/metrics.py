@@ -14,7 +14,7 @@ import math
 import os
 from pathlib import Path
 
-from pripg_core.atomic_file import replace_atomically
+from pripg_core.atomic_file import write_csv_atomically
 
 log = logging.getLogger(__name__)
 
@@ -57,10 +57,7 @@ class MetricsWriter:
             with open(path, newline="") as f:
                 old = list(csv.DictReader(f))
             cols = cols + new
-            with open(path, "w", newline="") as f:
-                w = csv.DictWriter(f, fieldnames=cols, restval="")
-                w.writeheader()
-                w.writerows(old)
+            write_csv_atomically(path, old, cols)  # the whole log: never half of it on a Ctrl-C
         self._columns[group] = cols
         with open(path, "a", newline="") as f:
             csv.DictWriter(f, fieldnames=cols, restval="").writerow(row)
@@ -86,11 +83,7 @@ class MetricsWriter:
             if len(keep) == len(rows):
                 continue
             dropped += len(rows) - len(keep)
-            def write(f, cols=cols, keep=keep):
-                w = csv.DictWriter(f, fieldnames=cols, restval="")
-                w.writeheader()
-                w.writerows(keep)
-            replace_atomically(path, write)
+            write_csv_atomically(path, keep, cols)
         return dropped
 
     def read(self, group: str) -> list[dict[str, str]]:
