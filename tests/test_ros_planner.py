@@ -1,12 +1,15 @@
 """RosPlanner, the learner's planner_fn over the plan service, in the pipelined training step:
 the request for s_{t+1} goes out before the update, its answer is collected at the next step.
-A fake plan service stands in for the planner node (graph tests: test_train_graph.py)."""
+A fake plan service stands in for the planner node (graph tests: test_train_graph.py), and a
+real rclpy service checks that every call leaves the client's pending requests once it is
+collected, without the executor task that rclpy's own done callback costs."""
 
 from __future__ import annotations
 
 import types
 
 import numpy as np
+import pytest
 
 from pripg_learner_node.ros_vector_env import RosPlanner
 from pripg_ros import codecs
@@ -17,6 +20,14 @@ B = 3
 class _Future:
     def __init__(self) -> None:
         self.response, self.cancelled = None, False
+        self.callbacks: list = []
+
+    def add_done_callback(self, callback) -> None:
+        self.callbacks.append(callback)
+
+    def remove_done_callback(self, callback) -> bool:
+        self.callbacks.remove(callback)
+        return True
 
     def done(self) -> bool:
         return self.response is not None or self.cancelled
@@ -39,6 +50,8 @@ class _PlanService:
         self.asked: list[int] = []
         self.open: list[tuple[int, _Future]] = []
         self.late: set[int] = set()
+        self.pending: list[_Future] = []  # rclpy Client._pending_requests
+        self.calls: list[_Future] = []  # every call made
 
     def service_is_ready(self) -> bool:
         return True
@@ -47,7 +60,14 @@ class _PlanService:
         future = _Future()
         self.asked.append(int(request.step))
         self.open.append((int(request.step), future))
+        self.pending.append(future)
+        self.calls.append(future)
+        future.add_done_callback(self.remove_pending_request)  # as rclpy's call_async
         return future
+
+    def remove_pending_request(self, future: _Future) -> None:
+        if future in self.pending:
+            self.pending.remove(future)
 
     def serve(self) -> None:
         from pripg_msgs.srv import Plan
@@ -100,7 +120,9 @@ def test_early_request_is_collected_at_the_next_step_without_another_call() -> N
         env.step_wait()  # meanwhile the learner updates; the sim steps, the planner plans
         u, h = planner(env)
         assert h.all() and (u == float(t)).all()  # the plan of the state it is the step of
+        assert service.pending == []  # collected: the client keeps no request of it
     assert service.asked == [0, 1, 2, 3, 4, 5]  # one request per step: no round trip after it
+    assert all(not f.callbacks for f in service.calls)  # no done callback left to schedule
 
 
 def test_an_early_answer_that_timed_out_is_asked_again() -> None:
@@ -130,6 +152,7 @@ def test_a_reset_drops_the_early_request() -> None:
     env.sims[0].step = 0  # ... but the env was reset: the sims start again at step 0
     u, h = planner(env)
     assert early.cancelled and service.asked == [0, 1, 0] and h.all()
+    assert service.pending == []
 
 
 def test_no_answer_in_time_is_h_zero() -> None:
@@ -140,3 +163,61 @@ def test_no_answer_in_time_is_h_zero() -> None:
     u, h = planner(env)
     assert not h.any() and (u == 0.0).all() and planner.unanswered_steps == 1
     assert service.asked == [1]  # no answer at all: nothing to ask again
+    assert service.pending == []  # the unanswered call is cancelled and forgotten
+
+
+@pytest.mark.parametrize("kind", ["events", "single"])
+def test_real_plan_calls_leave_no_pending_request_and_no_task(kind) -> None:
+    """Over a real rclpy service: each answer is the plan of its step, the client holds no
+    request once the answer is collected, and the executor has nothing left to run for it (on
+    the EventsExecutor, rclpy's own call_async leaves Client.remove_pending_request to run as
+    a task first, one more spin of the learner's loop per answer)."""
+    import rclpy
+    from rclpy.node import Node
+
+    from pripg_msgs.srv import Plan
+    from pripg_ros.executors import make_executor
+
+    context = rclpy.Context()
+    rclpy.init(context=context, args=[])
+    try:
+        node = Node("pripg_plan_call_probe", context=context, start_parameter_services=False)
+
+        def answer(request, response):
+            response.step, response.num_envs, response.action_dim = request.step, B, 2
+            response.u_dagger = codecs.f32(np.full(2 * B, float(request.step)))
+            response.valid = [True] * B
+            return response
+
+        node.create_service(Plan, "probe_plan", answer)
+        client = node.create_client(Plan, "probe_plan")
+        executor = make_executor(kind, context)
+        executor.add_node(node)
+        spins = []
+
+        def spin_until(done, what, timeout) -> bool:
+            for _ in range(int(timeout / 0.01)):
+                if done():
+                    return True
+                spins.append(what)
+                executor.spin_once(timeout_sec=0.01)
+            return done()
+
+        env = types.SimpleNamespace(sims=[types.SimpleNamespace(step=0, num_envs=B, client=client)],
+                                    _spin_until=spin_until)
+        assert spin_until(client.service_is_ready, "service", 5.0)
+        planner = RosPlanner(None, timeout=2.0)
+        for t in range(1, 8):
+            planner.request(env)
+            env.sims[0].step = t
+            u, h = planner(env)
+            assert h.all() and (u == float(t)).all()
+            assert client._pending_requests == {}
+        ran = []  # nothing is left for the executor: no task per answer
+        executor.create_task(lambda: ran.append(1))
+        executor.spin_once(timeout_sec=0.5)
+        assert ran == [1]
+        executor.shutdown()
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)

@@ -225,6 +225,42 @@ class RosVectorEnv(VectorEnv):
         pass
 
 
+class PlanCall:
+    """One plan request in flight: rclpy's call_async without the done callback it adds.
+
+    On the EventsExecutor that callback (Client.remove_pending_request) runs as an executor task
+    once the answer is in, so every answer cost the learner's loop one more executor spin, on
+    its critical path: `train` through the graph spun 3 times per vector step, now 2. forget()
+    does the callback's work at once, when the caller is done with the call: answered,
+    cancelled or abandoned."""
+
+    __slots__ = ("client", "future")
+
+    def __init__(self, client: Any, request: Any) -> None:
+        self.client = client
+        self.future = client.call_async(request)
+        self.future.remove_done_callback(client.remove_pending_request)
+
+    def done(self) -> bool:
+        return self.future.done()
+
+    def result(self) -> Any:
+        return self.future.result()
+
+    def forget(self) -> None:
+        """Cancel the call if it is still open, and drop it from the client's pending requests
+        (a late answer is then discarded by rclpy)."""
+        if not self.future.done():
+            self.future.cancel()
+        self.client.remove_pending_request(self.future)
+
+
+def forget_calls(calls: list[PlanCall | None]) -> None:
+    for call in calls:
+        if call is not None:
+            call.forget()
+
+
 class RosPlanner:
     """planner_fn over the plan services of the sims' planners: (u_dagger, h) per env.
 
@@ -244,9 +280,9 @@ class RosPlanner:
         self.env, self.timeout, self.budget_s = env, float(timeout), float(budget_s)
         self.unanswered_steps = 0
         self._warned = 0.0
-        self._pending: tuple[list[int], list[Any]] | None = None  # (steps, futures) asked early
+        self._pending: tuple[list[int], list[PlanCall | None]] | None = None  # (steps, calls) asked early
 
-    def _ask(self, env: RosVectorEnv, steps: list[int], which: list[int] | None = None) -> list[Any]:
+    def _ask(self, env: RosVectorEnv, steps: list[int], which: list[int] | None = None) -> list[PlanCall | None]:
         """Plan requests for steps[k] of sim k (k in `which`, default all); None where the
         service is not ready (or k is not asked)."""
         from pripg_msgs.srv import Plan
@@ -254,8 +290,8 @@ class RosPlanner:
         futures = []
         for k, (sim, step) in enumerate(zip(env.sims, steps)):
             if (which is None or k in which) and sim.client.service_is_ready():
-                futures.append(sim.client.call_async(Plan.Request(step=step, num_envs=sim.num_envs,
-                                                                  budget_s=self.budget_s)))
+                futures.append(PlanCall(sim.client, Plan.Request(step=step, num_envs=sim.num_envs,
+                                                                 budget_s=self.budget_s)))
             else:
                 futures.append(None)
         return futures
@@ -269,12 +305,10 @@ class RosPlanner:
 
     def _cancel_pending(self) -> None:
         if self._pending is not None:
-            for future in self._pending[1]:
-                if future is not None and not future.done():
-                    future.cancel()
+            forget_calls(self._pending[1])
             self._pending = None
 
-    def _wait(self, env: RosVectorEnv, futures: list[Any]) -> None:
+    def _wait(self, env: RosVectorEnv, futures: list[PlanCall | None]) -> None:
         env._spin_until(lambda: all(f is None or f.done() for f in futures), "plans", self.timeout)
 
     def __call__(self, env: RosVectorEnv) -> tuple[np.ndarray, np.ndarray]:
@@ -295,16 +329,14 @@ class RosPlanner:
                 for k in again:
                     if retry[k] is not None and retry[k].done():
                         answers[k] = retry[k].result()
-                    elif retry[k] is not None:
-                        retry[k].cancel()
+                forget_calls(retry)
+        forget_calls(futures)
         u, h = [], []
-        for sim, future, res in zip(env.sims, futures, answers):
+        for sim, res in zip(env.sims, answers):
             if res is not None and res.num_envs == sim.num_envs and res.step == sim.step:
                 u.append(codecs.read_f32(res.u_dagger, (sim.num_envs, 2)))
                 h.append(np.asarray(res.valid, bool))
             else:
-                if future is not None and not future.done():
-                    future.cancel()
                 u.append(np.zeros((sim.num_envs, 2), np.float32))
                 h.append(np.zeros(sim.num_envs, bool))
         h_all = np.concatenate(h)
