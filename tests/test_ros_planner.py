@@ -52,6 +52,7 @@ class _PlanService:
         self.late: set[int] = set()
         self.pending: list[_Future] = []  # rclpy Client._pending_requests
         self.calls: list[_Future] = []  # every call made
+        self.unready = 0  # this many more answers h = 0 (no arena yet), whatever the state
 
     def service_is_ready(self) -> bool:
         return True
@@ -76,7 +77,8 @@ class _PlanService:
         for step, future in self.open:
             if future.cancelled:
                 continue
-            late = step in self.late and step not in self.states
+            late = (step in self.late and step not in self.states) or self.unready > 0
+            self.unready = max(0, self.unready - 1)
             if step not in self.states and not late:
                 still.append((step, future))
                 continue
@@ -94,7 +96,7 @@ class _Env:
 
     def __init__(self, service: _PlanService) -> None:
         self.service = service
-        self.sims = [types.SimpleNamespace(step=0, num_envs=B, client=service)]
+        self.sims = [types.SimpleNamespace(namespace="/", step=0, num_envs=B, client=service)]
 
     def _spin_until(self, done, what, timeout) -> bool:
         self.service.serve()
@@ -164,6 +166,26 @@ def test_no_answer_in_time_is_h_zero() -> None:
     assert not h.any() and (u == 0.0).all() and planner.unanswered_steps == 1
     assert service.asked == [1]  # no answer at all: nothing to ask again
     assert service.pending == []  # the unanswered call is cancelled and forgotten
+
+
+def test_the_start_waits_until_the_planner_plans() -> None:
+    """A planner node without its arena for the first requests answers h = 0: the learner asks
+    again until it plans (the first step then has its plan, whatever the start-up's timing),
+    and gives up after the timeout, naming the sim."""
+    service = _PlanService()
+    env, planner = _Env(service), RosPlanner(None, timeout=0.5)
+    env.sim_publishes(0)
+    service.unready = 3
+    assert planner.wait_until_planning(env, timeout=5.0) == []
+    assert service.asked == [0, 0, 0, 0] and service.pending == []
+    u, h = planner(env)  # the first step finds the plan
+    assert h.all() and planner.unanswered_steps == 0
+
+    service = _PlanService()
+    env, planner = _Env(service), RosPlanner(None, timeout=0.5)
+    service.unready = 10**6  # never an arena
+    assert planner.wait_until_planning(env, timeout=0.2) == ["/"]
+    assert len(service.asked) >= 2 and service.pending == []
 
 
 @pytest.mark.parametrize("kind", ["events", "single"])

@@ -311,6 +311,27 @@ class RosPlanner:
     def _wait(self, env: RosVectorEnv, futures: list[PlanCall | None]) -> None:
         env._spin_until(lambda: all(f is None or f.done() for f in futures), "plans", self.timeout)
 
+    def wait_until_planning(self, env: RosVectorEnv, timeout: float) -> list[str]:
+        """Before the first step of a run: ask for the plans of the sims' current step until
+        every sim's planner answers it with some valid env, or `timeout` seconds pass; returns
+        the namespaces still without one. A planner node whose arena message comes later than
+        the first requests (the latched arena topic is matched after the state topic) would
+        answer the first steps h = 0 (no arena yet), and those steps, the start-up's timing,
+        would change the run. The plans are the same either way: the node plans each state
+        once, when it comes, and answers every request for it from then on."""
+        steps = [sim.step for sim in env.sims]
+        deadline = time.monotonic() + timeout
+        while True:
+            calls = self._ask(env, steps)
+            self._wait(env, calls)
+            missing = [sim.namespace for sim, call in zip(env.sims, calls)
+                       if call is None or not call.done() or call.result().step != sim.step
+                       or not any(call.result().valid)]
+            forget_calls(calls)
+            if not missing or time.monotonic() > deadline:
+                return missing
+            env._spin_until(lambda: False, "planner", 0.05)  # let the arena come in
+
     def __call__(self, env: RosVectorEnv) -> tuple[np.ndarray, np.ndarray]:
         steps = [sim.step for sim in env.sims]
         early = self._pending is not None and self._pending[0] == steps

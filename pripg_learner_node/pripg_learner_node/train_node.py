@@ -38,6 +38,9 @@ log = logging.getLogger("pripg_learner_node.train")
 # reproduce_results.py reads its own section, `reproduce`, which train ignores.
 REPRODUCE_SECTION = "reproduce"
 DEFAULT_PROTOCOL, PAPER_PROTOCOL = "cpu", "paper"
+# Seconds after the reset that the learner waits for the planner's first plans (the arena may
+# reach the planner node after the first state; RosPlanner.wait_until_planning).
+PLANNER_READY_TIMEOUT = 10.0
 # Flags that set a field (flag dest -> dotted key); a flag given overrides the protocol file.
 FLAG_KEYS = {"algo": "algo", "steps": "total_steps", "num_envs": "num_envs", "seed": "seed",
              "device": "device", "eval_every": "eval_every", "eval_episodes": "eval_episodes",
@@ -386,6 +389,12 @@ class LearnerNode(Node):
                 env.connect()
             else:
                 env.reset(seed=config.seed)  # learns the batch size of every sim
+                if planner_fn is not None:  # the first steps planned, whatever the start-up's timing
+                    waiting = planner_fn.wait_until_planning(env, PLANNER_READY_TIMEOUT)
+                    if waiting:
+                        self.get_logger().warning(
+                            f"the planner of sim(s) {waiting} planned no env within {PLANNER_READY_TIMEOUT:.0f} s of "
+                            "the reset: training starts, with h = 0 where it does not answer")
             config.num_envs = env.num_envs
             runner = Runner(config, env, planner_fn, eval_env, metrics_sinks=(_metrics_publisher(self, config),),
                             sections=_sections(self.configs))
