@@ -314,20 +314,20 @@ class RosPlanner:
     def wait_until_planning(self, env: RosVectorEnv, timeout: float) -> list[str]:
         """Before the first step of a run: ask for the plans of the sims' current step until
         every sim's planner answers it with some valid env, or `timeout` seconds pass; returns
-        the namespaces still without one. A planner node whose arena message comes later than
-        the first requests (the latched arena topic is matched after the state topic) would
-        answer the first steps h = 0 (no arena yet), and those steps, the start-up's timing,
-        would change the run. The plans are the same either way: the node plans each state
-        once, when it comes, and answers every request for it from then on."""
+        the namespaces still without one. A planner node that has no arena yet when the first
+        requests come (the arena and the states are two topics, matched and delivered on their
+        own) answers them h = 0 after its state_timeout, and those steps, the start-up's
+        timing, would change the run. The plans are the same either way: the node plans each
+        state once, when it comes, and answers every request for it from then on."""
         steps = [sim.step for sim in env.sims]
         deadline = time.monotonic() + timeout
         while True:
             calls = self._ask(env, steps)
             self._wait(env, calls)
-            missing = [sim.namespace for sim, call in zip(env.sims, calls)
-                       if call is None or not call.done() or call.result().step != sim.step
-                       or not any(call.result().valid)]
+            answers = [call.result() if call is not None and call.done() else None for call in calls]
             forget_calls(calls)
+            missing = [sim.namespace for sim, res in zip(env.sims, answers)
+                       if res is None or res.step != sim.step or not any(res.valid)]
             if not missing or time.monotonic() > deadline:
                 return missing
             env._spin_until(lambda: False, "planner", 0.05)  # let the arena come in
