@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from pripg_learner_node.cpu_pinning import cpu_plan, pin_this_thread
+from pripg_learner_node.cpu_pinning import cpu_plan, pin_other_threads, pin_this_thread
 from pripg_learner_node.graph_launcher import GraphLauncher
 
 linux_affinity = pytest.mark.skipif(not hasattr(os, "sched_setaffinity") or len(os.sched_getaffinity(0)) < 2,
@@ -51,6 +51,33 @@ def test_pin_this_thread_pins_only_the_calling_thread_and_restores() -> None:
     worker.join()
     assert seen == {"pinned": {cpus[-1]}, "restored": set(cpus)}
     assert os.sched_getaffinity(0) == set(cpus)  # this thread was never touched
+
+
+@linux_affinity
+def test_pin_other_threads_moves_every_thread_but_the_caller() -> None:
+    """The learner's DDS threads go to the nodes' CPUs: every other thread of the process, the
+    caller untouched; pinning them back restores them."""
+    cpus = sorted(os.sched_getaffinity(0))
+    ready, stop = threading.Event(), threading.Event()
+    tids: list[int] = []
+
+    def idle() -> None:
+        tids.append(threading.get_native_id())
+        ready.set()
+        stop.wait(10.0)
+
+    worker = threading.Thread(target=idle)
+    worker.start()
+    try:
+        ready.wait(5.0)
+        assert pin_other_threads({cpus[-1]}) >= 1
+        assert os.sched_getaffinity(tids[0]) == {cpus[-1]}
+        assert os.sched_getaffinity(0) == set(cpus)  # the calling thread keeps its CPUs
+        pin_other_threads(cpus)
+        assert os.sched_getaffinity(tids[0]) == set(cpus)
+    finally:
+        stop.set()
+        worker.join()
 
 
 @linux_affinity

@@ -15,13 +15,20 @@ training throughput).
 - on: the learner on the first CPU this process may use, the nodes on the others.
 - off: the scheduler decides.
 
-Only the learner's training thread is pinned (os.sched_setaffinity of the calling thread, after
-the nodes are up): its DDS threads, made before, run anywhere. Linux only; elsewhere, no pinning.
+The learner's training thread is pinned (os.sched_setaffinity of the calling thread, after the
+nodes are up), and the learner's other threads, made before (its DDS listener and event
+threads), go to the nodes' CPUs: a message from the sim or the planner then wakes its reader
+on the CPU it was sent from, and no listener preempts the update. Side by side through the
+graph (two batches of 5 and 6 alternated pairs of runs), the medians were 1.12x and 1.07x the
+env steps/s with the training thread pinned alone, and 9 of the 11 pairs were faster. Threads
+the training thread starts later inherit its CPU.
+Linux only; elsewhere, no pinning.
 """
 
 from __future__ import annotations
 
 import os
+import threading
 from collections.abc import Iterable
 from dataclasses import dataclass
 
@@ -57,3 +64,18 @@ def pin_this_thread(cpus: Iterable[int]) -> set[int]:
     before = os.sched_getaffinity(0)
     os.sched_setaffinity(0, set(cpus))
     return before
+
+
+def pin_other_threads(cpus: Iterable[int]) -> int:
+    """Run every thread of this process but the calling one on `cpus` (Linux: the threads of
+    /proc/self/task); returns how many were pinned. A thread that ends meanwhile is skipped."""
+    me, cpus, pinned = threading.get_native_id(), set(cpus), 0
+    for tid in os.listdir("/proc/self/task"):
+        if int(tid) == me:
+            continue
+        try:
+            os.sched_setaffinity(int(tid), cpus)
+        except (ProcessLookupError, PermissionError):
+            continue
+        pinned += 1
+    return pinned

@@ -116,9 +116,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plan-timeout", type=float, default=0.5,
                    help="seconds to wait for the planner; later answers count as h = 0")
     p.add_argument("--pin-cpus", dest="pin_cpus", choices=cpu_pinning.MODES, default="auto",
-                   help="pin the learner's training thread to one CPU and the nodes train starts to the "
-                   "others: auto (where this process has exactly 2 CPUs and trains on one sim), on, off "
-                   "(cpu_pinning.py)")
+                   help="pin the learner's training thread to one CPU, and the nodes train starts and the "
+                   "learner's other threads to the others: auto (where this process has exactly 2 CPUs and "
+                   "trains on one sim), on, off (cpu_pinning.py)")
     executors.add_executor_flag(p, "of the learner and of the sim and planner nodes it starts")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--record", nargs="?", const="", default=None, metavar="DIR",
@@ -379,6 +379,7 @@ class LearnerNode(Node):
             self.get_logger().info(f"graph ready (started: {', '.join(started) or 'nothing, all running'})")
             if pinning is not None:
                 unpinned = cpu_pinning.pin_this_thread(pinning.learner)
+                cpu_pinning.pin_other_threads(pinning.nodes)  # the DDS threads: beside the nodes
                 self.get_logger().info(f"--pin-cpus {flags.pin_cpus}: {pinning.describe()}")
             if flags.record is not None:
                 _start_recording(self, executor, launcher, env, flags, config)
@@ -408,6 +409,7 @@ class LearnerNode(Node):
             executor.shutdown()
             if unpinned is not None:
                 cpu_pinning.pin_this_thread(unpinned)
+                cpu_pinning.pin_other_threads(unpinned)
 
 
 def make_trainer(flags: argparse.Namespace) -> LearnerNode | InProcessTraining:
