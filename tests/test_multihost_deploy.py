@@ -198,9 +198,18 @@ def test_throttled_mocap_link_status_tells_the_pose_rate_and_age_and_the_node_st
         measured = len(_window(poses, a, b)) / (b - a)
         reports = _window(status, a + 0.5, b)
         assert reports, f"{what}: no status"
-        reported = sum(s["pose_arrivals_hz"] for s in reports) / len(reports)
         assert measured < 60.0, f"{what}: the throttle let {measured:.0f} poses/s through"
-        assert reported == pytest.approx(measured, rel=0.25), (what, reported, measured)
+        # each status counts the poses since the one before: compare over the same span, the
+        # rates weighted by their intervals (a few poses a second arrive in bursts, so windows
+        # a quarter second apart can differ by half the count)
+        start = max(s["t"] for s in status if s["t"] < reports[0]["t"])
+        span = reports[-1]["t"] - start
+        times = [start] + [s["t"] for s in reports]
+        reported = sum(s["pose_arrivals_hz"] * (t - t_prev)
+                       for s, t_prev, t in zip(reports, times, times[1:])) / span
+        arrived = len([t for t in arrivals if start < t <= reports[-1]["t"]]) / span
+        # one pose either side of a status may fall in the neighbouring interval
+        assert reported == pytest.approx(arrived, rel=0.2, abs=1.5 / span), (what, reported, arrived, measured)
         print(f"observed ({what}): {measured:.1f} poses/s arrived, status pose_arrivals_hz {reported:.1f}, "
               f"pose_rate_hz {[s['pose_rate_hz'] for s in reports][-3:]}")
         for s in reports:  # the age is that of a pose that arrived, and no later one was missed
