@@ -261,6 +261,11 @@ def forget_calls(calls: list[PlanCall | None]) -> None:
             call.forget()
 
 
+def answers_of(calls: list[PlanCall | None]) -> list[Any]:
+    """The answer of each call that has one, else None."""
+    return [call.result() if call is not None and call.done() else None for call in calls]
+
+
 class RosPlanner:
     """planner_fn over the plan services of the sims' planners: (u_dagger, h) per env.
 
@@ -287,14 +292,14 @@ class RosPlanner:
         service is not ready (or k is not asked)."""
         from pripg_msgs.srv import Plan
 
-        futures = []
+        calls = []
         for k, (sim, step) in enumerate(zip(env.sims, steps)):
             if (which is None or k in which) and sim.client.service_is_ready():
-                futures.append(PlanCall(sim.client, Plan.Request(step=step, num_envs=sim.num_envs,
+                calls.append(PlanCall(sim.client, Plan.Request(step=step, num_envs=sim.num_envs,
                                                                  budget_s=self.budget_s)))
             else:
-                futures.append(None)
-        return futures
+                calls.append(None)
+        return calls
 
     def request(self, env: RosVectorEnv) -> None:
         """Ask now for the plans of the step the sims are computing (between env.step_async and
@@ -308,8 +313,8 @@ class RosPlanner:
             forget_calls(self._pending[1])
             self._pending = None
 
-    def _wait(self, env: RosVectorEnv, futures: list[PlanCall | None]) -> None:
-        env._spin_until(lambda: all(f is None or f.done() for f in futures), "plans", self.timeout)
+    def _wait(self, env: RosVectorEnv, calls: list[PlanCall | None]) -> None:
+        env._spin_until(lambda: all(c is None or c.done() for c in calls), "plans", self.timeout)
 
     def wait_until_planning(self, env: RosVectorEnv, timeout: float) -> list[str]:
         """Before the first step of a run: ask for the plans of the sims' current step until
@@ -324,7 +329,7 @@ class RosPlanner:
         while True:
             calls = self._ask(env, steps)
             self._wait(env, calls)
-            answers = [call.result() if call is not None and call.done() else None for call in calls]
+            answers = answers_of(calls)
             forget_calls(calls)
             missing = [sim.namespace for sim, res in zip(env.sims, answers)
                        if res is None or res.step != sim.step or not any(res.valid)]
@@ -336,22 +341,23 @@ class RosPlanner:
         steps = [sim.step for sim in env.sims]
         early = self._pending is not None and self._pending[0] == steps
         if early:
-            futures, self._pending = self._pending[1], None
+            calls, self._pending = self._pending[1], None
         else:  # nothing asked early (the first step, a reset, no step_async): ask now
             self._cancel_pending()
-            futures = self._ask(env, steps)
-        self._wait(env, futures)
-        answers = [f.result() if f is not None and f.done() else None for f in futures]
+            calls = self._ask(env, steps)
+        self._wait(env, calls)
+        answers = answers_of(calls)
         if early:
             again = [k for k, res in enumerate(answers) if res is not None and not any(res.valid)]
             if again:
                 retry = self._ask(env, steps, again)
                 self._wait(env, retry)
+                retried = answers_of(retry)
                 for k in again:
-                    if retry[k] is not None and retry[k].done():
-                        answers[k] = retry[k].result()
+                    if retried[k] is not None:
+                        answers[k] = retried[k]
                 forget_calls(retry)
-        forget_calls(futures)
+        forget_calls(calls)
         u, h = [], []
         for sim, res in zip(env.sims, answers):
             if res is not None and res.num_envs == sim.num_envs and res.step == sim.step:
