@@ -19,7 +19,12 @@ bound, and `train` (in-process and through the graph) as a ratio to it, all in o
    to the bound: in_process_vs_bound, graph_vs_bound. The update is timed again right before
    each run (the same agent and replay contents); *_vs_bound_before_run is the median of each
    run's rate against the bound with that update (the machine's speed drifts between the
-   parts and the runs). On Linux, also the CPU time per vector
+   parts and the runs). *_vs_bound_in_run is the median of each run's rate against the bound
+   from the parts as that run measured them (parts_in_run_ms: its train.csv time/ columns,
+   medians after learning_starts: the update, act, and the planner's own compute time; the env
+   step stays the one timed in step 1, since through the graph the learner sees only its wait
+   for the sims, env_wait), and update_in_run_vs_before is the run's update against the one
+   timed right before it. On Linux, also the CPU time per vector
    step of each process (cpu_ms_per_vector_step: learner, sim, planner; from /proc, over the
    same part of the run): through the graph it includes each node's ROS work (messages, the
    executor), which the bound leaves out; graph_cpu_floor_ms is max(half their sum, the
@@ -183,11 +188,36 @@ def time_parts(args: argparse.Namespace, run_dir: Path) -> tuple[dict, dict, Cal
     return result, info, update_again
 
 
-def two_core_bound(parts: dict, update: float | None = None) -> float:
-    """max(sum / 2, update, env step, planner) in ms per vector step; `update` replaces the
-    parts' update time (timed again later)."""
-    update = parts["update"] if update is None else update
-    return max((parts["sum"] - parts["update"] + update) / 2, update, parts["env_step"], parts["planner"])
+PARTS = ("planner", "update", "env_step", "act")
+
+
+def two_core_bound(parts: dict, **now: float) -> float:
+    """max(sum / 2, update, env step, planner) in ms per vector step; keyword arguments replace
+    parts' times (the update timed again later, the parts as a run measured them)."""
+    t = {part: now.get(part, parts[part]) for part in PARTS}
+    return max(sum(t.values()) / 2, t["update"], t["env_step"], t["planner"])
+
+
+IN_RUN = {"update": "time/update_ms", "act": "time/act_ms", "planner": "time/planner_ms"}
+
+
+def parts_in_run(run_dir: Path, learning_starts: int) -> dict:
+    """The parts as a `train` run measured them (its train.csv time/ columns, step_times.py):
+    medians over the rows whose interval lies wholly after learning_starts, ms per vector step.
+    The env's part through the graph is the learner's wait for the sims (time/env_ms), not
+    their step: it is reported as env_wait and not used for the bound."""
+    with open(run_dir / "train.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    after = [row for prev, row in zip(rows, rows[1:]) if int(prev["env_steps"]) >= learning_starts]
+    out = {part: statistics.median(float(row[key]) for row in after) for part, key in IN_RUN.items()
+           if after and row_has(after, key)}
+    if after and row_has(after, "time/env_ms"):
+        out["env_wait"] = statistics.median(float(row["time/env_ms"]) for row in after)
+    return out
+
+
+def row_has(rows: list[dict], key: str) -> bool:
+    return all(row.get(key) not in (None, "") for row in rows)
 
 
 def rate_after_learning_starts(run_dir: Path, learning_starts: int) -> dict:
@@ -209,9 +239,10 @@ def rate_after_learning_starts(run_dir: Path, learning_starts: int) -> dict:
 
 
 def time_training(args: argparse.Namespace, tmp: Path, learning_starts: int, domain: int,
-                  bound_now: Callable[[], float]) -> dict:
+                  parts: dict, update_now: Callable[[], float]) -> dict:
     """`train --in-process` and `train` through the graph, --train-steps each, --rounds times
-    (alternating which goes first); bound_now() gives the bound (ms) just before each run."""
+    (alternating which goes first); update_now() times the update (ms) just before each run,
+    for the bound then; each run's own parts (parts_in_run) give the bound in the run."""
     modes = {"in_process": [], "graph": shlex.split(args.graph_flags)}
     if args.compare_flags is not None:
         modes["graph_compare"] = shlex.split(args.compare_flags)
@@ -222,14 +253,20 @@ def time_training(args: argparse.Namespace, tmp: Path, learning_starts: int, dom
         order = list(modes) if r % 2 == 0 else list(reversed(modes))
         for mode in order:
             run_dir = tmp / f"{mode}-{r}"
-            bound_ms = bound_now()
+            update_ms = update_now()
+            bound_ms = two_core_bound(parts, update=update_ms)
             summary = run_train("in_process" if mode == "in_process" else "graph", run_args, run_dir, domain,
                                 args.transports, cpu_from_steps=learning_starts + 1000, graph_flags=modes[mode],
                                 plateau_steps=2 * args.train_steps)  # immature throughout, as the parts
             rate = rate_after_learning_starts(run_dir, learning_starts)
+            in_run = parts_in_run(run_dir, learning_starts)
+            bound_in_run = two_core_bound(parts, **{k: v for k, v in in_run.items() if k in IN_RUN})
             out[mode].append({**rate, "whole_run_env_steps_per_s": summary["env_steps_per_s"],
-                              "bound_ms_before": bound_ms,
+                              "update_ms_before": update_ms, "bound_ms_before": bound_ms,
                               "vs_bound_before": rate["env_steps_per_s"] / (args.num_envs / (bound_ms / 1e3)),
+                              "parts_in_run_ms": in_run, "bound_in_run_ms": bound_in_run,
+                              "vs_bound_in_run": rate["env_steps_per_s"] / (args.num_envs / (bound_in_run / 1e3)),
+                              "update_in_run_vs_before": in_run.get("update", float("nan")) / update_ms,
                               # the CPU and wall measurements of run_train (Linux)
                               **{k: v for k, v in summary.items()
                                  if k not in ("env_steps", "wall_time_s", "env_steps_per_s")}})
@@ -304,14 +341,15 @@ def main() -> None:
             learning_starts = info["learning_starts"]
             domain = reserve_domain_id() if args.domain is None else args.domain
 
-            runs = time_training(args, tmp, learning_starts, domain,
-                                 lambda: two_core_bound(parts, update=update_again()))
+            runs = time_training(args, tmp, learning_starts, domain, parts, update_again)
             for mode, rows in runs.items():
                 rate = statistics.median(r["env_steps_per_s"] for r in rows)
                 result[mode] = {"env_steps_per_s": rate, "runs": rows}
                 result[f"{mode}_vs_bound"] = rate / bound_rate
                 # against the bound timed again right before each run (the machine's speed drifts)
                 result[f"{mode}_vs_bound_before_run"] = statistics.median(r["vs_bound_before"] for r in rows)
+                # against the bound from the parts as the run itself measured them
+                result[f"{mode}_vs_bound_in_run"] = statistics.median(r["vs_bound_in_run"] for r in rows)
                 cpu = [r["cpu_ms_per_vector_step"] for r in rows if "cpu_ms_per_vector_step" in r]
                 if cpu:  # what each process computes per vector step, ROS work included
                     per_role = {role: statistics.median(c.get(role, 0.0) for c in cpu) for role in cpu[0]}

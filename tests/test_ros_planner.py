@@ -188,6 +188,28 @@ def test_the_start_waits_until_the_planner_plans() -> None:
     assert len(service.asked) >= 2 and service.pending == []
 
 
+def test_the_planners_own_compute_time_is_the_slowest_answers() -> None:
+    """last_compute_s (train.csv's time/planner_ms) is what the planner nodes report they
+    computed, the slowest sim's, not the learner's wait for the answers; 0 without an answer."""
+    service = _PlanService()
+    serve = service.serve
+
+    def serve_timed() -> None:  # each answer reports 1 ms more than the one before
+        serve()
+        for k, future in enumerate(f for f in service.calls if f.response is not None):
+            future.response.compute_time_s = 1e-3 * (k + 1)
+    service.serve = serve_timed
+    env, planner = _Env(service), RosPlanner(None, timeout=0.5)
+    env.sims.append(types.SimpleNamespace(namespace="/b", step=0, num_envs=B, client=service))
+    env.sim_publishes(0)
+    u, h = planner(env)
+    assert h.all() and planner.last_compute_s == pytest.approx(2e-3)  # two sims: 1 and 2 ms
+    env.sims[0].step = env.sims[1].step = 7  # step 7's state never comes: no answer
+    planner.timeout = 0.01
+    u, h = planner(env)
+    assert not h.any() and planner.last_compute_s == 0.0
+
+
 @pytest.mark.parametrize("kind", ["events", "single"])
 def test_real_plan_calls_leave_no_pending_request_and_no_task(kind) -> None:
     """Over a real rclpy service: each answer is the plan of its step, the client holds no

@@ -403,6 +403,47 @@ def test_the_update_thread_computes_with_the_callers_threads_and_flushing():
     assert flushed
 
 
+def test_train_csv_tells_where_a_vector_step_goes(tmp_path):
+    """time/<part>_ms, ms per vector step over each row's steps: the env's step and the update
+    as long as they take at least, and the planner's time as a planner_fn that computes
+    elsewhere reports it (last_compute_s), not the wall time the loop waited for it."""
+    import time
+
+    class SlowEnv(StatefulPendulum):
+        def step(self, actions):
+            time.sleep(3e-3)
+            return super().step(actions)
+
+    class RemotePlanner:
+        last_compute_s = 0.0
+
+        def __call__(self, env):
+            time.sleep(2e-3)  # the wait for the answer...
+            self.last_compute_s = 1.5e-3  # ... of a plan computed in 1.5 ms
+            return synthetic_planner(env)
+
+    runner = Runner(tiny_config(tmp_path, "p2p_sac", total=200, update_thread=False), SlowEnv(),
+                    planner_fn=RemotePlanner())
+    update = runner.agent.update
+
+    def slow_update():
+        out = update()
+        if out:  # past learning_starts: an update ran
+            time.sleep(4e-3)
+        return out
+    runner.agent.update = slow_update
+    runner.train()
+    rows = read_csv(tmp_path / "p2p_sac" / "train.csv")
+    assert [int(r["env_steps"]) for r in rows] == [100, 200]
+    for row in rows:
+        assert float(row["time/planner_ms"]) == pytest.approx(1.5)
+        assert float(row["time/env_ms"]) >= 3.0
+        assert float(row["time/act_ms"]) > 0.0
+    # learning_starts 50 of the first row's 100 env steps: updates in about half its steps
+    assert 1.5 <= float(rows[0]["time/update_ms"]) < float(rows[1]["time/update_ms"])
+    assert float(rows[1]["time/update_ms"]) >= 4.0
+
+
 class _PipelinedPlanner:
     """A planner_fn with request(env), like ros_vector_env.RosPlanner: the Runner asks for the
     next state's plan right after step_async and collects it at the start of the next step.

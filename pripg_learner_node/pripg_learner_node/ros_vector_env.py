@@ -286,6 +286,9 @@ class RosPlanner:
         self.unanswered_steps = 0
         self._warned = 0.0
         self._pending: tuple[list[int], list[PlanCall | None]] | None = None  # (steps, calls) asked early
+        # seconds the planners computed the last call's plans (the slowest answer's; 0 without
+        # one), as they report it: the Runner's time/planner_ms (step_times.py)
+        self.last_compute_s = 0.0
 
     def _ask(self, env: RosVectorEnv, steps: list[int], which: list[int] | None = None) -> list[PlanCall | None]:
         """Plan requests for steps[k] of sim k (k in `which`, default all); None where the
@@ -359,10 +362,12 @@ class RosPlanner:
                 forget_calls(retry)
         forget_calls(calls)
         u, h = [], []
+        self.last_compute_s = 0.0
         for sim, res in zip(env.sims, answers):
             if res is not None and res.num_envs == sim.num_envs and res.step == sim.step:
                 u.append(codecs.read_f32(res.u_dagger, (sim.num_envs, 2)))
                 h.append(np.asarray(res.valid, bool))
+                self.last_compute_s = max(self.last_compute_s, float(res.compute_time_s))
             else:
                 u.append(np.zeros((sim.num_envs, 2), np.float32))
                 h.append(np.zeros(sim.num_envs, bool))

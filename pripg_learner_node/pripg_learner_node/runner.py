@@ -33,8 +33,9 @@ service), so privileged state never passes through the learner's own code.
 Exact resume also restores the env if it offers `get_state() -> dict` / `set_state(dict)`
 (plain types and arrays); otherwise the env is reset on resume (learner state still exact).
 
-Run folder: config.json, train.csv, eval.csv, tensorboard/, checkpoints/last.pt (full resume
-state), checkpoints/policy_last.pt and policy_best.pt (deployable policy files).
+Run folder: config.json, train.csv (with the time/<part>_ms columns of step_times.py),
+eval.csv, tensorboard/, checkpoints/last.pt (full resume state), checkpoints/policy_last.pt and
+policy_best.pt (deployable policy files).
 Ctrl-C (SIGINT) finishes the current vector step, writes the checkpoints and returns.
 """
 
@@ -66,6 +67,7 @@ from .p2p_sac import P2PSACAgent
 from .ppo import PPOAgent
 from .replay import TransitionBatch
 from .sac import SACAgent, resolve_device
+from .step_times import StepTimes
 from .update_thread import UpdateThread
 
 log = logging.getLogger(__name__)
@@ -183,6 +185,7 @@ class Runner:
         self._last_log = (0, time.perf_counter(), 0)  # (env_steps, time, updates)
         self._last_update_metrics: dict[str, float] = {}
         self._update_thread: UpdateThread | None = None  # config.update_thread, made on first use
+        self.step_times = StepTimes()  # train.csv's time/<part>_ms columns
 
     # ------------------------------------------------------------------ public
     @property
@@ -251,9 +254,9 @@ class Runner:
         previous step: on an env with step_async/step_wait (RosVectorEnv) the update then runs
         while the sim nodes compute the step, and a planner_fn with request(env) is asked for
         the next state's plan before the update. Either env gets the same order of operations."""
-        obs = self.obs
+        obs, times = self.obs, self.step_times
         if self.planner_fn is not None:
-            u_dagger, h = self.planner_fn(self.env)
+            u_dagger, h = times.timed("planner", self.planner_fn, self.planner_fn)(self.env)
             u_dagger = np.asarray(u_dagger, np.float32)
             h = np.asarray(h, bool)
             if u_dagger.shape != (self.num_envs, self.action_dim) or h.shape != (self.num_envs,):
@@ -266,7 +269,8 @@ class Runner:
         else:
             u_dagger = np.zeros((self.num_envs, self.action_dim), np.float32)
             h = np.zeros(self.num_envs, bool)
-        action = self.agent.act(obs, u_dagger, h)
+        action = times.timed("act", self.agent.act)(obs, u_dagger, h)
+        update = times.timed("update", self.agent.update)
         early = getattr(self.agent, "update_reads_replay_only", False)
         if early:
             step_async = getattr(self.env, "step_async", None)
@@ -275,18 +279,18 @@ class Runner:
                 request = getattr(self.planner_fn, "request", None)
                 if request is not None:  # the plan of s' is computed while we update
                     request(self.env)
-                env_work = self.env.step_wait
+                env_work = times.timed("env", self.env.step_wait)
             else:
-                env_work = lambda: self.env.step(action)  # noqa: E731
+                env_work = times.timed("env", lambda: self.env.step(action))
             if self.config.update_thread and step_async is None:  # in-process: update_thread.py
                 if self._update_thread is None:
                     self._update_thread = UpdateThread(self.config.flush_denormals)
-                metrics, step = self._update_thread.run(self.agent.update, env_work)
+                metrics, step = self._update_thread.run(update, env_work)
             else:
-                metrics = self.agent.update()
+                metrics = update()
                 step = env_work()
         else:
-            step = self.env.step(action)
+            step = times.timed("env", self.env.step)(action)
         next_obs, reward, terminated, truncated, info = step
         kept = info.get("kept_envs")
         if kept is not None:  # envs lost in this step: only the others' transitions happened
@@ -301,7 +305,7 @@ class Runner:
             terminated=terminated, truncated=truncated, planner_action=u_dagger,
             planner_valid=h))
         if not early:
-            metrics = self.agent.update()
+            metrics = update()
         if metrics:
             self._last_update_metrics = metrics
         self.ep_return += reward
@@ -311,6 +315,7 @@ class Runner:
             if self.planner_reset is not None:
                 self.planner_reset(ended)
         self.obs = np.asarray(next_obs, np.float32)
+        times.step_done()
         return metrics
 
     def _drop_envs(self, kept: np.ndarray) -> None:
@@ -404,6 +409,7 @@ class Runner:
             row = dict(self._recent_stats())
             row.update(self._last_update_metrics)
             row.update(self.agent.train_metrics())
+            row.update(self.step_times.row())
             row.update({"rate/env_steps_per_s": (now - steps0) / dt,
                         "rate/updates_per_s": (self.agent.num_updates - updates0) / dt,
                         "updates": float(self.agent.num_updates),
