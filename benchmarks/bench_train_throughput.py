@@ -75,7 +75,8 @@ from bench_graph_cost import run_train  # noqa: E402  (the same `train` invocati
 from bench_sac_update import gate_flops, update_flops  # noqa: E402  (the matmul FLOP counts)
 
 GOALS = {"reap_vs_sim_step": ("<=", 0.5), "p2p_update_vs_sac": ("<=", 1.1),
-         "p2p_update_vs_sac_mature": ("<=", 1.1), "graph_vs_bound": (">=", 0.8)}
+         "p2p_update_vs_sac_mature": ("<=", 1.1), "graph_vs_bound": (">=", 0.8),
+         "graph_vs_bound_in_run": (">=", 0.8)}
 
 
 def train_flags(args: argparse.Namespace, out: Path) -> list[str]:
