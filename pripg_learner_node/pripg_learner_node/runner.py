@@ -409,11 +409,11 @@ class Runner:
             row = dict(self._recent_stats())
             row.update(self._last_update_metrics)
             row.update(self.agent.train_metrics())
-            row.update(self.step_times.row())
             row.update({"rate/env_steps_per_s": (now - steps0) / dt,
                         "rate/updates_per_s": (self.agent.num_updates - updates0) / dt,
                         "updates": float(self.agent.num_updates),
                         "episodes": float(self.episodes)})
+            row.update(self.step_times.row())
             writer.write("train", now, row)
             self._last_log = (now, t_now, self.agent.num_updates)
             if "episode/return" in row:
