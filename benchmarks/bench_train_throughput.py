@@ -207,9 +207,7 @@ def parts_in_run(run_dir: Path, learning_starts: int) -> dict:
     medians over the rows whose interval lies wholly after learning_starts, ms per vector step.
     The env's part through the graph is the learner's wait for the sims (time/env_ms), not
     their step: it is reported as env_wait and not used for the bound."""
-    with open(run_dir / "train.csv", newline="") as f:
-        rows = list(csv.DictReader(f))
-    after = [row for prev, row in zip(rows, rows[1:]) if int(prev["env_steps"]) >= learning_starts]
+    after = [row for _, row in rows_after(run_dir, learning_starts)]
     out = {part: statistics.median(float(row[key]) for row in after) for part, key in IN_RUN.items()
            if after and row_has(after, key)}
     if after and row_has(after, "time/env_ms"):
@@ -221,18 +219,23 @@ def row_has(rows: list[dict], key: str) -> bool:
     return all(row.get(key) not in (None, "") for row in rows)
 
 
+def rows_after(run_dir: Path, learning_starts: int) -> list[tuple[int, dict]]:
+    """The train.csv rows whose interval lies wholly after learning_starts, each with the env
+    steps of the row before it (0 for the first)."""
+    with open(run_dir / "train.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    prevs = [0] + [int(r["env_steps"]) for r in rows[:-1]]
+    return [(prev, row) for prev, row in zip(prevs, rows) if prev >= learning_starts]
+
+
 def rate_after_learning_starts(run_dir: Path, learning_starts: int) -> dict:
     """Env steps/s over the train.csv intervals that lie wholly after learning_starts."""
-    with open(run_dir / "train.csv", newline="") as f:
-        rows = [(int(r["env_steps"]), float(r["rate/env_steps_per_s"])) for r in csv.DictReader(f)
-                if r.get("rate/env_steps_per_s")]
     steps = time_s = 0.0
-    prev = 0
-    for env_steps, rate in rows:
-        if prev >= learning_starts and rate > 0:
-            steps += env_steps - prev
-            time_s += (env_steps - prev) / rate
-        prev = env_steps
+    for prev, row in rows_after(run_dir, learning_starts):
+        rate = float(row.get("rate/env_steps_per_s") or 0.0)
+        if rate > 0:
+            steps += int(row["env_steps"]) - prev
+            time_s += (int(row["env_steps"]) - prev) / rate
     if steps == 0:
         raise RuntimeError(f"{run_dir}: no train.csv interval after learning_starts "
                            f"{learning_starts}: use more --train-steps")
