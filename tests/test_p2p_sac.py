@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from pripg_learner_node.accel_sac import pseudo_label_loss
-from pripg_learner_node.config import RunConfig
+from pripg_learner_node.config import RunConfig, validate
 from pripg_learner_node.networks import SquashedGaussianActor
 from pripg_learner_node.p2p_sac import (
     P2PSACAgent,
@@ -73,6 +73,24 @@ def test_mature_gate_is_sigmoid_of_planner_advantage_without_gradient():
     assert composite_gate(torch.tensor(0.3), 1).item() == pytest.approx(0.3)
     with pytest.raises(ValueError):
         sigmoid_gate(torch.tensor(0.0), temperature=0.0)
+
+
+def test_gate_value_q_drops_the_entropy_term_as_the_authors_code():
+    """p2p.gate_value "q": A = min_j Q_j(s, u_dagger) - min_j Q_j(s, u~) (the authors' code),
+    "soft": against eq. (SoftValue); they differ exactly by alpha log pi inside the sigmoid."""
+    q_dagger, q_pi = torch.tensor([1.0, 0.0, -2.0]), torch.tensor([0.5, 0.5, 0.5])
+    log_pi, alpha = torch.tensor([-1.0, 0.0, 1.0]), torch.tensor(0.5)
+    q_gate = advantage_gate(q_dagger, q_pi, log_pi, alpha, maturity=1, value="q")
+    torch.testing.assert_close(q_gate, torch.sigmoid(q_dagger - q_pi))
+    soft = advantage_gate(q_dagger, q_pi, log_pi, alpha, maturity=1, value="soft")
+    torch.testing.assert_close(soft, torch.sigmoid(q_dagger - q_pi + alpha * log_pi))
+    assert advantage_gate(q_dagger, q_pi, log_pi, alpha, maturity=0, value="q").tolist() == [1.0] * 3
+    with pytest.raises(ValueError):
+        advantage_gate(q_dagger, q_pi, log_pi, alpha, maturity=1, value="v")
+    cfg = RunConfig(algo="p2p_sac")
+    cfg.p2p.gate_value = "advantage"
+    with pytest.raises(ValueError, match="gate_value"):
+        validate(cfg)
 
 
 def test_anchor_gradient_does_not_vanish_at_large_logits():

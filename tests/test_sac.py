@@ -186,7 +186,8 @@ def _agent_for(kind, hidden=(64, 64), activation="relu", kernel="autograd"):
     low, high = [-1.0, 0.0], [3.0, 0.5]  # asymmetric: scale and bias matter
     if algo == "p2p_sac":
         cfg.p2p.planner_capacity = 1000
-        cfg.p2p.schedule.plateau_steps = 0 if kind.endswith("-mature") else 10_000
+        cfg.p2p.schedule.plateau_steps = 0 if "mature" in kind.split("-") else 10_000
+        cfg.p2p.gate_value = "q" if kind.endswith("-q") else "soft"
         agent = P2PSACAgent(4, 2, low, high, cfg, "cpu", seed=0)
     elif algo == "p2p_own":  # mature: the gate's critic forward in autograd too
         cfg.p2p.planner_capacity, cfg.p2p.schedule.plateau_steps = 1000, 0
@@ -282,6 +283,7 @@ def test_autograd_update_computes_the_papers_losses():
     ("sac", (64, 64), "relu"), ("sac", (32, 48, 40), "tanh"), ("sac", (48,), "elu"),
     ("sac", (), "relu"),
     ("p2p_sac-immature", (64, 64), "relu"), ("p2p_sac-mature", (64, 64), "relu"),
+    ("p2p_sac-mature-q", (64, 64), "relu"),
     ("accel_sac", (64, 64), "relu"), ("accel_sac-beta0", (64, 64), "relu"),
     ("custom", (64, 64), "relu"), ("p2p_own", (64, 64), "relu")])
 def test_fast_update_matches_autograd(kind, hidden, activation, kernel):
@@ -293,7 +295,7 @@ def test_fast_update_matches_autograd(kind, hidden, activation, kernel):
     agent = _agent_for(kind, hidden, activation, kernel)
     assert agent.update_kernel_in_use == kernel
     if kind.startswith("p2p_sac"):
-        assert agent.maturity == (1 if kind.endswith("-mature") else 0)
+        assert agent.maturity == (1 if "mature" in kind.split("-") else 0)
     # the extra loss by closed form (P2P-SAC's in C), or by autograd (the custom one)
     assert agent.has_actor_extra_grad == kind.startswith(("p2p_sac", "accel_sac"))
     for _ in range(3):

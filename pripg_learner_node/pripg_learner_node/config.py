@@ -29,6 +29,7 @@ from typing import Any
 from pripg_core import config_io
 
 ALGORITHMS = ("sac", "p2p_sac", "accel_sac", "ppo")
+GATE_VALUES = ("soft", "q")  # P2PSACConfig.gate_value: the paper's eq. (SoftValue), the authors' code
 
 
 @dataclass
@@ -110,12 +111,16 @@ class P2PSACConfig:
         planner_capacity: C_P, capacity of the write-once planner buffer D_P (paper: 1e6); the
             FIFO online buffer D_O gets C - C_P (C = SACConfig.buffer_capacity).
         gate_temperature: tau_g of eq. (SigmoidGate) (paper: 1.0).
+        gate_value: the value V(s) that the planner's advantage eq. (PlannerAdvantage) is taken
+            against: "soft" (the paper, eq. SoftValue: min_j Q_j(s, u~) - alpha log pi(u~|s))
+            or "q" (the authors' code: min_j Q_j(s, u~), without the entropy term).
         logit_margin: epsilon of eq. (PlannerLogit), L = 1 - epsilon (authors: 0.9999 clamp).
         schedule: the three-phase maturity schedule.
     """
 
     planner_capacity: int = 1_000_000
     gate_temperature: float = 1.0
+    gate_value: str = "soft"
     logit_margin: float = 1e-4
     schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
 
@@ -272,6 +277,9 @@ def validate(cfg: RunConfig) -> None:
         raise ValueError(f"need 0 < C_P < C, got C_P={p.planner_capacity}, C={s.buffer_capacity}")
     if p.gate_temperature <= 0:
         raise ValueError(f"gate_temperature tau_g must be > 0, got {p.gate_temperature}")
+    if p.gate_value not in GATE_VALUES:
+        raise ValueError(f"p2p.gate_value must be one of {', '.join(GATE_VALUES)}, got "
+                         f"{p.gate_value!r}")
     if not 0.0 < p.logit_margin < 1.0:
         raise ValueError(f"logit_margin epsilon must be in (0, 1), got {p.logit_margin}")
     for sched in (p.schedule, cfg.accel.schedule):

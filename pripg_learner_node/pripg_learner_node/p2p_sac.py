@@ -67,14 +67,22 @@ def composite_gate(m: torch.Tensor, maturity: int) -> torch.Tensor:
 
 
 def advantage_gate(q_dagger: torch.Tensor, q_pi: torch.Tensor, log_pi: torch.Tensor,
-                   alpha: torch.Tensor, maturity: int, temperature: float = 1.0) -> torch.Tensor:
+                   alpha: torch.Tensor, maturity: int, temperature: float = 1.0,
+                   value: str = "soft") -> torch.Tensor:
     """G_phi(s, u_dagger; M_t) under stop-gradient (Algorithm line 13). While immature (M_t = 0)
-    this is exactly 1 and the critics are not needed."""
+    this is exactly 1 and the critics are not needed. value "soft" takes the advantage against
+    eq. (SoftValue), the paper's; "q" against min_j Q_j(s, u~) alone, the authors' code's
+    (P2PSACConfig.gate_value)."""
     if maturity == 0:
         return torch.ones_like(q_pi).detach()
     with torch.no_grad():
-        value = soft_value(q_pi.detach(), log_pi.detach(), alpha.detach())
-        m = sigmoid_gate(planner_advantage(q_dagger.detach(), value), temperature)
+        if value == "soft":
+            value_s = soft_value(q_pi.detach(), log_pi.detach(), alpha.detach())
+        elif value == "q":
+            value_s = q_pi.detach()
+        else:
+            raise ValueError(f"gate value must be 'soft' or 'q', got {value!r}")
+        m = sigmoid_gate(planner_advantage(q_dagger.detach(), value_s), temperature)
         return composite_gate(m, maturity)
 
 
@@ -183,12 +191,14 @@ class P2PSACAgent(SACAgent):
 
     def anchor_settings(self) -> dict | None:
         """What the compiled update (fast/kernel.py) needs to compute the anchor in C, the same
-        math as actor_extra_grad: beta_t, M_t, tau_g, the logit margin, the action bounds.
+        math as actor_extra_grad: beta_t, M_t, tau_g, the gate's value (soft_value: 1 for
+        eq. SoftValue, 0 for min_j Q_j alone), the logit margin, the action bounds.
         None for a subclass with its own actor_extra_loss (not the anchor the C code has)."""
         if type(self).actor_extra_loss is not P2PSACAgent.actor_extra_loss:
             return None
         return {"beta": self.beta, "maturity": self.maturity,
                 "gate_temperature": self.p2p.gate_temperature,
+                "soft_value": self.p2p.gate_value == "soft",
                 "logit_margin": self.p2p.logit_margin, "u_low": self._u_low, "u_high": self._u_high}
 
     def _logit_and_gate(self, batch, log_pi, q_pi, alpha, q_dagger):
@@ -199,7 +209,7 @@ class P2PSACAgent(SACAgent):
         if maturity and q_dagger is None:
             raise ValueError("the gate of a mature P2P-SAC needs q_dagger = min_j Q_j(s, u_dagger)")
         gate = advantage_gate(q_pi if q_dagger is None else q_dagger, q_pi, log_pi, alpha,
-                              maturity, self.p2p.gate_temperature)
+                              maturity, self.p2p.gate_temperature, self.p2p.gate_value)
         return xi, gate
 
     @staticmethod

@@ -69,7 +69,7 @@ class ModelStruct(ctypes.Structure):
 
 class AnchorStruct(ctypes.Structure):
     _fields_ = [("beta", _f), ("gate_temperature", _f), ("logit_margin", _f), ("maturity", _i),
-                ("u_low", _vp), ("u_high", _vp),
+                ("soft_value", _i), ("u_low", _vp), ("u_high", _vp),
                 ("anchor", _f), ("gate_mean", _f), ("valid_fraction", _f), ("logit_mse", _f)]
 
 
@@ -96,11 +96,11 @@ def _flags(output: Path) -> list[str]:
 
 
 def _configure(lib: ctypes.CDLL) -> None:
-    sizes = (ctypes.c_long * 2)()
+    sizes = (ctypes.c_long * 3)()
     lib.sac_struct_sizes.argtypes = [_vp]
     lib.sac_struct_sizes.restype = None
     lib.sac_struct_sizes(ctypes.addressof(sizes))
-    want = (ctypes.sizeof(ModelStruct), ctypes.sizeof(CallStruct))
+    want = (ctypes.sizeof(ModelStruct), ctypes.sizeof(CallStruct), ctypes.sizeof(AnchorStruct))
     if tuple(sizes) != want:
         raise OSError(f"struct sizes {tuple(sizes)} in the library, {want} here: sac_update.c "
                       "and fast/kernel.py disagree")
@@ -352,6 +352,7 @@ class CompiledSACUpdate:
         a = self._anchor_struct
         a.beta, a.gate_temperature = settings["beta"], settings["gate_temperature"]
         a.logit_margin, a.maturity = settings["logit_margin"], int(settings["maturity"])
+        a.soft_value = int(settings["soft_value"])
         for name in ("u_low", "u_high"):
             t = settings[name]
             if t.dtype != torch.float32 or t.device.type != "cpu" or not t.is_contiguous() or \

@@ -75,6 +75,7 @@ typedef struct {
 typedef struct {
     float beta, gate_temperature, logit_margin; /* beta_t, tau_g, 1 - L of eq. (PlannerLogit) */
     int maturity;                               /* M_t */
+    int soft_value;   /* the gate's V: 1 eq. (SoftValue), 0 min_j Q_j(s, u~) (gate_value "q") */
     const float *u_low, *u_high;                /* (p) the action bounds */
     float anchor, gate_mean, valid_fraction, logit_mse;
 } p2p_anchor;
@@ -127,6 +128,7 @@ typedef struct {
 void sac_struct_sizes(long *out) {
     out[0] = (long)sizeof(sac_model);
     out[1] = (long)sizeof(sac_call);
+    out[2] = (long)sizeof(p2p_anchor);
 }
 
 /* ------------------------------------------------------------------------- helpers */
@@ -676,6 +678,7 @@ int sac_backward(const sac_model *md, sac_workspace *ws, sac_call *call) {
 /* P2P-SAC's anchor after sac_forward (p2p_sac.py: anchor_loss_and_grad, advantage_gate):
  *   xi = atanh(clip(2 (u_dagger - u_low) / (u_high - u_low) - 1, -L, L))   eq. (PlannerLogit)
  *   G  = 1 while M_t = 0, else sigma((q_dagger - (q_pi - alpha log pi)) / tau_g)
+ *        (without "- alpha log pi" when soft_value is 0: P2PSACConfig.gate_value "q")
  *                              eqs. (SoftValue), (PlannerAdvantage), (SigmoidGate), (CompositeGate)
  *   L_anchor = (1/B) sum_b beta G_b h_b ell_b,  ell_b = (1/p) ||mu_b - xi_b||^2  eq. (ImitationLoss)
  *   dL_anchor/dmu_b = beta G_b h_b (2/p) (mu_b - xi_b) / B  into ws->g_anchor
@@ -689,7 +692,8 @@ static void p2p_anchor_grad(const sac_model *md, sac_workspace *ws, sac_call *ca
         const float h = call->planner_valid[(long)r * st];
         float gate = 1.0f;
         if (an->maturity) {
-            const float value = ws->y[r] - call->alpha * log_pi_s[r]; /* y holds q_pi */
+            const float value = an->soft_value ? ws->y[r] - call->alpha * log_pi_s[r]
+                                               : ws->y[r]; /* y holds q_pi */
             const float m = 1.0f / (1.0f + expf(-((ws->q_dagger[r] - value) / an->gate_temperature)));
             gate = (float)(1 - an->maturity) + (float)an->maturity * m;
         }
