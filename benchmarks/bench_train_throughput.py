@@ -46,7 +46,15 @@ bound, and `train` (in-process and through the graph) as a ratio to it, all in o
    sizes): (SAC's + the gate's) / SAC's, 1.126 at the default 2 x 256 and batch 256. Two
    updates that spent all their time in matmuls at one rate would measure exactly this; the
    work besides the matmuls (Adam, activations, sampling), mostly the same in both, brings
-   the measured ratio below it.
+   the measured ratio below it. p2p_update_vs_sac_mature_vs_matmul_ratio is the measured
+   ratio over that one: about 1 where the gate costs what its matmuls do.
+
+goals: each goal of the issue that asked for this benchmark (docs/results.md) against its
+figure in this run: REAP at most half the sim step, the P2P-SAC update within 1.1x of plain
+SAC's at the timed steps, the graph at least 0.8 of the bound. The mature update is not one of
+them and has none: the paper's gate needs one more forward of both critics through the updated
+critics (Algorithm line 13), and its matmuls alone are 1.126x SAC's update at the default
+sizes, so no exact implementation comes within 1.1x; its figure is reported beside that ratio.
 
 The load average (os.getloadavg) at the start and the end is part of the JSON: on a shared
 machine the ratios, taken side by side, mean more than the absolute times.
@@ -75,8 +83,7 @@ from bench_graph_cost import run_train  # noqa: E402  (the same `train` invocati
 from bench_sac_update import gate_flops, update_flops  # noqa: E402  (the matmul FLOP counts)
 
 GOALS = {"reap_vs_sim_step": ("<=", 0.5), "p2p_update_vs_sac": ("<=", 1.1),
-         "p2p_update_vs_sac_mature": ("<=", 1.1), "graph_vs_bound": (">=", 0.8),
-         "graph_vs_bound_in_run": (">=", 0.8)}
+         "graph_vs_bound": (">=", 0.8), "graph_vs_bound_in_run": (">=", 0.8)}
 
 
 def train_flags(args: argparse.Namespace, out: Path) -> list[str]:
@@ -339,6 +346,8 @@ def main() -> None:
                                                   / parts["sac_update_alternating_mature"])
             result["p2p_update_vs_sac_mature_matmul_ratio"] = 1.0 + (
                 info["matmul_gflop_gate"] / info["matmul_gflop_sac_update"])
+            result["p2p_update_vs_sac_mature_vs_matmul_ratio"] = (
+                result["p2p_update_vs_sac_mature"] / result["p2p_update_vs_sac_mature_matmul_ratio"])
         if not args.no_train:
             from pripg_ros.graph_harness import reserve_domain_id
 
