@@ -27,6 +27,7 @@ import argparse
 import collections
 import json
 import math
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -34,8 +35,9 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))  # the graph harness (test tooling)
 
-from pripg_ros.graph_harness import ProcessManager, RosClient, isolate_ros_environment, reserve_domain_id  # noqa: E402
+from graph_harness import ProcessManager, RosClient, isolate_ros_environment, reserve_domain_id  # noqa: E402
 
 
 def run_spawn(policy: str, x: float, y: float, log_dir: Path, timeout: float,
@@ -102,7 +104,7 @@ def main() -> None:
                and not r["collided"] and not r["fallen"] and r["last_request_stop"]]
     if args.plot:
         from pripg_core.task import COLLISION, FALL, SUCCESS, TIMEOUT
-        from pripg_learner_node.plotting import plot_episodes
+        from pripg_learner_node.evaluation.plotting import plot_episodes
 
         outcomes = [SUCCESS if r in reached else COLLISION if r["collided"] else FALL if r["fallen"] else TIMEOUT
                     for r in results]

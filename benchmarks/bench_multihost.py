@@ -7,7 +7,7 @@ pripg_deploy_node go2 --trace`, --policy) and a listener (this script, --role li
 robot's side, with the receipt time of every Move and the node's trace of it) run
   loopback: all three in one namespace host, over its loopback;
   veth:     each on its own host (mocap, control, robot), joined by veth links to a bridge.
-Every host runs the same DDS settings (pripg_ros.netns.Lan.dds_env: discovery range SUBNET,
+Every host runs the same DDS settings (netns.Lan.dds_env: discovery range SUBNET,
 Fast DDS over UDPv4), so the difference is the links.
 
 Training (`train`, kinematic backend, P2P-SAC with REAP, --num-envs envs): the sim and planner
@@ -16,7 +16,7 @@ starting them itself (all on one host), in the order A B B A. Rate: env steps/s 
 train.csv intervals after learning_starts (bench_train_throughput.rate_after_learning_starts).
 "veth_vs_loopback" pairs are [loopback, veth].
 
-Needs root (network namespaces; pripg_ros.netns says why not otherwise). Every namespace, veth
+Needs root (network namespaces; netns says why not otherwise). Every namespace, veth
 and bridge is removed at the end.
 
     sudo .venv/bin/python benchmarks/bench_multihost.py --out results/bench/multihost.json
@@ -35,6 +35,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # graph harness, netns (test tooling)
 import bench_deploy  # noqa: E402  (the pose stand-in and the latency statistics)
 from bench_train_throughput import rate_after_learning_starts  # noqa: E402
 
@@ -202,8 +203,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.role == "poses":  # bench_deploy's pose stand-in, with this host's DDS settings
         return bench_deploy.run_pose_publisher(a.pose_rate, 600.0, 1e-3)
 
-    from pripg_ros import netns
-    from pripg_ros.graph_harness import reserve_domain_id
+    import netns
+    from graph_harness import reserve_domain_id
 
     why = netns.unavailable()
     if why is not None:

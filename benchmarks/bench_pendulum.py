@@ -1,6 +1,6 @@
 """Benchmark: our SAC on Gymnasium's Pendulum-v1 reaches mean return > -250 within 20k steps.
 
-Trains SAC (pripg_learner_node.sac, paper defaults: 2x256 ReLU, Adam 3e-4, batch 256,
+Trains SAC (pripg_learner_node.algorithms.sac, paper defaults: 2x256 ReLU, Adam 3e-4, batch 256,
 gamma 0.99, Polyak 0.995, auto temperature) with the in-process Runner on a 1-env vector env,
 evaluates the deterministic policy every --eval-every steps on 10 episodes, and prints JSON:
 the learning curve (env steps, mean eval return), the final numbers, the first step at which
@@ -21,7 +21,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 from pripg_learner_node.config import RunConfig  # noqa: E402
-from pripg_learner_node.runner import Runner, make_gym_vector_env  # noqa: E402
+from pripg_learner_node.runners.runner import Runner, make_gym_vector_env  # noqa: E402
 
 
 def main() -> None:

@@ -277,7 +277,7 @@ def main() -> None:
 
 def bench_mujoco(episodes: int, seed: int) -> dict:
     """REAP alone (default ReapConfig) on the MuJoCo Go2 vector env: the paper's metrics."""
-    from pripg_learner_node.evaluation import evaluate_planner
+    from pripg_learner_node.evaluation.evaluation import evaluate_planner
     from pripg_sim_node.vector_env import make_vector_env
 
     env = make_vector_env("mujoco", 8, seed=seed)

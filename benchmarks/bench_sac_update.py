@@ -38,9 +38,9 @@ import torch
 
 ROOT = Path(__file__).resolve().parents[1]
 
+from pripg_learner_node.algorithms.sac import SACAgent  # noqa: E402
 from pripg_learner_node.config import RunConfig  # noqa: E402
-from pripg_learner_node.replay import TransitionBatch  # noqa: E402
-from pripg_learner_node.sac import SACAgent  # noqa: E402
+from pripg_learner_node.storage.replay import TransitionBatch  # noqa: E402
 
 OBS, ACT, HID, BATCH, FILL = 4, 2, 256, 256, 20_000
 

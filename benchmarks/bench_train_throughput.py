@@ -79,6 +79,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # graph harness, netns (test tooling)
 from bench_graph_cost import run_train  # noqa: E402  (the same `train` invocation)
 from bench_sac_update import gate_flops, update_flops  # noqa: E402  (the matmul FLOP counts)
 
@@ -115,7 +116,7 @@ def time_parts(args: argparse.Namespace, run_dir: Path) -> tuple[dict, dict, Cal
     timings; what ran: kernels, step counts; a function that times the update again, median
     ms of 5 x --updates-per-round updates of the same agent on the same replay contents)."""
     from pripg_learner_node import train_node
-    from pripg_learner_node.runner import make_agent
+    from pripg_learner_node.runners.runner import make_agent
 
     flags = train_node.build_parser().parse_args(train_flags(args, run_dir))
     configs = train_node.resolve_configs(flags)
@@ -349,7 +350,7 @@ def main() -> None:
             result["p2p_update_vs_sac_mature_vs_matmul_ratio"] = (
                 result["p2p_update_vs_sac_mature"] / result["p2p_update_vs_sac_mature_matmul_ratio"])
         if not args.no_train:
-            from pripg_ros.graph_harness import reserve_domain_id
+            from graph_harness import reserve_domain_id
 
             learning_starts = info["learning_starts"]
             domain = reserve_domain_id() if args.domain is None else args.domain

@@ -38,7 +38,7 @@ RUN . /opt/ros/jazzy/setup.sh \
     && rm -rf build log \
     && . install/setup.sh \
     && python3 -m pripg_sim_node.go2_tick \
-    && python3 -m pripg_learner_node.fast.kernel \
+    && python3 -m pripg_learner_node.algorithms.fast.kernel \
     && python3 -m pripg_planner_node.fast.reap_kernel
 
 COPY docker/entrypoint.sh /entrypoint.sh

@@ -15,7 +15,7 @@ setup(
     name=package_name,
     version="0.1.0",
     packages=find_packages(exclude=["test", "tests"]),
-    package_data={package_name: ["fast/csrc/*.c"]},  # the compiled SAC update's source (fast/kernel.py)
+    package_data={package_name: ["algorithms/fast/csrc/*.c"]},  # the compiled SAC update's source (algorithms/fast/kernel.py)
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),

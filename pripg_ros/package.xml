@@ -3,7 +3,7 @@
 <package format="3">
   <name>pripg_ros</name>
   <version>0.1.0</version>
-  <description>The rclpy glue every PriPG-RL node shares: QoS profiles from pripg_core's specs, numpy/pripg_msgs batch codecs, the entry-point run helper and parameter descriptors, the live markers (visualization_msgs), and the pip route's ros2 topic|node|param commands.</description>
+  <description>The rclpy glue every PriPG-RL node shares: QoS profiles from pripg_core's specs, numpy/pripg_msgs batch codecs, the entry-point run helper, executors and parameter descriptors, and the live markers (visualization_msgs).</description>
   <maintainer email="maintainers@pripg-rl.org">PriPG-RL maintainers</maintainer>
   <license>BSD-3-Clause</license>
 
@@ -19,7 +19,6 @@
   <exec_depend>pripg_core</exec_depend>
   <exec_depend>pripg_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -18,8 +18,7 @@ setup(
     maintainer="PriPG-RL maintainers",
     maintainer_email="maintainers@pripg-rl.org",
     description="The rclpy glue every PriPG-RL node shares: QoS profiles from pripg_core's specs, numpy/pripg_msgs "
-    "batch codecs, the entry-point run helper and parameter descriptors, the live markers (visualization_msgs), "
-    "and the pip route's ros2 topic|node|param commands.",
+    "batch codecs, the entry-point run helper, executors and parameter descriptors, the live markers.",
     license="BSD-3-Clause",
     python_requires=">=3.11",
 )

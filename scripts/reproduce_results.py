@@ -223,8 +223,8 @@ def protocol_configs(proto: dict) -> tuple:
 def evaluate_policy(path: Path, episodes: int, seed: int, backend: str, task) -> dict:
     import torch
 
-    from pripg_learner_node.checkpoint import load_policy
-    from pripg_learner_node.evaluation import evaluate
+    from pripg_learner_node.evaluation.evaluation import evaluate
+    from pripg_learner_node.modules.policy_file import load_policy
     from pripg_sim_node.vector_env import make_vector_env
 
     actor, _ = load_policy(path)
@@ -237,7 +237,7 @@ def evaluate_policy(path: Path, episodes: int, seed: int, backend: str, task) ->
 
 
 def evaluate_reap(episodes: int, seed: int, backend: str, task, reap) -> dict:
-    from pripg_learner_node.evaluation import evaluate_planner
+    from pripg_learner_node.evaluation.evaluation import evaluate_planner
     from pripg_planner_node.reap import ReapPlanner
     from pripg_sim_node.vector_env import make_vector_env
 
@@ -341,7 +341,7 @@ def copy_eval_curves(out: Path, table: dict[str, list[int]]) -> None:
 
 
 def plot_curves(out: Path, table: dict[str, list[int]]) -> None:
-    from pripg_learner_node.plotting import plot_training_curves
+    from pripg_learner_node.evaluation.plotting import plot_training_curves
 
     plot_training_curves({LABELS[a]: [out / "runs" / f"{a}-s{s}" for s in seeds] for a, seeds in table.items()},
                          out / "training_curves.png")

@@ -16,7 +16,7 @@ set -euo pipefail
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 VENV=${VENV:-$ROOT/.venv}
 STAMPS=$VENV/.pripg
-PY_PACKAGES=(pripg_core pripg_ros pripg_bag pripg_sim_node pripg_planner_node pripg_learner_node pripg_deploy_node)
+PY_PACKAGES=(pripg_core pripg_ros pripg_bag pripg_cli pripg_sim_node pripg_planner_node pripg_learner_node pripg_deploy_node)
 MSG_PACKAGES=(unitree_api pripg_msgs)
 T0=$(date +%s)
 
@@ -116,9 +116,9 @@ ln -sfn "$ROOT/config" "$cfg"
 "$PY" -m pripg_sim_node.go2_tick >/dev/null || die "building the compiled Go2 tick failed (see above)"
 
 # ------------------------------------------------- 6b. the compiled SAC update
-# C calling the sgemm that torch uses (pripg_learner_node/fast/kernel.py); ~1 s, skipped when
+# C calling the sgemm that torch uses (pripg_learner_node/algorithms/fast/kernel.py); ~1 s, skipped when
 # this exact build exists.
-"$PY" -m pripg_learner_node.fast.kernel >/dev/null || die "building the compiled SAC update failed (see above)"
+"$PY" -m pripg_learner_node.algorithms.fast.kernel >/dev/null || die "building the compiled SAC update failed (see above)"
 
 # ------------------------------------------------- 6c. the compiled REAP kernel
 # plain C (pripg_planner_node/fast/reap_kernel.py); ~1 s, skipped when this exact build exists.

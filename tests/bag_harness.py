@@ -12,9 +12,10 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
+from graph_harness import RosClient
+
 from pripg_bag.bag_io import BagMessage, BagReader
 from pripg_bag.record_node import message_class, qos_from_dicts
-from pripg_ros.graph_harness import RosClient
 
 
 class BagFeeder:

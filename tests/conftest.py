@@ -10,9 +10,8 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from graph_harness import ProcessManager, RosClient, isolate_ros_environment, reserve_domain_id
 from netns_fixture import lan_factory  # noqa: F401  (network-namespace hosts of the multi-host tests)
-
-from pripg_ros.graph_harness import ProcessManager, RosClient, isolate_ros_environment, reserve_domain_id
 
 REPO = Path(__file__).resolve().parents[1]
 DATA = Path(__file__).resolve().parent / "data"

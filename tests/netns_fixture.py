@@ -1,4 +1,4 @@
-"""Multi-host graph tests: throw-away network-namespace hosts (pripg_ros.netns) as a pytest fixture,
+"""Multi-host graph tests: throw-away network-namespace hosts (netns) as a pytest fixture,
 node processes started inside them, and the JSON-lines logs of the wire_log observers.
 
     def test_x(lan_factory, processes):
@@ -21,10 +21,9 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+import netns
 import pytest
-
-from pripg_ros import netns
-from pripg_ros.graph_harness import NodeProcess, ProcessManager, ros2_command
+from graph_harness import NodeProcess, ProcessManager, ros2_command
 
 HELPERS = Path(__file__).resolve().parent / "graph_helpers"
 
@@ -36,7 +35,7 @@ def _why_not() -> str | None:
 
 @pytest.fixture
 def lan_factory() -> Iterator[Callable[..., netns.Lan]]:
-    """lan_factory(hosts, **kw) -> a Lan (pripg_ros.netns.Lan.create); all removed at teardown."""
+    """lan_factory(hosts, **kw) -> a Lan (netns.Lan.create); all removed at teardown."""
     if _why_not() is not None:
         pytest.skip(f"network namespaces unavailable: {_why_not()}")
     lans: list[netns.Lan] = []

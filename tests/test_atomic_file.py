@@ -12,8 +12,8 @@ import pytest
 import torch
 
 from pripg_core.atomic_file import replace_atomically, write_text_atomically
-from pripg_learner_node.checkpoint import atomic_torch_save, safe_torch_load
-from pripg_learner_node.metrics import MetricsWriter
+from pripg_learner_node.modules.policy_file import atomic_torch_save, safe_torch_load
+from pripg_learner_node.runners.metrics import MetricsWriter
 
 
 def _interrupted(f) -> None:

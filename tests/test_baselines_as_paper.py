@@ -6,9 +6,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from pripg_learner_node.accel_sac import AccelSACAgent
+from pripg_learner_node.algorithms.accel_sac import AccelSACAgent
 from pripg_learner_node.config import RunConfig
-from pripg_learner_node.evaluation import evaluate_planner
+from pripg_learner_node.evaluation.evaluation import evaluate_planner
 
 
 def _accel(substitute: bool) -> AccelSACAgent:

@@ -6,20 +6,12 @@ import numpy as np
 import pytest
 import torch
 
-from pripg_learner_node.checkpoint import (
-    CheckpointError,
-    load_checkpoint,
-    load_policy,
-    restore_agent,
-    rng_states,
-    save_checkpoint,
-    save_policy,
-    set_rng_states,
-)
+from pripg_learner_node.algorithms.p2p_sac import P2PSACAgent
 from pripg_learner_node.config import RunConfig
-from pripg_learner_node.networks import SquashedGaussianActor
-from pripg_learner_node.p2p_sac import P2PSACAgent
-from pripg_learner_node.replay import TransitionBatch
+from pripg_learner_node.modules.networks import SquashedGaussianActor
+from pripg_learner_node.modules.policy_file import CheckpointError, load_policy, save_policy
+from pripg_learner_node.runners.checkpoint import load_checkpoint, restore_agent, rng_states, save_checkpoint, set_rng_states
+from pripg_learner_node.storage.replay import TransitionBatch
 
 torch.set_num_threads(1)  # small networks: threads only add overhead
 

@@ -49,7 +49,7 @@ def test_colcon_build_then_ros2_run(tmp_path):
     assert {p.name for p in (REPO / "config").glob("*.yaml")} == \
         {p.name for p in (install / "pripg_learner_node/share/pripg_learner_node/config").glob("*.yaml")}
     for pkg, source in (("pripg_sim_node", "csrc/go2_tick.c"),
-                        ("pripg_learner_node", "fast/csrc/sac_update.c"),
+                        ("pripg_learner_node", "algorithms/fast/csrc/sac_update.c"),
                         ("pripg_planner_node", "fast/csrc/reap.c")):
         # the compiled helpers build from the installed source (c_library.py)
         assert list((install / pkg).glob(f"lib/python3*/site-packages/{pkg}/{source}")), \

@@ -10,8 +10,8 @@ import time
 
 import pytest
 
-from pripg_learner_node.cpu_pinning import cpu_plan, pin_other_threads, pin_this_thread
-from pripg_learner_node.graph_launcher import GraphLauncher
+from pripg_learner_node.ros.cpu_pinning import cpu_plan, pin_other_threads, pin_this_thread
+from pripg_learner_node.ros.graph_launcher import GraphLauncher
 
 linux_affinity = pytest.mark.skipif(not hasattr(os, "sched_setaffinity") or len(os.sched_getaffinity(0)) < 2,
                                     reason="needs sched_setaffinity and two CPUs")

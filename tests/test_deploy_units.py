@@ -23,8 +23,8 @@ from pripg_deploy_node.policy import PolicyLoadError, PolicySpec, load_deploy_po
 from pripg_deploy_node.pose_input import PlanarPose, PoseConfig, observation, planar_pose
 from pripg_deploy_node.safety import Decision, SafetyConfig, SafetyMonitor
 from pripg_deploy_node.trigger import CycleTrigger, TriggerConfig
-from pripg_learner_node.checkpoint import save_policy
-from pripg_learner_node.networks import SquashedGaussianActor
+from pripg_learner_node.modules.networks import SquashedGaussianActor
+from pripg_learner_node.modules.policy_file import save_policy
 
 
 # ------------------------------------------------------------------------------ policy

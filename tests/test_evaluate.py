@@ -14,11 +14,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from graph_harness import ros2_command
 from PIL import Image
 
-from pripg_learner_node import evaluate_node, evaluation, plotting, video
-from pripg_learner_node.checkpoint import CheckpointError, load_policy
-from pripg_ros.graph_harness import ros2_command
+from pripg_learner_node import evaluate_node
+from pripg_learner_node.evaluation import evaluation, plotting, video
+from pripg_learner_node.modules.policy_file import CheckpointError, load_policy
 from pripg_sim_node.vector_env import make_vector_env
 
 torch.set_num_threads(1)

@@ -4,6 +4,9 @@
 - The planner and deploy packages never import the simulator package; in the learner only the
   composition roots (the entry modules that wire env, planner and learner together) may import
   the simulator or the planner package.
+- The learner's algorithms/, modules/ and storage/ folders import no rclpy, no ROS message
+  package and no sim or planner package (the algorithms without ROS); the deploy package takes
+  only modules/ from the learner.
 - Only the recording and replay paths import pripg_bag.
 - Every package's package.xml declares exactly the ROS packages and rosdep keys it imports, and
   every PyPI-only import is pinned in requirements.txt.
@@ -20,7 +23,7 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-PACKAGES = ["pripg_core", "pripg_ros", "pripg_bag", "pripg_sim_node", "pripg_planner_node",
+PACKAGES = ["pripg_core", "pripg_ros", "pripg_bag", "pripg_cli", "pripg_sim_node", "pripg_planner_node",
             "pripg_learner_node", "pripg_deploy_node"]
 
 # ROS packages (exec_depend by name) that Python code imports as modules of the same name.
@@ -35,25 +38,37 @@ PYPI_ONLY = {"torch": "torch", "mujoco": "mujoco", "onnxruntime": "onnxruntime",
              "gymnasium": "gymnasium", "rosbags": "rosbags", "mcap": "mcap", "tqdm": "tqdm", "ray": "ray",
              "imageio": "imageio", "imageio_ffmpeg": "imageio-ffmpeg", "PIL": "pillow", "safetensors": "safetensors"}
 
+# Imported only when present, never declared: pripg_cli hands over to a real install's ros2cli.
+OPTIONAL = {"ros2cli"}
+
 # Learner modules that wire the env, planner and learner together (and so may import them).
 LEARNER_COMPOSITION_ROOTS = {"train_node.py", "evaluate_node.py"}
 # The recording and replay paths: the only importers of pripg_bag.
 BAG_IMPORTERS = {("pripg_learner_node", "train_node.py"),
-                 ("pripg_deploy_node", "runtime.py")}
+                 ("pripg_deploy_node", "runtime.py"),
+                 ("pripg_cli", "bag.py")}
+
+
+def _dotted_imports(path: Path, pkg: str) -> set[str]:
+    """Dotted modules a source file imports (function-level imports included; relative imports
+    resolved against the file's place in `pkg`)."""
+    here = [pkg, *path.relative_to(REPO / pkg / pkg).parent.parts]
+    names: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = here[:len(here) - node.level + 1] if node.level else []
+            module = ".".join([*base, *([node.module] if node.module else [])])
+            names.add(module)
+            names.update(f"{module}.{alias.name}" for alias in node.names)  # `from pkg import module`
+    return names
 
 
 def _modules(pkg: str) -> dict[str, set[str]]:
     """Top-level modules each source file of `pkg` imports (function-level imports included)."""
-    out: dict[str, set[str]] = {}
-    for path in sorted((REPO / pkg / pkg).rglob("*.py")):
-        names: set[str] = set()
-        for node in ast.walk(ast.parse(path.read_text(), str(path))):
-            if isinstance(node, ast.Import):
-                names.update(alias.name.split(".")[0] for alias in node.names)
-            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-                names.add(node.module.split(".")[0])
-        out[str(path.relative_to(REPO / pkg / pkg))] = names - {pkg}
-    return out
+    return {str(path.relative_to(REPO / pkg / pkg)): {n.split(".")[0] for n in _dotted_imports(path, pkg)} - {pkg}
+            for path in sorted((REPO / pkg / pkg).rglob("*.py"))}
 
 
 def _run_time_uses(pkg: str) -> set[str]:
@@ -84,7 +99,7 @@ def _dependency_of(module: str) -> str | None:
 
 
 def _classify_unknown(module: str) -> bool:
-    return (module in sys.stdlib_module_names or module == "__future__" or module in ROS_MODULES
+    return (module in sys.stdlib_module_names or module == "__future__" or module in ROS_MODULES or module in OPTIONAL
             or module in ROSDEP_KEYS or module in PYPI_ONLY)
 
 
@@ -126,6 +141,33 @@ def test_learner_algorithm_modules_import_neither_simulator_nor_planner():
         assert not bad, f"pripg_learner_node/{source} imports {sorted(bad)}: only {sorted(LEARNER_COMPOSITION_ROOTS)} may"
 
 
+# The learner's folders that hold the algorithms without ROS, and what they may not import.
+LEARNER_PURE_FOLDERS = ("algorithms", "modules", "storage")
+NOT_IN_PURE_FOLDERS = {"rclpy", "pripg_ros", "pripg_msgs", "pripg_bag", "pripg_sim_node", "pripg_planner_node"}
+
+
+@pytest.mark.parametrize("folder", LEARNER_PURE_FOLDERS)
+def test_learner_algorithms_modules_and_storage_import_no_ros(folder):
+    root = REPO / "pripg_learner_node" / "pripg_learner_node"
+    files = sorted((root / folder).rglob("*.py"))
+    assert files, f"pripg_learner_node/{folder}/ is empty"
+    for path in files:
+        names = _dotted_imports(path, "pripg_learner_node")
+        bad = {n.split(".")[0] for n in names} & NOT_IN_PURE_FOLDERS
+        assert not bad, f"pripg_learner_node/{path.relative_to(root)} imports {sorted(bad)}"
+        inside = {n.split(".")[1] for n in names if n.startswith("pripg_learner_node.") and n.count(".") >= 1}
+        upward = inside - {*LEARNER_PURE_FOLDERS, "config"}
+        assert not upward, (f"pripg_learner_node/{path.relative_to(root)} imports the learner's "
+                            f"{sorted(upward)}: algorithms/, modules/ and storage/ take only each other and config")
+
+
+def test_deploy_takes_only_the_learners_modules():
+    for path in sorted((REPO / "pripg_deploy_node" / "pripg_deploy_node").rglob("*.py")):
+        used = {n for n in _dotted_imports(path, "pripg_deploy_node") if n.startswith("pripg_learner_node")}
+        bad = {n for n in used if not n.startswith("pripg_learner_node.modules")}
+        assert not bad, f"pripg_deploy_node/{path.name} imports {sorted(bad)}: the deploy node takes only modules/"
+
+
 def test_only_recording_and_replay_paths_import_pripg_bag():
     for pkg in PACKAGES:
         if pkg == "pripg_bag":
@@ -143,3 +185,18 @@ def test_the_rules_catch_a_violation(tmp_path, monkeypatch):
     monkeypatch.setattr(sys.modules[__name__], "REPO", tmp_path)
     with pytest.raises(AssertionError, match="imports pripg_sim_node"):
         test_only_the_sim_package_and_composition_roots_import_the_simulator("pripg_planner_node")
+
+
+def test_the_folder_rule_catches_a_planted_violation(tmp_path, monkeypatch):
+    """A planted rclpy import (and an import of the runner) in algorithms/ is found."""
+    fake = tmp_path / "pripg_learner_node" / "pripg_learner_node"
+    for folder in LEARNER_PURE_FOLDERS:
+        (fake / folder).mkdir(parents=True)
+        (fake / folder / "ok.py").write_text("from pripg_learner_node.config import RunConfig\n")
+    (fake / "algorithms" / "leak.py").write_text("def f():\n    import rclpy\n")
+    monkeypatch.setattr(sys.modules[__name__], "REPO", tmp_path)
+    with pytest.raises(AssertionError, match=r"algorithms/leak.py imports \['rclpy'\]"):
+        test_learner_algorithms_modules_and_storage_import_no_ros("algorithms")
+    (fake / "algorithms" / "leak.py").write_text("from ..runners import runner\n")
+    with pytest.raises(AssertionError, match="imports the learner's \\['runners'\\]"):
+        test_learner_algorithms_modules_and_storage_import_no_ros("algorithms")

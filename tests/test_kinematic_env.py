@@ -188,7 +188,7 @@ def test_actions_are_clipped_to_bounds():
 
 
 def test_plot_episodes_writes_png(tmp_path):
-    from pripg_learner_node.plotting import plot_episodes
+    from pripg_learner_node.evaluation.plotting import plot_episodes
 
     env = make_vector_env("kinematic", num_envs=3, seed=0)
     obs, _ = env.reset(seed=0)

@@ -10,7 +10,7 @@
                   every request that arrives, and stops by itself 0.5 s after the last Move) and
                   a wire log of what it received (/go2_standin/requests) and did (/go2_standin/state)
 
-Each host reaches the others only through its veth link to the bridge (pripg_ros.netns), so a
+Each host reaches the others only through its veth link to the bridge (netns), so a
 fault is a real one: a link down drops every packet, a tbf qdisc rate-limits what a host sends.
 Every process shares this machine's clock: a request's age on arrival is its receive time minus
 the send time in its id (command.request_id: microseconds of time.time() * 1000 + a counter).

@@ -1,4 +1,4 @@
-"""The throw-away multi-host fixture (pripg_ros.netns): hosts built and removed with nothing left
+"""The throw-away multi-host fixture (netns): hosts built and removed with nothing left
 behind, leftovers of a killed run cleaned up by name, DDS discovery across the bridge with
 multicast and, where the switch forwards none, by static peers, and the link faults."""
 
@@ -10,10 +10,9 @@ import subprocess
 import sys
 import time
 
+import netns
 import pytest
 from netns_fixture import HostProcesses, read_log, wait_for
-
-from pripg_ros import netns
 
 pytestmark = pytest.mark.graph
 

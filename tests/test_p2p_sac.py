@@ -5,10 +5,8 @@ import numpy as np
 import pytest
 import torch
 
-from pripg_learner_node.accel_sac import pseudo_label_loss
-from pripg_learner_node.config import RunConfig, validate
-from pripg_learner_node.networks import SquashedGaussianActor
-from pripg_learner_node.p2p_sac import (
+from pripg_learner_node.algorithms.accel_sac import pseudo_label_loss
+from pripg_learner_node.algorithms.p2p_sac import (
     P2PSACAgent,
     advantage_gate,
     anchor_loss,
@@ -18,8 +16,10 @@ from pripg_learner_node.p2p_sac import (
     planner_logit,
     sigmoid_gate,
 )
-from pripg_learner_node.replay import TransitionBatch
-from pripg_learner_node.runner import AGENTS
+from pripg_learner_node.config import RunConfig, validate
+from pripg_learner_node.modules.networks import SquashedGaussianActor
+from pripg_learner_node.runners.runner import AGENTS
+from pripg_learner_node.storage.replay import TransitionBatch
 
 LOW, HIGH = torch.tensor([-0.7, -0.7]), torch.tensor([0.7, 0.7])
 

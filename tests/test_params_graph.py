@@ -14,13 +14,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from graph_harness import ros2_command
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters, SetParameters
 from rclpy.parameter import Parameter, parameter_value_to_python
 
 from pripg_core import topics
 from pripg_ros import qos
-from pripg_ros.graph_harness import ros2_command
 
 REPO = Path(__file__).resolve().parents[1]
 RCLPY_OWN = {"use_sim_time", "start_type_description_service"}  # declared by rclpy, not by us

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from pripg_learner_node.replay import DualReplayBuffer, ReplayBuffer, TransitionBatch
+from pripg_learner_node.storage.replay import DualReplayBuffer, ReplayBuffer, TransitionBatch
 
 
 def batch(n, marker=0.0, start=0):

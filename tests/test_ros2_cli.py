@@ -1,4 +1,4 @@
-"""Graph tests of the pip route's `ros2 topic|node|param|bag` (pripg_ros.cli, pripg_bag.cli)
+"""Graph tests of the pip route's `ros2 topic|node|param|bag` (pripg_cli)
 against one running kinematic sim node: every verb, with ros2cli's output shape.
 
 The ros2 processes inherit this test process's isolated ROS environment (conftest.py)."""
@@ -15,10 +15,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from graph_harness import ProcessManager, RosClient, ros2_command
 
 from pripg_core import topics
 from pripg_ros import codecs, qos
-from pripg_ros.graph_harness import ProcessManager, RosClient, ros2_command
 
 DATA = Path(__file__).resolve().parent / "data"
 B = 2

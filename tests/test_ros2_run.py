@@ -8,8 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
-
-from pripg_ros.graph_harness import ros2_command
+from graph_harness import ros2_command
 
 REPO = Path(__file__).resolve().parents[1]
 EXECUTABLES = sorted((p.parent.parent.name, p.name) for p in REPO.glob("pripg_*/scripts/*"))

@@ -11,7 +11,7 @@ import types
 import numpy as np
 import pytest
 
-from pripg_learner_node.ros_vector_env import RosPlanner
+from pripg_learner_node.ros.ros_vector_env import RosPlanner
 from pripg_ros import codecs
 
 B = 3

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 import torch
 
-from pripg_learner_node.checkpoint import load_policy
 from pripg_learner_node.config import RunConfig
-from pripg_learner_node.metrics import MetricsWriter
-from pripg_learner_node.runner import Runner, make_gym_vector_env
+from pripg_learner_node.modules.policy_file import load_policy
+from pripg_learner_node.runners.metrics import MetricsWriter
+from pripg_learner_node.runners.runner import Runner, make_gym_vector_env
 
 torch.set_num_threads(1)  # small networks: threads only add overhead
 
@@ -229,7 +229,7 @@ def test_bad_inputs(tmp_path):
 def test_project_env_and_reap_planner(tmp_path):
     vector_env = pytest.importorskip("pripg_sim_node.vector_env")
     reap = pytest.importorskip("pripg_planner_node.reap")
-    from pripg_learner_node.runner import reap_planner_fn
+    from pripg_learner_node.runners.runner import reap_planner_fn
     env = vector_env.make_vector_env("kinematic", num_envs=4, seed=0)
     planner = reap.ReapPlanner(env.arena)
     cfg = tiny_config(tmp_path, "p2p_sac", total=800, eval_every=400, eval_episodes=4)
@@ -378,8 +378,8 @@ def test_the_update_thread_computes_with_the_callers_threads_and_flushing():
     FTZ/DAZ."""
     import threading
 
-    from pripg_learner_node.fast import kernel
-    from pripg_learner_node.update_thread import UpdateThread
+    from pripg_learner_node.algorithms.fast import kernel
+    from pripg_learner_node.runners.update_thread import UpdateThread
 
     lib, address = kernel.load(), kernel.sgemm_address()
     assert lib is not None and address is not None, kernel.load_error()

@@ -9,10 +9,10 @@ import pytest
 import torch
 from torch import distributions as D
 
+from pripg_learner_node.algorithms.sac import SACAgent, resolve_device
 from pripg_learner_node.config import RunConfig
-from pripg_learner_node.networks import SquashedGaussianActor, TwinQCritic
-from pripg_learner_node.replay import TransitionBatch
-from pripg_learner_node.sac import SACAgent, resolve_device
+from pripg_learner_node.modules.networks import SquashedGaussianActor, TwinQCritic
+from pripg_learner_node.storage.replay import TransitionBatch
 
 torch.set_num_threads(1)  # small networks: threads only add overhead
 
@@ -176,8 +176,8 @@ class _ExtraLossOnly(SACAgent):
 
 
 def _agent_for(kind, hidden=(64, 64), activation="relu", kernel="autograd"):
-    from pripg_learner_node.accel_sac import AccelSACAgent
-    from pripg_learner_node.p2p_sac import P2PSACAgent
+    from pripg_learner_node.algorithms.accel_sac import AccelSACAgent
+    from pripg_learner_node.algorithms.p2p_sac import P2PSACAgent
     algo = kind.split("-")[0]
     cfg = RunConfig(algo={"custom": "sac", "p2p_own": "p2p_sac"}.get(algo, algo))
     cfg.sac.update_kernel = kernel

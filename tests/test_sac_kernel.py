@@ -10,10 +10,10 @@ import pytest
 import torch
 from test_sac import random_batch, small_config
 
+from pripg_learner_node.algorithms.fast import kernel
+from pripg_learner_node.algorithms.p2p_sac import P2PSACAgent
+from pripg_learner_node.algorithms.sac import SACAgent
 from pripg_learner_node.config import RunConfig, validate
-from pripg_learner_node.fast import kernel
-from pripg_learner_node.p2p_sac import P2PSACAgent
-from pripg_learner_node.sac import SACAgent
 
 torch.set_num_threads(1)
 
@@ -153,7 +153,7 @@ def test_choice_of_the_update(monkeypatch, caplog):
     monkeypatch.setattr(kernel, "load_error", lambda: "not built (test)")
     auto = _agent("auto")
     _feed(auto, np.random.default_rng(0))
-    with caplog.at_level(logging.INFO, logger="pripg_learner_node.fast.choice"):
+    with caplog.at_level(logging.INFO, logger="pripg_learner_node.algorithms.fast.choice"):
         m1, m2 = auto.update(), auto.update()
     assert auto.update_kernel_in_use == "manual"
     assert np.isfinite(m1["loss/critic"]) and np.isfinite(m2["loss/critic"])

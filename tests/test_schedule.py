@@ -2,8 +2,8 @@
 
 import pytest
 
+from pripg_learner_node.algorithms.schedule import ANNEALING, MATURITY, PLATEAU, MaturitySchedule
 from pripg_learner_node.config import ScheduleConfig
-from pripg_learner_node.schedule import ANNEALING, MATURITY, PLATEAU, MaturitySchedule
 
 
 def test_phase_boundaries_with_annealing():

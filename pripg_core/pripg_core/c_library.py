@@ -1,7 +1,7 @@
 """Build and load the project's compiled C helpers (ctypes, no Python C API).
 
 Two hot paths are one C file each: the Go2 control tick (pripg_sim_node/pripg_sim_node/csrc/go2_tick.c,
-go2_tick.py) and the SAC update (pripg_learner_node/fast/csrc/sac_update.c, fast/kernel.py). A
+go2_tick.py) and the SAC update (pripg_learner_node/algorithms/fast/csrc/sac_update.c, fast/kernel.py). A
 CLibrary compiles its file with the C compiler ($CC, default gcc) into $PRIPG_BUILD_DIR
 (default ~/.cache/pripg_rl) under a name hashed from the source, the compile command and a
 version string of what it is built against, so a stale build never loads; the build goes to a

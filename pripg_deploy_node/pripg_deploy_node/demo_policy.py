@@ -20,8 +20,8 @@ import torch
 
 from pripg_core.frames import HEADING_REF
 from pripg_core.task import ACTION_LIMIT
-from pripg_learner_node.checkpoint import save_policy
-from pripg_learner_node.networks import SquashedGaussianActor
+from pripg_learner_node.modules.networks import SquashedGaussianActor
+from pripg_learner_node.modules.policy_file import save_policy
 
 
 def goal_seeking_actor(gain: float = 1.5, yaw0: float = HEADING_REF,

@@ -1,7 +1,7 @@
 """The deployed policy pi_theta: checkpoint loading and the deterministic action (Section VI-F).
 
 The checkpoint is untrusted input. It is read by the learner's `load_policy`
-(pripg_learner_node.checkpoint: torch.load(weights_only=True), format "pripg-policy-v1") and
+(pripg_learner_node.runners.checkpoint: torch.load(weights_only=True), format "pripg-policy-v1") and
 then checked against what the deployment expects: observation dimension 4 (s_t of eq. sObs),
 action dimension 2 (body-frame v_x, v_y), finite action bounds with low < high inside the
 task's action box [-0.7, 0.7]^2, bounds that agree with the actor's own scale/bias buffers, and
@@ -24,7 +24,7 @@ import numpy as np
 import torch
 
 from pripg_core.task import ACTION_LIMIT
-from pripg_learner_node.checkpoint import CheckpointError, load_policy
+from pripg_learner_node.modules.policy_file import CheckpointError, load_policy
 
 
 class PolicyLoadError(CheckpointError):

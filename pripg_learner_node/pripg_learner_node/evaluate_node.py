@@ -162,7 +162,7 @@ def policy_act(path: str, device, obs_dim: int, action_dim: int):
     CheckpointError on any problem) as an evaluation act function."""
     import torch
 
-    from .checkpoint import CheckpointError, load_policy
+    from pripg_learner_node.modules.policy_file import CheckpointError, load_policy
 
     actor, meta = load_policy(path, device=device)
     if int(meta["obs_dim"]) != obs_dim or int(meta["action_dim"]) != action_dim:
@@ -215,7 +215,7 @@ class _VideoPlan:
     """What --video asks for, checked before any episode runs."""
 
     def __init__(self, flags: argparse.Namespace, episodes: int) -> None:
-        from . import video
+        from pripg_learner_node.evaluation import video
 
         self.spec = flags.video
         if self.spec != "auto":
@@ -243,7 +243,7 @@ class _VideoPlan:
             return
         import mujoco
 
-        from .video import RendererUnavailable
+        from pripg_learner_node.evaluation.video import RendererUnavailable
         try:
             mujoco.Renderer(env.backend.model, 64, 64).close()
         except Exception as exc:
@@ -255,7 +255,7 @@ class _VideoPlan:
             self.renderer = "topdown"
 
     def write(self, out: Path, method: dict, env, arena, control_dt: float, margins) -> list[Path]:
-        from . import video
+        from pripg_learner_node.evaluation import video
 
         result = method["result"]
         chosen = video.select_episodes(self.spec, [e.outcome for e in result.episode_records])
@@ -303,10 +303,10 @@ def run(flags: argparse.Namespace) -> Path:
 
     import torch
 
-    from .evaluation import evaluate, evaluate_planner
-    from .plotting import PanelEpisodes, plot_evaluations
-    from .sac import resolve_device
-    from .video import MujocoStateRecorder, frame_stride
+    from pripg_learner_node.algorithms.sac import resolve_device
+    from pripg_learner_node.evaluation.evaluation import evaluate, evaluate_planner
+    from pripg_learner_node.evaluation.plotting import PanelEpisodes, plot_evaluations
+    from pripg_learner_node.evaluation.video import MujocoStateRecorder, frame_stride
 
     if flags.torch_threads > 0:
         torch.set_num_threads(flags.torch_threads)
@@ -381,8 +381,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     flags = build_parser().parse_args(list(sys.argv[1:] if argv is None else argv))
     logging.basicConfig(level=logging.INFO, format="[%(levelname)s] [%(name)s]: %(message)s")
     logging.getLogger("OpenGL").setLevel(logging.WARNING)  # PyOpenGL's notes on loading
-    from .checkpoint import CheckpointError
-    from .video import RendererUnavailable
+    from pripg_learner_node.evaluation.video import RendererUnavailable
+    from pripg_learner_node.modules.policy_file import CheckpointError
 
     try:
         run(flags)

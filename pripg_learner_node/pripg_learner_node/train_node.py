@@ -26,10 +26,9 @@ from rclpy.node import Node
 
 from pripg_core import config_io
 from pripg_core.atomic_file import write_text_atomically
+from pripg_learner_node.config import ALGORITHMS, RunConfig
+from pripg_learner_node.ros import cpu_pinning
 from pripg_ros import entry, executors
-
-from . import cpu_pinning
-from .config import ALGORITHMS, RunConfig
 
 log = logging.getLogger("pripg_learner_node.train")
 
@@ -137,9 +136,8 @@ def make_arena_env(backend: str, num_envs: int, **kwargs: Any):
 
 
 def _in_process(configs: config_io.ConfigSet, flags: argparse.Namespace):
+    from pripg_learner_node.runners.runner import Runner, reap_planner_fn
     from pripg_planner_node.reap import ReapPlanner
-
-    from .runner import Runner, reap_planner_fn
 
     config, task = configs.root, configs.sections["task"]
     env = make_arena_env(flags.backend, config.num_envs, seed=config.seed, config=task)
@@ -155,8 +153,8 @@ def _in_process(configs: config_io.ConfigSet, flags: argparse.Namespace):
 def trajectory_plots(eval_env, configs: config_io.ConfigSet):
     """The Runner's on_evaluation hook: <run>/trajectories_<step>.png at every evaluation, with
     the planner's margins of this run's REAP configuration."""
-    from .evaluate_node import planner_margins
-    from .plotting import trajectory_plotter
+    from pripg_learner_node.evaluate_node import planner_margins
+    from pripg_learner_node.evaluation.plotting import trajectory_plotter
 
     config = configs.root
     return trajectory_plotter(eval_env.arena, config.run_dir,
@@ -165,7 +163,7 @@ def trajectory_plots(eval_env, configs: config_io.ConfigSet):
 
 def plot_training_curves(config: RunConfig) -> None:
     """<run>/training_curves.png (episodic reward and evaluation success against env steps)."""
-    from .plotting import plot_training_curves as plot
+    from pripg_learner_node.evaluation.plotting import plot_training_curves as plot
 
     try:
         plot({config.algo: [config.run_dir]}, Path(config.run_dir) / "training_curves.png")
@@ -177,9 +175,8 @@ def _start_recording(node, executor, launcher, env, flags: argparse.Namespace, c
     """A recorder child process for every graph topic of every sim namespace, plus metrics."""
     from pripg_bag.bag_io import record_command
     from pripg_core import topics
-
-    from .graph_launcher import wait_for_recorder
-    from .ros_vector_env import namespaced_topic
+    from pripg_learner_node.ros.graph_launcher import wait_for_recorder
+    from pripg_learner_node.ros.ros_vector_env import namespaced_topic
 
     names = [topics.OBSERVATION, topics.ACTION, topics.PRIVILEGED_STATE, topics.PRIVILEGED_ARENA]
     graph = [namespaced_topic(ns, name) for ns in flags.sim_namespaces for name in names]
@@ -358,9 +355,9 @@ class LearnerNode(Node):
         self.config = self.configs.root
 
     def train(self) -> dict:
-        from .graph_launcher import GraphLauncher, ensure_graph
-        from .ros_vector_env import RosPlanner, RosVectorEnv
-        from .runner import Runner
+        from pripg_learner_node.ros.graph_launcher import GraphLauncher, ensure_graph
+        from pripg_learner_node.ros.ros_vector_env import RosPlanner, RosVectorEnv
+        from pripg_learner_node.runners.runner import Runner
 
         config, flags = self.config, self.flags
         executor = executors.make_executor(flags.executor)

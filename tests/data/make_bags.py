@@ -37,7 +37,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))  # tests/: bag_harness
 
-from pripg_ros.graph_harness import ProcessManager, RosClient, isolate_ros_environment, reserve_domain_id  # noqa: E402
+from graph_harness import ProcessManager, RosClient, isolate_ros_environment, reserve_domain_id  # noqa: E402
 
 PLAN_TOPIC = "pripg/recorded/plan"
 ROLLOUT_TOPICS = ["pripg/privileged/state", "pripg/privileged/arena", "pripg/observation", "pripg/action", PLAN_TOPIC]

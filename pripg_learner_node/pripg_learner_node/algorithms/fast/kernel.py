@@ -18,8 +18,8 @@ two samples is drawn by torch in the same order as sac.py's autograd update, so 
 draws the same noise. Results agree with it to float32 rounding (its sums run in another
 order): tests/test_sac.py checks one update of every algorithm against the autograd update.
 
-    python -m pripg_learner_node.fast.kernel           # build (scripts/setup.sh does this), ~1 s
-    python -m pripg_learner_node.fast.kernel --check   # exit 0 if it loads
+    python -m pripg_learner_node.algorithms.fast.kernel           # build (scripts/setup.sh does this), ~1 s
+    python -m pripg_learner_node.algorithms.fast.kernel --check   # exit 0 if it loads
 
 It applies on the CPU, in float32, with at most 8 hidden layers and 4 critics, where the
 library loads and libtorch_cpu's sgemm_ takes its calls (unsupported_reason says why not).
@@ -34,11 +34,10 @@ from pathlib import Path
 import torch
 
 from pripg_core.c_library import CLibrary, arch_flags
-
-from ..networks import ActorGrads, CriticGrads
+from pripg_learner_node.modules.networks import ActorGrads, CriticGrads
 
 SOURCE = Path(__file__).resolve().parent / "csrc" / "sac_update.c"
-BUILD_COMMAND = "python -m pripg_learner_node.fast.kernel"
+BUILD_COMMAND = "python -m pripg_learner_node.algorithms.fast.kernel"
 MAX_HIDDEN, MAX_CRITICS = 8, 4  # as in sac_update.c
 ACTIVATIONS = {"relu": 0, "tanh": 1, "elu": 2}
 

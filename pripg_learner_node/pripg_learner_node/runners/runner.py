@@ -57,18 +57,18 @@ import numpy as np
 import torch
 
 from pripg_core.atomic_file import write_text_atomically
-
-from .accel_sac import AccelSACAgent
-from .checkpoint import CheckpointError, load_checkpoint, restore_agent, save_checkpoint, save_policy, set_rng_states
-from .config import RunConfig, validate
-from .evaluation import better, evaluate
-from .metrics import MetricsWriter
-from .p2p_sac import P2PSACAgent
-from .ppo import PPOAgent
-from .replay import TransitionBatch
-from .sac import SACAgent, resolve_device
-from .step_times import StepTimes
-from .update_thread import UpdateThread
+from pripg_learner_node.algorithms.accel_sac import AccelSACAgent
+from pripg_learner_node.algorithms.p2p_sac import P2PSACAgent
+from pripg_learner_node.algorithms.ppo import PPOAgent
+from pripg_learner_node.algorithms.sac import SACAgent, resolve_device
+from pripg_learner_node.config import RunConfig, validate
+from pripg_learner_node.evaluation.evaluation import better, evaluate
+from pripg_learner_node.modules.policy_file import CheckpointError, save_policy
+from pripg_learner_node.runners.checkpoint import load_checkpoint, restore_agent, save_checkpoint, set_rng_states
+from pripg_learner_node.runners.metrics import MetricsWriter
+from pripg_learner_node.runners.step_times import StepTimes
+from pripg_learner_node.runners.update_thread import UpdateThread
+from pripg_learner_node.storage.replay import TransitionBatch
 
 log = logging.getLogger(__name__)
 

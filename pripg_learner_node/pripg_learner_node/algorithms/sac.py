@@ -34,12 +34,12 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
-from .config import NetworkConfig, RunConfig, SACConfig
-from .fast.adam import FusedAdam
-from .fast.choice import choose_update
-from .networks import SquashedGaussianActor, TwinQCritic
-from .replay import ReplayBuffer, TransitionBatch
-from .replay import split as split_rows
+from pripg_learner_node.algorithms.fast.adam import FusedAdam
+from pripg_learner_node.algorithms.fast.choice import choose_update
+from pripg_learner_node.config import NetworkConfig, RunConfig, SACConfig
+from pripg_learner_node.modules.networks import SquashedGaussianActor, TwinQCritic
+from pripg_learner_node.storage.replay import ReplayBuffer, TransitionBatch
+from pripg_learner_node.storage.replay import split as split_rows
 
 
 def make_adam(params, lr: float) -> FusedAdam:

@@ -15,7 +15,7 @@ the "mature" phase simply means beta_t = 0).
 
 from __future__ import annotations
 
-from .config import ScheduleConfig, validate_schedule
+from pripg_learner_node.config import ScheduleConfig, validate_schedule
 
 PLATEAU, ANNEALING, MATURITY = "plateau", "annealing", "maturity"
 

@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import logging
 
-from . import kernel
-from .manual import ManualSACUpdate
+from pripg_learner_node.algorithms.fast import kernel
+from pripg_learner_node.algorithms.fast.manual import ManualSACUpdate
 
 log = logging.getLogger(__name__)
 

@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import torch
 
-from ..networks import ActorGrads, ActorWorkspace, CriticGrads, CriticWorkspace
+from pripg_learner_node.modules.networks import ActorGrads, ActorWorkspace, CriticGrads, CriticWorkspace
 
 
 class ManualSACUpdate:

@@ -1,38 +1,28 @@
-"""Checkpoints: the deployable policy file and the full resume checkpoint.
+"""The deployable policy file: what `train` writes and `evaluate` and the deploy node load.
 
-Both are torch files of plain types and tensors only, written atomically (temporary file in the
-same folder + os.replace) and read with torch.load(weights_only=True): a checkpoint is
-untrusted input. Every problem on loading (missing file, corrupt bytes, wrong format, shapes
-that do not match) is a CheckpointError with a one-line message.
-
-Policy file (what the deploy node loads), format "pripg-policy-v1":
+A torch file of plain types and tensors only, format "pripg-policy-v1":
     {"format", "actor": state_dict, "obs_dim", "action_dim", "action_low", "action_high",
-     "hidden_sizes", "activation", "algo", "env_steps", "config"}
-Resume checkpoint, format "pripg-resume-v1":
-    {"format", "algo", "agent": agent.state_dict() (networks, optimizers, alpha, buffers,
-     schedule, agent RNG), "rng": {"torch", "torch_cuda", "numpy", "python"}, "runner": {...},
-     "config": plain dict}
+     "hidden_sizes", "activation", "log_std_bounds", "algo", "env_steps", "config", ["eval"]}
+It is written atomically (pripg_core.atomic_file) and read with torch.load(weights_only=True):
+a policy file is untrusted input, and every problem on loading (missing file, corrupt bytes,
+wrong format, shapes that do not match) is a CheckpointError with a one-line message.
 """
 
 from __future__ import annotations
 
 import os
 import pickle
-import random
 import warnings
 import zipfile
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 
 from pripg_core.atomic_file import replace_atomically
-
-from .networks import SquashedGaussianActor
+from pripg_learner_node.modules.networks import SquashedGaussianActor
 
 POLICY_FORMAT = "pripg-policy-v1"
-RESUME_FORMAT = "pripg-resume-v1"
 
 
 class CheckpointError(Exception):
@@ -66,7 +56,6 @@ def safe_torch_load(path: str | os.PathLike, map_location: str | torch.device = 
         raise CheckpointError(f"{path} is not a PriPG-RL checkpoint ({msg[:200]})") from None
 
 
-# ---------------------------------------------------------------------- policy file
 def save_policy(path: str | os.PathLike, actor: SquashedGaussianActor, meta: dict) -> None:
     """Write the deployable policy file. meta: "algo", "env_steps", "config", optionally
     "hidden_sizes", "activation" (taken from the actor's config otherwise)."""
@@ -114,60 +103,3 @@ def load_policy(path: str | os.PathLike,
     actor.to(device).eval()
     meta = {k: v for k, v in data.items() if k != "actor"}
     return actor, meta
-
-
-# ---------------------------------------------------------------------- RNG states
-def rng_states() -> dict:
-    """torch (+ CUDA), numpy legacy global and python `random` states, plain types only."""
-    py = random.getstate()
-    np_state = np.random.get_state()
-    return {
-        "torch": torch.get_rng_state(),
-        "torch_cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else [],
-        "numpy": {"name": str(np_state[0]), "keys": torch.from_numpy(np_state[1].astype(np.int64)),
-                  "pos": int(np_state[2]), "has_gauss": int(np_state[3]),
-                  "cached_gaussian": float(np_state[4])},
-        "python": {"version": int(py[0]), "state": [int(x) for x in py[1]],
-                   "gauss": None if py[2] is None else float(py[2])},
-    }
-
-
-def set_rng_states(state: dict) -> None:
-    torch.set_rng_state(state["torch"].cpu())
-    if state.get("torch_cuda") and torch.cuda.is_available():
-        torch.cuda.set_rng_state_all(state["torch_cuda"])
-    n = state["numpy"]
-    np.random.set_state((n["name"], n["keys"].numpy().astype(np.uint32), n["pos"],
-                         n["has_gauss"], n["cached_gaussian"]))
-    p = state["python"]
-    random.setstate((p["version"], tuple(p["state"]), p["gauss"]))
-
-
-# ---------------------------------------------------------------------- resume checkpoint
-def save_checkpoint(path: str | os.PathLike, agent, runner_state: dict, config: dict) -> None:
-    """Full resume checkpoint of an agent (sac.SACAgent & co.) plus the runner's own state."""
-    atomic_torch_save({"format": RESUME_FORMAT, "algo": agent.algo,
-                       "agent": agent.state_dict(), "rng": rng_states(),
-                       "runner": runner_state, "config": config}, path)
-
-
-def load_checkpoint(path: str | os.PathLike, device: str | torch.device = "cpu") -> dict:
-    """Read and check a resume checkpoint; the caller restores agent / RNG / runner from it."""
-    data = safe_torch_load(path, device)
-    if not isinstance(data, dict) or data.get("format") != RESUME_FORMAT:
-        raise CheckpointError(f"{path}: not a {RESUME_FORMAT} checkpoint")
-    for key in ("algo", "agent", "rng", "runner", "config"):
-        if key not in data:
-            raise CheckpointError(f"{path}: resume checkpoint lacks {key!r}")
-    return data
-
-
-def restore_agent(agent, data: dict, path: str | os.PathLike = "checkpoint") -> None:
-    """agent.load_state_dict with errors turned into CheckpointError."""
-    if data["algo"] != agent.algo:
-        raise CheckpointError(f"{path}: checkpoint is for {data['algo']!r}, not {agent.algo!r}")
-    try:
-        agent.load_state_dict(data["agent"])
-    except (KeyError, TypeError, ValueError, RuntimeError) as exc:
-        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise CheckpointError(f"{path}: inconsistent checkpoint: {msg[:200]}") from None

@@ -27,9 +27,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 
 from pripg_core import topics
 from pripg_core.task import ACTION_LIMIT
+from pripg_learner_node.ros import sim_states
 from pripg_ros import codecs, qos
-
-from . import sim_states
 
 log = logging.getLogger(__name__)
 

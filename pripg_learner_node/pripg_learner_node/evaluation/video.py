@@ -24,9 +24,8 @@ from typing import Any
 import numpy as np
 
 from pripg_core.arena import Arena
-
-from . import plotting
-from .evaluation import COLLISION, FALL, OUTCOME_NAMES
+from pripg_learner_node.evaluation import plotting
+from pripg_learner_node.evaluation.evaluation import COLLISION, FALL, OUTCOME_NAMES
 
 ROBOT_COLOR = "#1a3cff"  # the top-down robot disc (a colour nothing else in the figure uses)
 VIDEO_FORMATS = ("mp4", "gif")

@@ -20,10 +20,10 @@ from __future__ import annotations
 
 import torch
 
-from .config import RunConfig
-from .p2p_sac import behavior_substitution, substitutes_every_env
-from .sac import SACAgent
-from .schedule import PLATEAU, MaturitySchedule
+from pripg_learner_node.algorithms.p2p_sac import behavior_substitution, substitutes_every_env
+from pripg_learner_node.algorithms.sac import SACAgent
+from pripg_learner_node.algorithms.schedule import PLATEAU, MaturitySchedule
+from pripg_learner_node.config import RunConfig
 
 
 def pseudo_label_loss(action: torch.Tensor, u_dagger: torch.Tensor,

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from datetime import UTC, datetime
 from pathlib import Path
 
-from .bag_io import BagError, BagReader
+from pripg_bag.bag_io import BagError, BagReader
 
 
 def build_parser() -> argparse.ArgumentParser:

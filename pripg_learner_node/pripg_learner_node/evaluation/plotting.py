@@ -22,8 +22,7 @@ from typing import Any
 import numpy as np
 
 from pripg_core.arena import Arena
-
-from .evaluation import OUTCOME_NAMES
+from pripg_learner_node.evaluation.evaluation import OUTCOME_NAMES
 
 OUTCOME_COLORS = {0: "tab:blue", 1: "tab:green", 2: "tab:red", 3: "tab:purple", 4: "tab:orange"}
 OBSTACLE_COLOR = "0.35"

@@ -21,10 +21,10 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from .config import RunConfig
-from .replay import DualReplayBuffer, TransitionBatch
-from .sac import SACAgent
-from .schedule import MaturitySchedule
+from pripg_learner_node.algorithms.sac import SACAgent
+from pripg_learner_node.algorithms.schedule import MaturitySchedule
+from pripg_learner_node.config import RunConfig
+from pripg_learner_node.storage.replay import DualReplayBuffer, TransitionBatch
 
 
 # ---------------------------------------------------------------------- the paper's equations

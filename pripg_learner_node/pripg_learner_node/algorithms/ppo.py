@@ -12,10 +12,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from .config import PPOConfig, RunConfig
-from .networks import SquashedGaussianActor, mlp
-from .replay import TransitionBatch
-from .sac import make_adam, resolve_device
+from pripg_learner_node.algorithms.sac import make_adam, resolve_device
+from pripg_learner_node.config import PPOConfig, RunConfig
+from pripg_learner_node.modules.networks import SquashedGaussianActor, mlp
+from pripg_learner_node.storage.replay import TransitionBatch
 
 
 class PPOAgent:

@@ -1,0 +1,1 @@
+"""The paper's evaluation metrics, the plots and the rollout videos."""

@@ -1,0 +1,1 @@
+"""Replay storage: the dual buffer of P2P-SAC (replay buffer and planner buffer)."""
