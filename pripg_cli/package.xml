@@ -13,6 +13,7 @@
   <exec_depend>pripg_bag</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>pripg_learner_node</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

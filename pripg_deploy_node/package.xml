@@ -19,6 +19,8 @@
   <exec_depend>pripg_bag</exec_depend>
   <exec_depend>pripg_learner_node</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>pripg_sim_node</exec_depend>
+  <exec_depend>ros2launch</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

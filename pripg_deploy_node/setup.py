@@ -18,6 +18,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/launch", sorted(glob("launch/*.launch.xml"))),
         ("lib/" + package_name, sorted(glob("scripts/*"))),
     ],
     install_requires=["setuptools"],

@@ -19,6 +19,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/launch", sorted(glob("launch/*.launch.xml"))),
         ("lib/" + package_name, sorted(glob("scripts/*"))),
         # the repository's config/ (node parameter files, training protocols): train finds the
         # protocols here, and `--params-file $(ros2 pkg prefix ...)/share/.../config/sim.yaml`

@@ -109,6 +109,14 @@ done
 cfg=$VENV/share/pripg_learner_node/config
 [[ -L $cfg || ! -e $cfg ]] || rm -rf "$cfg"
 ln -sfn "$ROOT/config" "$cfg"
+# and each package's launch/ (colcon: share/<pkg>/launch from its setup.py), where `ros2 launch
+# PKG FILE` finds the files: links to the repo's folders too
+for pkg in "${PY_PACKAGES[@]}"; do
+  [[ -d $ROOT/$pkg/launch ]] || continue
+  dst=$VENV/share/$pkg/launch
+  [[ -L $dst || ! -e $dst ]] || rm -rf "$dst"
+  ln -sfn "$ROOT/$pkg/launch" "$dst"
+done
 
 # ------------------------------------------------- 6. the compiled Go2 control tick
 # C against the mujoco wheel's headers (pripg_sim_node/go2_tick.py); ~2 s, skipped when this

@@ -24,6 +24,35 @@ def test_ros_ws_links_every_package():
         assert (link / "package.xml").is_file(), f"ros_ws/src/{pkg} does not reach the package"
 
 
+def test_every_package_test_folder_runs_its_part_and_the_parts_cover_the_suite():
+    """`colcon test` runs <pkg>/test/test_suite.py, the package's part of tests/ (suite_parts.py):
+    every package has one, and every tests/test_*.py file is in exactly one part."""
+    from suite_parts import PARTS
+
+    for pkg in [*PY_PACKAGES, "pripg_cli"]:
+        suite = REPO / pkg / "test" / "test_suite.py"
+        assert suite.is_file(), f"{pkg} has no test/test_suite.py"
+        assert f'run_part("{pkg}")' in suite.read_text(), f"{pkg}/test/test_suite.py runs another part"
+    assert set(PARTS) == {*PY_PACKAGES, "pripg_cli"}
+    listed = [name for names in PARTS.values() for name in names]
+    duplicated = sorted({name for name in listed if listed.count(name) > 1})
+    assert not duplicated, f"in more than one part of tests/suite_parts.py: {duplicated}"
+    files = {p.name for p in (REPO / "tests").glob("test_*.py")}
+    assert files - set(listed) == set(), f"in no part of tests/suite_parts.py: {sorted(files - set(listed))}"
+    assert set(listed) - files == set(), f"tests/suite_parts.py names missing files: {sorted(set(listed) - files)}"
+
+
+def test_launch_files_are_installed_by_setup_py():
+    """Every package with launch files installs them to share/<pkg>/launch (colcon), which
+    scripts/setup.sh links for the pip route."""
+    for pkg in PY_PACKAGES:
+        if list((REPO / pkg / "launch").glob("*.launch.xml")):
+            text = (REPO / pkg / "setup.py").read_text()
+            assert '"/launch", sorted(glob("launch/*.launch.xml"))' in text, f"{pkg}/setup.py does not install launch/"
+            assert (Path(sys.prefix) / "share" / pkg / "launch").resolve() == (REPO / pkg / "launch").resolve() \
+                or not (Path(sys.prefix) / "share" / pkg).is_dir(), f"scripts/setup.sh did not link {pkg}/launch"
+
+
 def test_executables_are_executable_in_git():
     out = subprocess.run(["git", "ls-files", "-s", "--", *[f"{p}/scripts" for p in PY_PACKAGES]],
                          cwd=REPO, capture_output=True, text=True)
@@ -45,6 +74,9 @@ def test_colcon_build_then_ros2_run(tmp_path):
     for pkg in PY_PACKAGES:
         assert (install / pkg / "share/ament_index/resource_index/packages" / pkg).is_file()
         assert (install / pkg / "share" / pkg / "package.xml").is_file()
+    for pkg in ("pripg_learner_node", "pripg_deploy_node", "pripg_bag"):  # launch files, for ros2 launch
+        assert {p.name for p in (REPO / pkg / "launch").glob("*.launch.xml")} == \
+            {p.name for p in (install / pkg / "share" / pkg / "launch").glob("*.launch.xml")}
     # config/ (node parameter files, training protocols), where `train --config NAME` finds them
     assert {p.name for p in (REPO / "config").glob("*.yaml")} == \
         {p.name for p in (install / "pripg_learner_node/share/pripg_learner_node/config").glob("*.yaml")}

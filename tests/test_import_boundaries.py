@@ -36,7 +36,7 @@ ROSDEP_KEYS = {"numpy": "python3-numpy", "scipy": "python3-scipy", "matplotlib":
 # Python modules without a rosdep key on Ubuntu 24.04: PyPI only, pinned in requirements.txt.
 PYPI_ONLY = {"torch": "torch", "mujoco": "mujoco", "onnxruntime": "onnxruntime", "osqp": "osqp",
              "gymnasium": "gymnasium", "rosbags": "rosbags", "mcap": "mcap", "tqdm": "tqdm", "ray": "ray",
-             "imageio": "imageio", "imageio_ffmpeg": "imageio-ffmpeg", "PIL": "pillow", "safetensors": "safetensors"}
+             "imageio": "imageio", "imageio_ffmpeg": "imageio-ffmpeg", "PIL": "pillow", "onnx": "onnx"}
 
 # Imported only when present, never declared: pripg_cli hands over to a real install's ros2cli.
 OPTIONAL = {"ros2cli"}
@@ -71,10 +71,23 @@ def _modules(pkg: str) -> dict[str, set[str]]:
             for path in sorted((REPO / pkg / pkg).rglob("*.py"))}
 
 
+def _launch_uses(pkg: str) -> set[str]:
+    """What the package's launch files need: ros2launch (`ros2 launch` on a real install), and
+    every package whose node they start or whose share folder they read."""
+    files = sorted((REPO / pkg / "launch").glob("*.launch.xml"))
+    used = {"ros2launch"} if files else set()
+    for path in files:
+        root = ET.parse(path).getroot()
+        used.update(node.get("pkg") for node in root.iter("node"))
+        used.update(re.findall(r"\$\(find-pkg-share (\w+)\)", path.read_text()))
+    return used - {pkg}
+
+
 def _run_time_uses(pkg: str) -> set[str]:
     """Project packages that `pkg` uses without importing them: a node it starts by package name
-    (a string literal equal to the name) or an env it makes by Gymnasium id ("pkg:Env-v0")."""
-    used: set[str] = set()
+    (a string literal equal to the name), an env it makes by Gymnasium id ("pkg:Env-v0"), or what
+    its launch files start and read."""
+    used: set[str] = _launch_uses(pkg)
     for path in (REPO / pkg / pkg).rglob("*.py"):
         for node in ast.walk(ast.parse(path.read_text(), str(path))):
             if isinstance(node, ast.Constant) and isinstance(node.value, str):

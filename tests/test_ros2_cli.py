@@ -1,5 +1,6 @@
-"""Graph tests of the pip route's `ros2 topic|node|param|bag` (pripg_cli)
-against one running kinematic sim node: every verb, with ros2cli's output shape.
+"""Graph tests of the pip route's `ros2 topic|node|param|service|interface|bag` (pripg_cli)
+against one running kinematic sim node (and a REAP planner for the plan service): every verb,
+with ros2cli's output shape.
 
 The ros2 processes inherit this test process's isolated ROS environment (conftest.py)."""
 
@@ -21,6 +22,7 @@ from pripg_core import topics
 from pripg_ros import codecs, qos
 
 DATA = Path(__file__).resolve().parent / "data"
+REPO = Path(__file__).resolve().parents[1]
 B = 2
 
 
@@ -270,8 +272,88 @@ def test_bag_record_then_play(sim, ros, tmp_path):
     assert len(steps) >= 30 and steps == sorted(steps), steps  # 41 in the bag, in order
 
 
+# ------------------------------------------------------------------------------ service
+@pytest.fixture(scope="module")
+def reap(sim, tmp_path_factory):
+    """A REAP planner beside the module's sim (its plan service)."""
+    manager = ProcessManager(tmp_path_factory.mktemp("reap"))
+    proc = manager.ros2_run("pripg_planner_node", "reap")
+    client = RosClient("pripg_cli_test_wait_reap")
+    try:
+        client.spin_until(lambda: "/" + topics.PLAN in dict(client.node.get_service_names_and_types()), 30,
+                          "the planner's plan service")
+    finally:
+        client.close()
+    yield proc
+    manager.stop_all()
+
+
+def test_service_list_and_type(sim, reap):
+    plain = _lines(ros2("service", "list"))
+    assert "/pripg/plan" in plain and "/pripg/sim_state" in plain, plain
+    assert "/pripg_sim/describe_parameters" in plain and plain == sorted(plain)
+    typed = _lines(ros2("service", "list", "-t"))
+    assert "/pripg/plan [pripg_msgs/srv/Plan]" in typed and "/pripg/sim_state [pripg_msgs/srv/SimState]" in typed
+    assert int(_lines(ros2("service", "list", "-c"))[0]) == len(plain)
+    assert _lines(ros2("service", "type", "/pripg/plan")) == ["pripg_msgs/srv/Plan"]
+    assert _lines(ros2("service", "type", "pripg/sim_state")) == ["pripg_msgs/srv/SimState"]
+    missing = ros2("service", "type", "/no/such/service", "--timeout", "0.3")
+    assert missing.returncode == 1 and missing.stderr.strip() == "Unknown service name"
+
+
+def _response(lines: list[str]) -> str:
+    assert lines[0].startswith("requester: making request: "), lines
+    return lines[lines.index("response:") + 1]
+
+
+def test_service_call_sim_state_and_plan(sim, reap):
+    lines = _lines(ros2("service", "call", "/pripg/sim_state", "pripg_msgs/srv/SimState", "{op: 0, step: -1}"))
+    assert lines[0].startswith("requester: making request: pripg_msgs.srv.SimState_Request(op=0, step=-1")
+    state = _response(lines)
+    assert state.startswith("pripg_msgs.srv.SimState_Response(ok=True, message=''") and f"num_envs={B}" in state
+    # the type from the graph, an integer into the float32 budget_s
+    plan = _response(_lines(ros2("service", "call", "/pripg/plan", f"{{step: 0, num_envs: {B}, budget_s: 0}}")))
+    assert plan.startswith("pripg_msgs.srv.Plan_Response(step=0, ") and f"num_envs={B}, action_dim=2" in plan, plan
+    bad = ros2("service", "call", "/pripg/plan", "pripg_msgs/srv/Plan", "{nope: 1}")
+    assert bad.returncode == 1 and bad.stderr.strip() == "Failed to populate field: Plan_Request has no field 'nope'"
+    typed = ros2("service", "call", "/pripg/plan", "pripg_msgs/srv/Plan", "{num_envs: -2}")
+    assert typed.returncode == 1 and "field 'num_envs' (uint32)" in typed.stderr and "Traceback" not in typed.stderr
+
+
+def test_topic_pub_resets_the_sim(sim, ros):
+    from pripg_msgs.msg import ObservationBatch
+
+    obs = ros.collect(ObservationBatch, topics.OBSERVATION, qos.BATCH_QOS)
+    pub = ros2("topic", "pub", "/pripg/action", "pripg_msgs/msg/ActionBatch",
+               "{step: 0, num_envs: 0, action_dim: 2, reset: true, seed: 11}", "--times", "4", "--rate", "4")
+    lines = _lines(pub)
+    assert lines[:2] == ["Waiting for at least 1 matching subscription(s)...", "publisher: beginning loop"]
+    published = [line for line in lines if line.startswith("publishing #")]
+    assert len(published) == 4 and published[0].startswith("publishing #1: pripg_msgs.msg.ActionBatch(")
+    assert "reset=True, seed=11" in published[0]
+    ros.spin_until(lambda: any(m.step == 0 for m in obs), 10.0, "the reset's observation")
+    assert obs[-1].num_envs == B
+    bad = ros2("topic", "pub", "--once", "/pripg/action", "pripg_msgs/msg/ActionBatch", "{reset: 3}")
+    assert bad.returncode == 1 and "field 'reset' (boolean)" in bad.stderr
+
+
+# ---------------------------------------------------------------------------- interface
+def test_interface_show_prints_the_definitions():
+    plan = ros2("interface", "show", "pripg_msgs/srv/Plan")
+    assert plan.returncode == 0, plan.stderr
+    assert plan.stdout.rstrip("\n").splitlines() == (REPO / "pripg_msgs/srv/Plan.srv").read_text().rstrip("\n").splitlines()
+    lines = _lines(ros2("interface", "show", "pripg_msgs/msg/ActionBatch"))
+    at = lines.index("std_msgs/Header header  # stamp: when the learner sent it")
+    assert lines[at + 1:at + 5] == ["\tbuiltin_interfaces/Time stamp", "\t\tint32 sec", "\t\tuint32 nanosec",
+                                    "\tstring frame_id"]
+    bare = _lines(ros2("interface", "show", "pripg_msgs/srv/Plan", "--no-comments"))
+    assert bare[:3] == ["uint64 step", "uint32 num_envs", "float32 budget_s"] and "---" in bare
+    missing = ros2("interface", "show", "no_pkg/msg/Nope")
+    assert missing.returncode == 1 and missing.stderr.strip() == "Unknown package 'no_pkg'"
+
+
 def test_ros2_help_lists_the_graph_commands():
     out = _lines(ros2("--help"))
     text = "\n".join(out)
-    for command in ("topic", "node", "param", "bag", "run", "pkg"):
+    for command in ("topic", "node", "param", "service", "interface", "bag", "launch", "run", "pkg"):
         assert f"    {command} " in text

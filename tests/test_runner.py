@@ -185,6 +185,32 @@ def test_resume_drops_the_rows_a_lost_attempt_logged_after_the_checkpoint(tmp_pa
     assert steps == sorted(set(steps)) and ckpt_steps + 50 not in steps
 
 
+def test_resume_purges_the_lost_attempts_tensorboard_points(tmp_path):
+    """The TensorBoard writer of a resumed run has purge_step = checkpoint step + 1: the points
+    an attempt that died logged after the checkpoint are gone from the curves, so every step of
+    every tag appears once."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    cfg = tiny_config(tmp_path, "sac", total=200, tensorboard=True)  # last.pt at 200 env steps
+    Runner(cfg, StatefulPendulum()).train()
+    lost = MetricsWriter(cfg.run_dir, tensorboard=True)  # an attempt that logged past 200, then died
+    for step in (300, 400):
+        lost.write("train", step, {"loss/critic": 123.0})
+    lost.close()
+    cfg.total_steps = 400
+    Runner(cfg, StatefulPendulum()).train(resume=True)
+    events = EventAccumulator(str(tmp_path / "sac" / "tensorboard"))
+    events.Reload()
+    tags = events.Tags()["scalars"]
+    assert "train/loss/critic" in tags and "train/rate/env_steps_per_s" in tags
+    for tag in tags:
+        steps = [e.step for e in events.Scalars(tag)]
+        assert len(steps) == len(set(steps)), (tag, steps)
+    critic = events.Scalars("train/loss/critic")
+    assert [e.step for e in critic] == [100, 200, 300, 400]
+    assert all(e.value != 123.0 for e in critic)
+
+
 def test_ctrl_c_saves_and_resume_finishes(tmp_path):
     cfg = tiny_config(tmp_path, "p2p_sac", total=300, eval_every=0, checkpoint_every=0)
     calls = {"n": 0}

@@ -2,9 +2,10 @@
 
 `ros2 run PKG EXE [ARGS...]` with ros2run's lookup (the ament index: the package's prefix, then
 an executable file named EXE in <prefix>/lib/PKG), `ros2 pkg prefix|executables|list`, and the
-graph commands of this package: `topic`, `node`, `param` (rclpy's graph and parameter APIs) and
-`bag` (rosbag2 MCAP through pripg_bag). When a real ros2cli is importable (a real ROS 2 install
-sourced), it hands over to it. scripts/setup.sh installs scripts/ros2 as .venv/bin/ros2.
+commands of this package: `topic`, `node`, `param`, `service`, `interface` (rclpy's graph,
+parameter and service APIs), `bag` (rosbag2 MCAP through pripg_bag) and `launch` (launch.py).
+When a real ros2cli is importable (a real ROS 2 install sourced), it hands over to it.
+scripts/setup.sh installs scripts/ros2 as .venv/bin/ros2.
 """
 
 from __future__ import annotations
@@ -16,21 +17,32 @@ from collections.abc import Callable
 from typing import NoReturn
 
 GRAPH_COMMANDS = {
-    "topic": "list|info|echo|hz: the graph's topics",
+    "topic": "list|info|echo|hz|pub: the graph's topics",
     "node": "list|info: the graph's nodes",
     "param": "list|get|set|describe|dump: a node's parameters",
+    "service": "list|type|call: the graph's services",
+    "interface": "show: the definition of a message or service type",
     "bag": "info|record|play: rosbag2 MCAP bags (pripg_bag)",
+    "launch": "run a launch file (the launch-XML subset of pripg_cli/launch.py)",
 }
 
 
 def command_main(command: str) -> Callable[[list[str]], int]:
-    """The main(argv) of a graph command ('topic', 'node' or 'param')."""
+    """The main(argv) of a command of GRAPH_COMMANDS."""
     if command == "topic":
         from pripg_cli.topic import main
     elif command == "node":
         from pripg_cli.node import main
     elif command == "param":
         from pripg_cli.param import main
+    elif command == "service":
+        from pripg_cli.service import main
+    elif command == "interface":
+        from pripg_cli.interface import main
+    elif command == "bag":
+        from pripg_cli.bag import main
+    elif command == "launch":
+        from pripg_cli.launch import main
     else:
         raise ValueError(f"unknown command {command!r}, expected one of {sorted(GRAPH_COMMANDS)}")
     return main
@@ -83,20 +95,32 @@ def _is_python_script(path: str) -> bool:
     return first.startswith(b"#!") and b"python" in first
 
 
+def executable_argv(package: str, executable: str, argv: list[str]) -> list[str]:
+    """The command line that runs EXE of PKG with `argv` (ros2run's lookup); a Python
+    executable runs with this venv's interpreter, whatever PATH says. LookupError (one line)
+    when the package or the executable is not there."""
+    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+
+    try:
+        prefix = get_package_prefix(package)
+    except (PackageNotFoundError, ValueError):
+        raise LookupError(f"Package '{package}' not found") from None
+    exes = _executables(prefix, package)
+    if executable not in exes:
+        raise LookupError(f"No executable found (package '{package}' has: {', '.join(exes) or 'none'})")
+    path = os.path.join(prefix, "lib", package, executable)
+    return [sys.executable, path, *argv] if _is_python_script(path) else [path, *argv]
+
+
 def cmd_run(args: argparse.Namespace) -> None:
-    prefix = _package_prefix(args.package)
-    exes = _executables(prefix, args.package)
-    if args.executable not in exes:
-        _fail(f"No executable found (package '{args.package}' has: {', '.join(exes) or 'none'})")
-    path = os.path.join(prefix, "lib", args.package, args.executable)
-    argv = [path, *args.argv]
+    try:
+        argv = executable_argv(args.package, args.executable, args.argv)
+    except LookupError as err:
+        _fail(str(err))
     if args.prefix:
-        argv = [*args.prefix.split(), *argv]
+        argv = [*args.prefix.split(), *(argv[1:] if argv[0] == sys.executable else argv)]
         os.execvp(argv[0], argv)
-    if _is_python_script(path):
-        # Run Python executables with this venv's interpreter, whatever PATH says.
-        os.execv(sys.executable, [sys.executable, *argv])
-    os.execv(path, argv)
+    os.execv(argv[0], argv)
 
 
 def cmd_pkg(args: argparse.Namespace) -> None:
@@ -122,15 +146,12 @@ def main(argv: list[str] | None = None) -> None:
     _ensure_prefix_path()
     argv = sys.argv[1:] if argv is None else argv
     # The graph commands import rclpy (~0.3 s): only when asked for, so `ros2 run` stays quick.
-    if argv[:1] == ["bag"]:
-        from pripg_cli.bag import main as bag_main
-
-        raise SystemExit(bag_main(argv[1:]))
     if argv[:1] and argv[0] in GRAPH_COMMANDS:
         raise SystemExit(command_main(argv[0])(argv[1:]))
     parser = argparse.ArgumentParser(
         prog="ros2",
-        description="ros2 for the pip route (ros2cli is not on PyPI): run, pkg, topic, node, param, bag.",
+        description="ros2 for the pip route (ros2cli is not on PyPI): run, pkg, topic, node, param, service, "
+        "interface, bag, launch.",
     )
     sub = parser.add_subparsers(dest="command", required=True)
     for command, text in GRAPH_COMMANDS.items():  # listed for --help; dispatched above

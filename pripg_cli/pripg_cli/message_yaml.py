@@ -1,7 +1,9 @@
-"""Messages as ros2cli prints them: a type by name, and a message as YAML.
+"""Messages as ros2cli prints and reads them: a type by name, a message as YAML, YAML into a message.
 
-rosidl_runtime_py (where ros2cli gets message_to_yaml and get_message) is not on PyPI, so this
-is the same conversion written for the pip route (to_plain, then to_yaml): fields in declaration order; nested
+rosidl_runtime_py (where ros2cli gets message_to_yaml, set_message_fields and get_message) is
+not on PyPI, so this is the same conversion written for the pip route. fill_message: the
+values of a YAML mapping into a message's fields, recursively, each converted to its field's
+type (an integer into a float field, a list into an array). to_plain, then to_yaml: fields in declaration order; nested
 messages as mappings; arrays as lists, cut after `truncate_length` items with a last item
 '...'; strings cut after `truncate_length` characters with '...'; bytes as characters;
 `no_arr` / `no_str` print a placeholder instead of the array or string.
@@ -35,6 +37,72 @@ def message_class(type_name: str) -> Any:
     if not hasattr(cls, "get_fields_and_field_types"):
         raise ValueError(f"the message type '{type_name}' is invalid (not a message)")
     return cls
+
+
+def service_class(type_name: str) -> Any:
+    """The Python class of 'pkg/srv/Type' (also 'pkg/Type'); ValueError with a one-line reason."""
+    parts = type_name.strip("/").split("/")
+    if len(parts) == 2:
+        parts = [parts[0], "srv", parts[1]]
+    if len(parts) != 3 or not all(parts):
+        raise ValueError(f"the service type '{type_name}' is invalid (expected pkg/srv/Type)")
+    pkg, kind, name = parts
+    try:
+        cls = getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+    except (ImportError, AttributeError):
+        raise ValueError(f"the service type '{type_name}' is invalid (no {pkg}.{kind}.{name} installed)") from None
+    if not hasattr(cls, "Request"):
+        raise ValueError(f"the service type '{type_name}' is invalid (not a service)")
+    return cls
+
+
+def fill_message(msg: Any, values: Any) -> Any:
+    """Set the fields of `msg` from a mapping (YAML data), nested messages and arrays included;
+    returns msg. ValueError naming the field on an unknown field or a value of the wrong type."""
+    if not isinstance(values, dict):
+        raise ValueError(f"expected a mapping of field names for {type(msg).__name__}, got {values!r}")
+    fields = msg.get_fields_and_field_types()
+    for name, value in values.items():
+        if name not in fields:
+            raise ValueError(f"{type(msg).__name__} has no field '{name}'")
+        current = getattr(msg, name)
+        try:
+            if hasattr(current, "get_fields_and_field_types"):  # a nested message
+                fill_message(current, value)
+                continue
+            setattr(msg, name, _converted(value, current, fields[name]))
+        except (AssertionError, TypeError, ValueError, OverflowError) as err:
+            raise ValueError(f"field '{name}' ({fields[name]}): {str(err).splitlines()[0] if str(err) else value!r}") \
+                from None
+    return msg
+
+
+def _converted(value: Any, current: Any, field_type: str) -> Any:
+    """`value` as the type of the field's current value."""
+    if isinstance(current, bool):
+        if not isinstance(value, bool):
+            raise ValueError(f"expected true or false, got {value!r}")
+        return value
+    if isinstance(current, float):
+        return float(value)
+    if isinstance(current, int):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f"expected an integer, got {value!r}")
+        return value
+    if isinstance(current, str):
+        return str(value)
+    if not isinstance(value, (list, tuple)):
+        raise ValueError(f"expected a list, got {value!r}")
+    if isinstance(current, array.array):
+        return array.array(current.typecode, value)
+    if isinstance(current, np.ndarray):
+        return np.array(value, dtype=current.dtype)
+    item = field_type[len("sequence<"):-1].split(",")[0] if field_type.startswith("sequence<") \
+        else field_type.rpartition("[")[0]
+    if "/" in item:  # messages
+        cls = message_class(_type_name(item))
+        return [fill_message(cls(), v) for v in value]
+    return list(value)
 
 
 def _type_name(name: str) -> str:

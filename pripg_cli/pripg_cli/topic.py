@@ -1,4 +1,4 @@
-"""`ros2 topic list|info|echo|hz` over rclpy's graph API, printed as ros2cli prints them."""
+"""`ros2 topic list|info|echo|hz|pub` over rclpy's graph API, printed as ros2cli prints them."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from collections import deque
 from typing import Any
 
 from .graph import CliError, GraphNode, absolute, add_discovery_arguments, run_verb
-from .message_yaml import DEFAULT_TRUNCATE_LENGTH, message_class, to_plain, to_yaml
+from .message_yaml import DEFAULT_TRUNCATE_LENGTH, fill_message, message_class, to_plain, to_yaml
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -57,6 +57,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--timeout", type=float, default=None, help="exit after this many seconds")
     add_discovery_arguments(p)
     p.set_defaults(func=cmd_hz)
+
+    p = verbs.add_parser("pub", help="Publish a message to a topic", formatter_class=fmt)
+    p.add_argument("topic_name", help="name of the ROS topic to publish to (e.g. '/chatter')")
+    p.add_argument("message_type", help="type of the ROS message (e.g. 'std_msgs/msg/String')")
+    p.add_argument("values", nargs="?", default="{}",
+                   help="values to fill the message with in YAML format, e.g. '{data: hello}'")
+    p.add_argument("-r", "--rate", type=float, default=1.0, help="publishing rate in Hz")
+    p.add_argument("-p", "--print", dest="print_nth", type=int, default=1,
+                   help="print every N-th published message (0: none)")
+    once = p.add_mutually_exclusive_group()
+    once.add_argument("-1", "--once", action="store_true", help="publish one message and exit")
+    once.add_argument("-t", "--times", type=int, default=0, help="publish this many times and then exit")
+    p.add_argument("-w", "--wait-matching-subscriptions", dest="wait_matching", type=int, default=None,
+                   help="wait until this many subscriptions match before publishing (default: 1 with "
+                   "--once/--times, else 0)")
+    p.add_argument("--keep-alive", type=float, default=0.1,
+                   help="seconds to keep publishing's node alive after the last message")
+    p.add_argument("--qos-reliability", choices=["reliable", "best_effort"], default="reliable",
+                   help="quality of service reliability of the publisher")
+    p.add_argument("--qos-durability", choices=["volatile", "transient_local"], default="volatile",
+                   help="quality of service durability of the publisher")
+    p.add_argument("--qos-depth", type=int, default=1, help="queue size of the publisher")
+    p.set_defaults(func=cmd_pub)
     return parser
 
 
@@ -221,3 +244,51 @@ def cmd_hz(args: argparse.Namespace) -> None:
                 text = window.report()
                 if text is not None:
                     print(text, flush=True)
+
+
+# ---------------------------------------------------------------------------------- pub
+def cmd_pub(args: argparse.Namespace) -> None:
+    import yaml
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    topic = absolute(args.topic_name)
+    if args.rate <= 0:
+        raise CliError(f"rate must be greater than zero, got {args.rate}")
+    times = 1 if args.once else args.times
+    if times < 0:
+        raise CliError(f"--times must be >= 0, got {args.times}")
+    try:
+        cls = message_class(args.message_type)
+        data = yaml.safe_load(args.values)
+    except ValueError as err:
+        raise CliError(str(err)) from None
+    except yaml.YAMLError as err:
+        raise CliError(f"the passed value is not valid YAML: {str(err).splitlines()[0]}") from None
+    try:
+        msg = fill_message(cls(), {} if data is None else data)
+    except ValueError as err:
+        raise CliError(f"Failed to populate field: {err}") from None
+    qos = QoSProfile(depth=max(1, args.qos_depth),
+                     reliability=ReliabilityPolicy.RELIABLE if args.qos_reliability == "reliable"
+                     else ReliabilityPolicy.BEST_EFFORT,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL if args.qos_durability == "transient_local"
+                     else DurabilityPolicy.VOLATILE)
+    wait = args.wait_matching if args.wait_matching is not None else (1 if times else 0)
+    with GraphNode() as g:
+        pub = g.node.create_publisher(cls, topic, qos)
+        if wait > 0:
+            print(f"Waiting for at least {wait} matching subscription(s)...", flush=True)
+            g.spin_until(lambda: pub.get_subscription_count() >= wait, None)
+        print("publisher: beginning loop", flush=True)
+        count, period = 0, 1.0 / args.rate
+        next_time = time.monotonic()
+        while True:
+            count += 1
+            pub.publish(msg)
+            if args.print_nth and (count - 1) % args.print_nth == 0:
+                print(f"publishing #{count}: {msg!r}\n", flush=True)
+            if times and count >= times:
+                g.spin_for(args.keep_alive)
+                return
+            next_time += period
+            g.spin_for(max(0.0, next_time - time.monotonic()))

@@ -73,7 +73,7 @@ class Param:
 
 TWO_PI = 2 * math.pi
 PARAMS: dict[str, Param] = {
-    "policy": Param("", "policy file (pripg-policy-v1)"),
+    "policy": Param("", "policy file: pripg-policy-v1 (.pt) or its ONNX export (.onnx, run by onnxruntime)"),
     "goal": Param(list(PAPER_GOAL), "goal X Y (m)"),
     "pose_topic": Param(topics.POSE, "PoseStamped topic"),
     "rate": Param(50.0, "control rate (Hz)", (1.0, 1000.0)),

@@ -12,13 +12,20 @@ The deployment action is the deterministic one: u_t = scale * tanh(mu_theta(s_t)
 (~0.2-0.4 ms here), so the loaded weights are also run as a float32 numpy MLP (~30 us); the
 numpy forward is used only if it matches act_deterministic on random probe observations
 (atol 1e-5), otherwise the torch actor is called.
+
+A file ending in .onnx (`export --onnx`, pripg_learner_node/modules/onnx_export.py) runs in
+onnxruntime instead (OnnxDeployPolicy): its metadata (format "pripg-policy-onnx-v1") gives the
+dimensions and action bounds, which get the same checks, and its input and output must be
+(batch, obs_dim) and (batch, action_dim).
 """
 
 from __future__ import annotations
 
+import json
 import math
 import os
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -123,12 +130,76 @@ def _check(cond: bool, path: str, what: str) -> None:
         raise PolicyLoadError(f"{path}: {what}")
 
 
-def load_deploy_policy(path: str | os.PathLike, spec: PolicySpec = PolicySpec()) -> DeployPolicy:
-    """Load and check a policy file; PolicyLoadError (one line) on any problem."""
+class OnnxDeployPolicy:
+    """An exported actor run by onnxruntime: `policy(s) -> u`, as DeployPolicy."""
+
+    backend = "onnxruntime"
+
+    def __init__(self, session, meta: dict) -> None:
+        self.session = session
+        self.meta = meta
+        self.obs_dim = int(meta["obs_dim"])
+        self.action_dim = int(meta["action_dim"])
+        self.action_low = np.asarray(meta["action_low"], dtype=np.float64)
+        self.action_high = np.asarray(meta["action_high"], dtype=np.float64)
+        self._input = session.get_inputs()[0].name
+        self._obs = np.zeros((1, self.obs_dim), dtype=np.float32)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """The model's action for one observation, float64 (action_dim,), clipped to the bounds."""
+        obs = np.asarray(obs, dtype=np.float64).reshape(-1)
+        if obs.shape != (self.obs_dim,):
+            raise ValueError(f"observation must have shape ({self.obs_dim},), got {obs.shape}")
+        if not np.all(np.isfinite(obs)):
+            raise ValueError("observation is not finite")
+        self._obs[0] = obs
+        u = np.asarray(self.session.run(None, {self._input: self._obs})[0], dtype=np.float64).reshape(-1)
+        if u.shape != (self.action_dim,) or not np.all(np.isfinite(u)):
+            raise ValueError("policy produced a non-finite action")
+        return np.clip(u, self.action_low, self.action_high)
+
+
+def _load_onnx(path: str) -> tuple[object, dict]:
+    """(onnxruntime session, meta of the model's metadata); PolicyLoadError on any problem."""
+    import onnxruntime
+
+    if not Path(path).is_file():
+        raise PolicyLoadError(f"policy not found: {path}")
+    options = onnxruntime.SessionOptions()
+    options.intra_op_num_threads = options.inter_op_num_threads = 1
+    try:
+        session = onnxruntime.InferenceSession(path, options, providers=["CPUExecutionProvider"])
+    except Exception as exc:  # onnxruntime's own errors: not a model, or one it cannot run
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise PolicyLoadError(f"{path}: not an ONNX model onnxruntime can run ({msg[:200]})") from None
+    props = session.get_modelmeta().custom_metadata_map
+    _check(props.get("format") == "pripg-policy-onnx-v1", path,
+           "not a PriPG-RL ONNX policy (no format pripg-policy-onnx-v1 in its metadata: write it with "
+           "`ros2 run pripg_learner_node export`)")
+    try:
+        meta = {"obs_dim": int(props["obs_dim"]), "action_dim": int(props["action_dim"]),
+                "action_low": json.loads(props["action_low"]), "action_high": json.loads(props["action_high"]),
+                "algo": props.get("algo", ""), "env_steps": int(props.get("env_steps", 0))}
+    except (KeyError, TypeError, ValueError):
+        raise PolicyLoadError(f"{path}: its metadata lacks the dimensions or action bounds") from None
+    inputs, outputs = session.get_inputs(), session.get_outputs()
+    _check(len(inputs) == 1 and len(outputs) >= 1 and list(inputs[0].shape)[1:] == [meta["obs_dim"]]
+           and list(outputs[0].shape)[1:] == [meta["action_dim"]], path,
+           "the model's input and output are not (batch, obs_dim) and (batch, action_dim)")
+    return session, meta
+
+
+def load_deploy_policy(path: str | os.PathLike, spec: PolicySpec = PolicySpec()) -> DeployPolicy | OnnxDeployPolicy:
+    """Load and check a policy file (.pt, or .onnx run by onnxruntime); PolicyLoadError (one
+    line) on any problem."""
     torch.set_num_threads(1)
     path = str(path)
+    onnx = path.lower().endswith(".onnx")
     try:
-        actor, meta = load_policy(path, device="cpu")
+        if onnx:
+            session, meta = _load_onnx(path)
+        else:
+            actor, meta = load_policy(path, device="cpu")
     except PolicyLoadError:
         raise
     except CheckpointError as exc:
@@ -149,6 +220,8 @@ def load_deploy_policy(path: str | os.PathLike, spec: PolicySpec = PolicySpec())
     m = spec.max_abs_action
     _check(all(-m - 1e-6 <= v <= m + 1e-6 for v in low + high), path,
            f"action bounds {low}..{high} exceed the task's +-{m} m/s")
+    if onnx:
+        return OnnxDeployPolicy(session, meta)
     # The actor's scale/bias buffers come from the state_dict: they must match the bounds.
     scale = actor.action_scale.detach().double().numpy()
     bias = actor.action_bias.detach().double().numpy()

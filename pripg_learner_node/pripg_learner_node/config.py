@@ -208,6 +208,8 @@ class RunConfig:
             0.82-0.88x the env steps/s of one (side by side, 16k-step runs).
         progress: show a tqdm progress bar.
         tensorboard: also write TensorBoard events.
+        model_card: at the end of a finished run (`train`), evaluate its policy file and write
+            <run_dir>/checkpoints/MODEL_CARD.md (runners/model_card.py).
         network: the actor and critic networks.
         sac: SAC, the base of every off-policy learner here.
         p2p: what P2P-SAC adds (Section V).
@@ -231,6 +233,7 @@ class RunConfig:
     update_thread: bool = True
     progress: bool = True
     tensorboard: bool = True
+    model_card: bool = True
     network: NetworkConfig = field(default_factory=NetworkConfig)
     sac: SACConfig = field(default_factory=SACConfig)
     p2p: P2PSACConfig = field(default_factory=P2PSACConfig)

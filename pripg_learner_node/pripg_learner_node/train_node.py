@@ -413,13 +413,62 @@ def make_trainer(flags: argparse.Namespace) -> LearnerNode | InProcessTraining:
     return InProcessTraining(flags) if flags.in_process else LearnerNode(flags)
 
 
-def train(trainer: LearnerNode | InProcessTraining, stop: list[str]) -> int:
-    """Train, then print the run's summary as one JSON line; exit code 0 (3: the sim nodes
-    stopped answering, a network partition: the checkpoint resumes the run). The Runner's own
-    SIGINT handler takes SIGINT and SIGTERM while it trains (it stops after the step and saves
-    the checkpoints: summary "interrupted"); before that, either signal stops the start-up."""
+def write_model_card(trainer: LearnerNode | InProcessTraining, result: dict, argv: Sequence[str]) -> Path | None:
+    """<run>/checkpoints/MODEL_CARD.md (runners/model_card.py) for the run's best policy file:
+    `evaluate` runs on it with the command the card states (the run's episode length, the
+    standard spawns of seed 0), and the card holds those numbers. None when the run has no best
+    policy (eval_every = 0: no evaluations)."""
+    import contextlib
+    import shlex
+
+    from pripg_learner_node import evaluate_node
+    from pripg_learner_node.runners import model_card
+
+    config, flags = trainer.config, trainer.flags
+    folder = Path(config.run_dir) / "checkpoints"
+    policy = folder / "policy_best.pt"
+    if not policy.is_file():
+        return None
+    episodes = config.eval_episodes
+    args = ["--policy", policy.name, "--backend", flags.backend, "--episodes", str(episodes), "--seed", "0",
+            "--num-envs", str(min(config.num_envs, episodes)), "--t-max", str(trainer.configs.sections["task"].t_max)]
+    eval_flags = evaluate_node.build_parser().parse_args(
+        [*args, "--no-progress", "--out", str(Path(config.run_dir) / "model_card_eval")])
+    eval_flags.policy = [str(policy)]
+    with contextlib.redirect_stdout(sys.stderr):  # stdout ends with the run's JSON summary
+        out = evaluate_node.run(eval_flags)
+    evaluation = json.loads((out / "metrics.json").read_text())["methods"][0]["summary"]
+    from pripg_learner_node.modules.policy_file import load_policy
+
+    _, meta = load_policy(policy)
+    net = config.network
+    card = model_card.ModelCard(
+        policy=policy.name, algo=config.algo, backend=flags.backend,
+        protocol=flags.resume and f"resumed run {flags.resume}" or str(flags.config or ("paper" if flags.paper else "cpu")),
+        total_steps=config.total_steps, env_steps=int(meta.get("env_steps", 0)), seed=config.seed,
+        num_envs=config.num_envs, commit=model_card.git_commit(Path(__file__)),
+        evaluation={k: (float("nan") if v is None else v) for k, v in evaluation.items()},
+        evaluation_episodes=episodes,
+        evaluate_command="ros2 run pripg_learner_node evaluate " + shlex.join(args),
+        train_command="ros2 run pripg_learner_node train " + shlex.join(argv),
+        settings={"network": f"{list(net.hidden_sizes)} {net.activation}", "run folder": config.run_dir},
+        training_eval=result.get("best_eval"), training_eval_episodes=episodes,
+        wall_time_s=float(result.get("wall_time_s", float("nan"))))
+    return model_card.write(folder, card)
+
+
+def train(trainer: LearnerNode | InProcessTraining, stop: list[str], argv: Sequence[str] = ()) -> int:
+    """Train, then write the model card (a finished run) and print the run's summary as one
+    JSON line; exit code 0 (3: the sim nodes stopped answering, a network partition: the
+    checkpoint resumes the run). The Runner's own SIGINT handler takes SIGINT and SIGTERM while
+    it trains (it stops after the step and saves the checkpoints: summary "interrupted");
+    before that, either signal stops the start-up."""
     result = trainer.train()
     plot_training_curves(trainer.config)
+    if not result.get("interrupted") and trainer.config.model_card:
+        card = write_model_card(trainer, result, argv)
+        if card is not None:
+            log.info("model card: %s", card)
     summary = {k: v for k, v in result.items() if k != "recent"} | {"recent": result.get("recent", {})}
     print(json.dumps({"run_dir": trainer.config.run_dir, **summary}, default=float))
     if result.get("stopped"):  # the sims stopped answering: a checkpoint to resume from, exit 3
@@ -434,6 +483,7 @@ def _log_to_stderr(flags: argparse.Namespace) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
     return entry.run_node("train", make_trainer, build_parser(), argv, (ValueError, RuntimeError, FileNotFoundError),
-                          loop=train, before_init=_log_to_stderr, uses_ros=lambda flags: not flags.in_process,
-                          interrupt=True)
+                          loop=lambda trainer, stop: train(trainer, stop, argv), before_init=_log_to_stderr,
+                          uses_ros=lambda flags: not flags.in_process, interrupt=True)

@@ -5,7 +5,8 @@ and a planner when its plan service answers discovery. Missing ones are started 
 processes with `ros2 run`, in their own process group (so a Ctrl-C in the terminal reaches
 the learner first, which saves its checkpoint and then stops them), and with a parent-death
 signal (so they never outlive a killed learner), on the CPUs `node_cpus` where given
-(cpu_pinning.py). stop() ends them: SIGINT, then SIGKILL.
+(cpu_pinning.py). stop() ends them: SIGINT, then SIGKILL. `ros2 launch` on the pip route
+(pripg_cli/launch.py) starts the nodes of a launch file through the same launcher.
 """
 
 from __future__ import annotations
@@ -16,9 +17,11 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 log = logging.getLogger(__name__)
 _PR_SET_PDEATHSIG = 1
@@ -41,6 +44,7 @@ class GraphLauncher:
         self.log_dir = Path(log_dir)
         self.node_cpus = node_cpus
         self.children: list[tuple[str, subprocess.Popen]] = []
+        self.readers: list[threading.Thread] = []  # the threads that copy echoed output
 
     def _in_child(self) -> None:  # between fork and exec: every thread of the node inherits it
         _die_with_parent()
@@ -51,15 +55,23 @@ class GraphLauncher:
         ros_args = ["--ros-args", "-r", f"__ns:=/{namespace.strip('/')}"] if namespace.strip("/") else []
         self.start_argv(name, [ros2_executable(), "run", package, executable, *args, *ros_args])
 
-    def start_argv(self, name: str, argv: list[str]) -> None:
-        """Start any command as a child node process (own process group, dies with us)."""
+    def start_argv(self, name: str, argv: list[str], echo: Callable[[str], None] | None = None) -> subprocess.Popen:
+        """Start any command as a child node process (own process group, dies with us). Its
+        output goes to <log_dir>/<name>.log and, with `echo`, also line by line to echo(line)."""
         self.log_dir.mkdir(parents=True, exist_ok=True)
         logfile = open(self.log_dir / f"{name}.log", "w")
         log.info("starting %s: %s (log: %s)", name, " ".join(argv), logfile.name)
-        proc = subprocess.Popen(argv, stdout=logfile, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                start_new_session=True, preexec_fn=self._in_child)
-        logfile.close()
+        proc = subprocess.Popen(argv, stdout=logfile if echo is None else subprocess.PIPE, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL, start_new_session=True, preexec_fn=self._in_child)
+        if echo is None:
+            logfile.close()
+        else:
+            reader = threading.Thread(target=_copy_lines, args=(proc.stdout, logfile, echo), daemon=True,
+                                      name=f"output-{name}")
+            reader.start()
+            self.readers.append(reader)
         self.children.append((name, proc))
+        return proc
 
     def check_alive(self) -> None:
         for name, proc in self.children:
@@ -79,7 +91,20 @@ class GraphLauncher:
                 log.warning("%s did not stop on SIGINT: killing it", name)
                 os.killpg(proc.pid, signal.SIGKILL)
                 proc.wait(timeout=5)
+        for reader in self.readers:  # the last lines of the children that echo
+            reader.join(timeout=2.0)
         self.children.clear()
+        self.readers.clear()
+
+
+def _copy_lines(stream: IO[bytes], logfile: IO[str], echo: Callable[[str], None]) -> None:
+    """A child's output, line by line, into its log file and to echo(line)."""
+    with stream, logfile:
+        for raw in stream:
+            line = raw.decode(errors="replace").rstrip("\n")
+            logfile.write(line + "\n")
+            logfile.flush()
+            echo(line)
 
 
 def wait_for_recorder(node: Any, executor: Any, topic: str, timeout: float, launcher: GraphLauncher) -> None:

@@ -21,9 +21,11 @@ log = logging.getLogger(__name__)
 
 class MetricsWriter:
     def __init__(self, run_dir: str | os.PathLike, tensorboard: bool = True,
-                 sinks: tuple = ()) -> None:
+                 sinks: tuple = (), purge_step: int | None = None) -> None:
         """sinks: callables sink(group, env_step, row) that also get every row (e.g. the
-        learner node's publisher of pripg_msgs/TrainingMetrics)."""
+        learner node's publisher of pripg_msgs/TrainingMetrics). purge_step (a resumed run:
+        its checkpoint's env step + 1): TensorBoard hides the events an earlier attempt logged
+        at that step or later, as truncate_after drops them from the CSVs."""
         self.run_dir = Path(run_dir)
         self.sinks = tuple(sinks)
         self.run_dir.mkdir(parents=True, exist_ok=True)
@@ -32,7 +34,7 @@ class MetricsWriter:
         if tensorboard:
             try:
                 from torch.utils.tensorboard import SummaryWriter
-                self._tb = SummaryWriter(log_dir=str(self.run_dir / "tensorboard"))
+                self._tb = SummaryWriter(log_dir=str(self.run_dir / "tensorboard"), purge_step=purge_step)
             except Exception as exc:  # tensorboard not installed or not importable
                 log.warning("TensorBoard disabled: %s", exc)
 

@@ -205,8 +205,8 @@ class Runner:
         # atomically: a Ctrl-C during the write (or on --resume) must not leave half a config
         write_text_atomically(self.run_dir / "config.json",
                               json.dumps(self.config.to_dict() | self.sections, indent=2))
-        writer = MetricsWriter(self.run_dir, tensorboard=self.config.tensorboard,
-                               sinks=self.metrics_sinks)
+        writer = MetricsWriter(self.run_dir, tensorboard=self.config.tensorboard, sinks=self.metrics_sinks,
+                               purge_step=self.env_steps + 1 if resume else None)
         if resume and (dropped := writer.truncate_after(self.env_steps)):
             log.info("dropped %d CSV rows logged after the checkpoint's %d env steps", dropped, self.env_steps)
         old_handler = self._install_sigint()

@@ -1,0 +1,17 @@
+"""`colcon test` of pripg_planner_node: its part of the repository's suite (tests/suite_parts.py)."""
+
+import sys
+from pathlib import Path
+
+import pytest
+
+TESTS = Path(__file__).resolve().parents[2] / "tests"  # through ros_ws/src/pripg_planner_node, the link
+
+
+def test_pripg_planner_node_part_of_the_suite():
+    if not (TESTS / "suite_parts.py").is_file():
+        pytest.skip(f"no repository tests/ beside this package ({TESTS})")
+    sys.path.insert(0, str(TESTS))
+    from suite_parts import run_part
+
+    assert run_part("pripg_planner_node") == 0
