@@ -302,14 +302,16 @@ def test_service_list_and_type(sim, reap):
 
 
 def _response(lines: list[str]) -> str:
+    """The response line of `service call` (after any 'waiting for service' lines)."""
+    lines = [line for line in lines if line != "waiting for service to become available..."]
     assert lines[0].startswith("requester: making request: "), lines
     return lines[lines.index("response:") + 1]
 
 
 def test_service_call_sim_state_and_plan(sim, reap):
     lines = _lines(ros2("service", "call", "/pripg/sim_state", "pripg_msgs/srv/SimState", "{op: 0, step: -1}"))
-    assert lines[0].startswith("requester: making request: pripg_msgs.srv.SimState_Request(op=0, step=-1")
     state = _response(lines)
+    assert "requester: making request: pripg_msgs.srv.SimState_Request(op=0, step=-1, state=[])" in lines
     assert state.startswith("pripg_msgs.srv.SimState_Response(ok=True, message=''") and f"num_envs={B}" in state
     # the type from the graph, an integer into the float32 budget_s
     plan = _response(_lines(ros2("service", "call", "/pripg/plan", f"{{step: 0, num_envs: {B}, budget_s: 0}}")))

@@ -1,6 +1,6 @@
 <?xml version="1.0"?>
 <!-- Record the training graph's topics (the root namespace's sim and planner, and the learner's
-     metrics) to a rosbag2 MCAP bag, as `train --record` does; Ctrl-C closes the bag.
+     metrics) to a rosbag2 MCAP bag, as the record flag of train does; Ctrl-C closes the bag.
      `ros2 launch pripg_bag record.launch.xml bag:=runs/bag1` -->
 <launch>
   <arg name="bag" description="bag directory to create (must not exist)"/>

@@ -69,8 +69,14 @@ def _nested_type(line: str, package: str) -> str | None:
 
 
 def _strip(line: str) -> str:
-    """A line without its comment (a '#' outside a string default is a comment start)."""
-    return line.split("#", 1)[0].rstrip() if "'" not in line and '"' not in line else line.rstrip()
+    """A line without its comment (a '#' outside a quoted string default starts one)."""
+    quote = None
+    for k, ch in enumerate(line):
+        if quote is None and ch == "#":
+            return line[:k].rstrip()
+        if ch in "'\"":
+            quote = None if quote == ch else (ch if quote is None else quote)
+    return line.rstrip()
 
 
 def expand(lines: list[str], package: str, depth: int, comments: bool, out: list[str]) -> None:

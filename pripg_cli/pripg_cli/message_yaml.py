@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import array
 import importlib
+import math
 import sys
 from typing import Any
 
@@ -20,6 +21,8 @@ import numpy as np
 import yaml
 
 DEFAULT_TRUNCATE_LENGTH = 128
+_INT_RANGES = {f"{sign}int{bits}": ((0, 2**bits - 1) if sign else (-(2 ** (bits - 1)), 2 ** (bits - 1) - 1))
+               for sign in ("", "u") for bits in (8, 16, 32, 64)} | {"octet": (0, 255), "char": (0, 255)}
 
 
 def message_class(type_name: str) -> Any:
@@ -88,6 +91,9 @@ def _converted(value: Any, current: Any, field_type: str) -> Any:
     if isinstance(current, int):
         if isinstance(value, bool) or not isinstance(value, int):
             raise ValueError(f"expected an integer, got {value!r}")
+        low, high = _INT_RANGES.get(field_type, (-math.inf, math.inf))
+        if not low <= value <= high:
+            raise ValueError(f"{value} is outside [{low}, {high}]")
         return value
     if isinstance(current, str):
         return str(value)

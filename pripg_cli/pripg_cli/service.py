@@ -118,15 +118,13 @@ def cmd_call(args: argparse.Namespace) -> None:
             raise CliError(str(err)) from None
         request = _request(cls, values)
         client = g.node.create_client(cls, name)
-        waited = False
-        while not client.service_is_ready():
-            if not waited:
-                print("waiting for service to become available...", flush=True)
-                waited = True
+        while True:  # as ros2cli: a line for every second without the service
             left = None if deadline is None else deadline - time.monotonic()
-            if left is not None and left <= 0:
+            if g.spin_until(client.service_is_ready, 1.0 if left is None else max(0.0, min(1.0, left))):
+                break
+            if left is not None and left <= 1.0:
                 raise CliError(f"service '{name}' did not become available within {args.timeout} s")
-            g.spin_until(client.service_is_ready, 1.0 if left is None else min(1.0, left))
+            print("waiting for service to become available...", flush=True)
         g.spin_for(0.2)  # the server's match of our response reader (see RESEND_AFTER_S)
         while True:
             print(f"requester: making request: {request!r}\n", flush=True)

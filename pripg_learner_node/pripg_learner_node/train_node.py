@@ -483,7 +483,7 @@ def _log_to_stderr(flags: argparse.Namespace) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
+    command = list(sys.argv[1:] if argv is None else argv[1:])  # argv, as sys.argv, begins with the program
     return entry.run_node("train", make_trainer, build_parser(), argv, (ValueError, RuntimeError, FileNotFoundError),
-                          loop=lambda trainer, stop: train(trainer, stop, argv), before_init=_log_to_stderr,
+                          loop=lambda trainer, stop: train(trainer, stop, command), before_init=_log_to_stderr,
                           uses_ros=lambda flags: not flags.in_process, interrupt=True)
