@@ -31,6 +31,7 @@ import os
 import re
 import shlex
 import signal
+import subprocess
 import sys
 import threading
 import time
@@ -317,8 +318,8 @@ def run_plan(plan: LaunchPlan) -> int:
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     _say("INFO", "launch", f"All log files can be found below {log_dir}")
     failed = False
+    running: dict[str, tuple[NodeAction, subprocess.Popen]] = {}
     try:
-        running = {}
         for node, argv in zip(plan.nodes, commands):
             proc = launcher.start_argv(node.label, argv,
                                        echo=_echo(node.label) if node.output in ("screen", "both") else None)
@@ -348,6 +349,8 @@ def run_plan(plan: LaunchPlan) -> int:
         launcher.stop(timeout=10.0)
         for s, handler in old.items():
             signal.signal(s, handler)
+    for label, (_node, proc) in running.items():  # those the shutdown stopped
+        _say("INFO", label, f"process has finished [pid {proc.pid}, exit code {proc.returncode}]")
     return 1 if failed else 0
 
 
