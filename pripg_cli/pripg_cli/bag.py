@@ -112,7 +112,7 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 # ----------------------------------------------------------------------- record, play
 def cmd_record(args: argparse.Namespace) -> int:
-    from .record_node import main as record_main
+    from pripg_bag.record_node import main as record_main
 
     if args.all and args.topics:
         raise BagError("give topics or --all, not both")
@@ -124,7 +124,7 @@ def cmd_record(args: argparse.Namespace) -> int:
 
 
 def cmd_play(args: argparse.Namespace) -> int:
-    from .replay_node import main as replay_main
+    from pripg_bag.replay_node import main as replay_main
 
     if not args.rate > 0:
         raise BagError(f"--rate must be > 0, got {args.rate}")
