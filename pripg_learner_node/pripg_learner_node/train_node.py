@@ -444,7 +444,7 @@ def write_model_card(trainer: LearnerNode | InProcessTraining, result: dict, arg
     net = config.network
     card = model_card.ModelCard(
         policy=policy.name, algo=config.algo, backend=flags.backend,
-        protocol=flags.resume and f"resumed run {flags.resume}" or str(flags.config or ("paper" if flags.paper else "cpu")),
+        protocol=f"resumed run {flags.resume}" if flags.resume else str(flags.config or ("paper" if flags.paper else "cpu")),
         total_steps=config.total_steps, env_steps=int(meta.get("env_steps", 0)), seed=config.seed,
         num_envs=config.num_envs, commit=model_card.git_commit(Path(__file__)),
         evaluation={k: (float("nan") if v is None else v) for k, v in evaluation.items()},
