@@ -1,9 +1,9 @@
 """Sim-in-the-loop: the deploy node drives the Go2 stand-in to the goal.
 
-test_trained_policy_...: the policy is tests/data/trained_policy.pt, the best checkpoint of the
-default training run (`ros2 run pripg_learner_node train --out runs/cpu-default-s0`, P2P-SAC
-on the MuJoCo arena, 300k steps; its checkpoints/policy_best.pt copied as it is). It drives the
-MuJoCo Go2 stand-in in real time from a lower-half spawn, through the cylinders, to the goal.
+test_trained_policy_...: the policy is the shipped one, policies/p2p_sac_go2_cpu/policy_best.pt,
+the best checkpoint of `make train` (P2P-SAC on the MuJoCo arena, the CPU protocol, 300k steps;
+its MODEL_CARD.md beside it). It drives the MuJoCo Go2 stand-in in real time from a lower-half
+spawn, through the cylinders, to the goal.
 
 test_deploy_node_drives_...: the hand-built goal-seeking TEST policy (demo_policy.py; not
 trained) on the kinematic stand-in with noisy poses, dropouts and a heading error the yaw hold
@@ -26,7 +26,7 @@ from std_msgs.msg import String
 from pripg_deploy_node.demo_policy import write_demo_policy
 
 RELIABLE = QoSProfile(depth=500, reliability=ReliabilityPolicy.RELIABLE)
-TRAINED_POLICY = Path(__file__).resolve().parent / "data" / "trained_policy.pt"
+TRAINED_POLICY = Path(__file__).resolve().parents[1] / "policies" / "p2p_sac_go2_cpu" / "policy_best.pt"
 
 
 def test_trained_policy_drives_the_mujoco_standin_from_the_lower_half_to_the_goal(processes, ros):

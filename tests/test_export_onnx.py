@@ -135,3 +135,19 @@ def test_a_finished_run_writes_a_model_card_whose_command_reproduces_it(tmp_path
         else:
             digits = len(cell.split(".")[1]) if "." in cell else 0
             assert f"{value:.{digits}f}" == cell, (title, cell, value)
+
+
+def test_the_shipped_policy_its_card_and_its_onnx_export_agree():
+    """policies/p2p_sac_go2_cpu: the policy of `make train`, its MODEL_CARD.md and its ONNX export
+    (`export --policy policy_best.pt --onnx policy_best.onnx`) describe the same policy."""
+    folder = Path(__file__).resolve().parents[1] / "policies" / "p2p_sac_go2_cpu"
+    actor, meta = load_policy(folder / "policy_best.pt")
+    card = (folder / "MODEL_CARD.md").read_text()
+    assert f"| env steps | {meta['env_steps']} of this policy file, 300000 in the run |" in card
+    assert "| algorithm | p2p_sac |" in card and "| protocol | cpu |" in card and "| seed | 0 |" in card
+    row = next(line for line in card.splitlines() if line.startswith("| `evaluate`, 16 episodes |"))
+    assert row.split("|")[2].strip() == "100.0"  # success %
+    props = onnxruntime.InferenceSession(str(folder / "policy_best.onnx"),
+                                         providers=["CPUExecutionProvider"]).get_modelmeta().custom_metadata_map
+    assert int(props["env_steps"]) == meta["env_steps"] and json.loads(props["eval"]) == meta["eval"]
+    assert max_abs_difference(actor, folder / "policy_best.onnx", 1000) < 1e-5

@@ -19,7 +19,7 @@ import yaml
 from graph_harness import ros2_command
 
 REPO = Path(__file__).resolve().parents[1]
-DATA = Path(__file__).resolve().parent / "data"
+SHIPPED = REPO / "policies" / "p2p_sac_go2_cpu"
 
 
 def launch(*args: str, timeout: float = 180, log_dir: Path | None = None) -> subprocess.CompletedProcess:
@@ -65,9 +65,9 @@ def test_launch_train_runs_the_training_graph_to_its_end(tmp_path):
 @pytest.mark.graph
 def test_launch_deploy_drives_the_standin_to_the_goal(tmp_path):
     """deploy.launch.xml standin:=true: the kinematic stand-in from its parameter file's start
-    (0, -1.2), and go2 with the trained fixture policy, which stops at the goal and so ends the
-    launch; the stand-in is stopped with it."""
-    result = launch("pripg_deploy_node", "deploy.launch.xml", f"policy:={DATA / 'trained_policy.pt'}",
+    (0, -1.2), and go2 with the shipped policy's ONNX export, which stops at the goal and so
+    ends the launch; the stand-in is stopped with it."""
+    result = launch("pripg_deploy_node", "deploy.launch.xml", f"policy:={SHIPPED / 'policy_best.onnx'}",
                     "standin:=true", "standin_backend:=kinematic", log_dir=tmp_path / "log", timeout=120)
     out = result.stdout
     assert result.returncode == 0, out[-4000:] + result.stderr[-2000:]

@@ -413,11 +413,12 @@ def make_trainer(flags: argparse.Namespace) -> LearnerNode | InProcessTraining:
     return InProcessTraining(flags) if flags.in_process else LearnerNode(flags)
 
 
-def write_model_card(trainer: LearnerNode | InProcessTraining, result: dict, argv: Sequence[str]) -> Path | None:
+def write_model_card(trainer: LearnerNode | InProcessTraining, result: dict, argv: Sequence[str],
+                     commit: str) -> Path | None:
     """<run>/checkpoints/MODEL_CARD.md (runners/model_card.py) for the run's best policy file:
     `evaluate` runs on it with the command the card states (the run's episode length, the
     standard spawns of seed 0), and the card holds those numbers. None when the run has no best
-    policy (eval_every = 0: no evaluations)."""
+    policy (eval_every = 0: no evaluations). commit: the code's, when the run started."""
     import contextlib
     import shlex
 
@@ -446,11 +447,11 @@ def write_model_card(trainer: LearnerNode | InProcessTraining, result: dict, arg
         policy=policy.name, algo=config.algo, backend=flags.backend,
         protocol=f"resumed run {flags.resume}" if flags.resume else str(flags.config or ("paper" if flags.paper else "cpu")),
         total_steps=config.total_steps, env_steps=int(meta.get("env_steps", 0)), seed=config.seed,
-        num_envs=config.num_envs, commit=model_card.git_commit(Path(__file__)),
+        num_envs=config.num_envs, commit=commit,
         evaluation={k: (float("nan") if v is None else v) for k, v in evaluation.items()},
         evaluation_episodes=episodes,
         evaluate_command="ros2 run pripg_learner_node evaluate " + shlex.join(args),
-        train_command="ros2 run pripg_learner_node train " + shlex.join(argv),
+        train_command=("ros2 run pripg_learner_node train " + shlex.join(argv)).rstrip(),
         settings={"network": f"{list(net.hidden_sizes)} {net.activation}", "run folder": config.run_dir},
         training_eval=result.get("best_eval"), training_eval_episodes=episodes,
         wall_time_s=float(result.get("wall_time_s", float("nan"))))
@@ -463,10 +464,13 @@ def train(trainer: LearnerNode | InProcessTraining, stop: list[str], argv: Seque
     checkpoint resumes the run). The Runner's own SIGINT handler takes SIGINT and SIGTERM while
     it trains (it stops after the step and saves the checkpoints: summary "interrupted");
     before that, either signal stops the start-up."""
+    from pripg_learner_node.runners.model_card import git_commit
+
+    commit = git_commit(Path(__file__))  # the code that trains, before anyone edits it
     result = trainer.train()
     plot_training_curves(trainer.config)
     if not result.get("interrupted") and trainer.config.model_card:
-        card = write_model_card(trainer, result, argv)
+        card = write_model_card(trainer, result, argv, commit)
         if card is not None:
             log.info("model card: %s", card)
     summary = {k: v for k, v in result.items() if k != "recent"} | {"recent": result.get("recent", {})}
