@@ -14,6 +14,7 @@ setup(
         ("share/" + package_name, ["package.xml"]),
     ],
     install_requires=["setuptools"],
+    extras_require={"test": ["pytest"]},  # colcon test runs test/ with pytest
     zip_safe=False,
     maintainer="PriPG-RL maintainers",
     maintainer_email="maintainers@pripg-rl.org",

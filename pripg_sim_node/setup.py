@@ -22,6 +22,7 @@ setup(
         ("lib/" + package_name, sorted(glob("scripts/*"))),
     ],
     install_requires=["setuptools"],
+    extras_require={"test": ["pytest"]},  # colcon test runs test/ with pytest
     zip_safe=False,
     maintainer="PriPG-RL maintainers",
     maintainer_email="maintainers@pripg-rl.org",
