@@ -1,63 +1,16 @@
-"""Training throughput against what two cores allow: the parts of a vector step, their two-core
-bound, and `train` (in-process and through the graph) as a ratio to it, all in one run.
+"""Training throughput against what two cores allow, all measured side by side in one run.
 
-1. Parts, in this process, per vector step of --num-envs envs: the Runner of `train
-   --in-process` (same configuration, MuJoCo backend by default) runs --warmup-steps env steps
-   (past learning_starts, so updates run), then --parts-steps more with each part timed inside
-   Runner.step: the planner (reap_planner_fn: REAP at the default ReapConfig), the update of
-   the chosen algorithm (default p2p_sac), the env step, act. Medians; their sum; the whole
-   Runner.step. The parts run one after the other on this thread (RunConfig.update_thread
-   off), so that each is timed on its own; `train --in-process` below overlaps the update and
-   the env step on two threads.
-2. Two-core bound: max(sum / 2, update, env step, planner) per vector step: with the planner,
-   the sim and the learner in separate processes on two cores, no schedule is faster.
-3. `train --in-process` and `train` through the graph (node processes started by train, over
-   --transports: by default Fast DDS's own, shared memory and UDP, as `make train`), short runs
-   of --train-steps env steps, P2P-SAC immature throughout (its plateau longer than the run),
-   as in the timed parts; the rate is measured from train.csv over the intervals
-   after learning_starts (start-up and the update-free collection excluded). Each as a ratio
-   to the bound: in_process_vs_bound, graph_vs_bound. The update is timed again right before
-   each run (the same agent and replay contents); *_vs_bound_before_run is the median of each
-   run's rate against the bound with that update (the machine's speed drifts between the
-   parts and the runs). *_vs_bound_in_run is the median of each run's rate against the bound
-   from the parts as that run measured them (parts_in_run_ms: its train.csv time/ columns,
-   medians after learning_starts: the update, act, and the planner's own compute time; the env
-   step stays the one timed in step 1, since through the graph the learner sees only its wait
-   for the sims, env_wait), and update_in_run_vs_before is the run's update against the one
-   timed right before it. On Linux, also the CPU time per vector
-   step of each process (cpu_ms_per_vector_step: learner, sim, planner; from /proc, over the
-   same part of the run): through the graph it includes each node's ROS work (messages, the
-   executor), which the bound leaves out; graph_cpu_floor_ms is max(half their sum, the
-   learner's), what two cores allow the graph as it computes, and graph_vs_cpu_floor its
-   rate against that. training_thread_busy: the CPU time of the learner's training thread (its
-   process's main thread, part of "learner") over the wall time of the same steps; near 1
-   through the graph, the learner's thread is the critical path, and what it computes besides
-   the update and act (training_thread_cpu_ms_per_vector_step minus them) is its ROS work.
-   The graph runs are `make train`'s `train` (its defaults: the
-   EventsExecutor, --pin-cpus auto) with --graph-flags added; --compare-flags "--executor single
-   --pin-cpus off" adds graph runs with those flags instead, alternated with the first
-   (graph_compare, and graph_vs_graph_compare: the ratio of their rates).
-4. reap_vs_sim_step (planner ms / env step ms) and p2p_update_vs_sac (the P2P-SAC update over
-   a plain SAC update on the same replay contents, timed alternately in this run, while
-   immature as at the timed steps), and p2p_update_vs_sac_mature: the same once M_t = 1
-   (the schedule run out), where the gate's min_j Q_j(s, u_dagger) costs one more forward of
-   both critics per update. p2p_update_vs_sac_mature_matmul_ratio is the ratio of the two
-   updates' matmul FLOPs (bench_sac_update.py's update_flops and gate_flops, at the agent's
-   sizes): (SAC's + the gate's) / SAC's, 1.126 at the default 2 x 256 and batch 256. Two
-   updates that spent all their time in matmuls at one rate would measure exactly this; the
-   work besides the matmuls (Adam, activations, sampling), mostly the same in both, brings
-   the measured ratio below it. p2p_update_vs_sac_mature_vs_matmul_ratio is the measured
-   ratio over that one: about 1 where the gate costs what its matmuls do.
-
-goals: each goal of the issue that asked for this benchmark (docs/results.md) against its
-figure in this run: REAP at most half the sim step, the P2P-SAC update within 1.1x of plain
-SAC's at the timed steps, the graph at least 0.8 of the bound. The mature update is not one of
-them and has none: the paper's gate needs one more forward of both critics through the updated
-critics (Algorithm line 13), and its matmuls alone are 1.126x SAC's update at the default
-sizes, so no exact implementation comes within 1.1x; its figure is reported beside that ratio.
-
-The load average (os.getloadavg) at the start and the end is part of the JSON: on a shared
-machine the ratios, taken side by side, mean more than the absolute times.
+1. The parts of a vector step (planner, update, env step, act), timed one after the other in
+   this process with the Runner of `train --in-process`, past learning_starts.
+2. The two-core bound: max(sum / 2, update, env step, planner) per vector step.
+3. Short `train --in-process` and `train` (through the graph, as `make train` runs it) runs,
+   their rates from train.csv after learning_starts, as ratios to the bound (in_process_vs_bound,
+   graph_vs_bound; *_in_run against the bound from the run's own time/ columns), and on Linux
+   the CPU time per vector step of each process (cpu_ms_per_vector_step).
+4. reap_vs_sim_step and p2p_update_vs_sac (P2P-SAC's update over plain SAC's, immature and
+   mature, with the matmul FLOP ratio of the two for reference).
+`goals` holds the issue's goals against this run's figures; docs/results.md explains each
+field. The load average at the start and the end is part of the JSON.
 
     .venv/bin/python benchmarks/bench_train_throughput.py --out results/bench/train_throughput.json
     .venv/bin/python benchmarks/bench_train_throughput.py --smoke     # ~1 min, small sizes

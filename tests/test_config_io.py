@@ -117,3 +117,19 @@ def test_descriptions_follow_continuation_lines_and_shared_entries():
     leaves = {leaf.name: leaf for leaf in config_io.leaves(TaskConfig())}
     assert leaves["arena.goal_radius"].value == 0.3 and "success" in leaves["arena.goal_radius"].description
     assert "arena" not in leaves  # sections are not leaves
+
+
+def test_descriptions_are_short_and_undated():
+    """Field descriptions become ROS parameter descriptions and --print-config's comments: one or
+    two sentences of what the field does, nothing dated (measurements live in docs/results.md)."""
+    import re
+
+    from pripg_core.task import TaskConfig
+    from pripg_learner_node.config import GraphConfig, RunConfig
+    from pripg_planner_node.config import ReapConfig
+
+    for config in (TaskConfig(), ReapConfig(), RunConfig(), GraphConfig()):
+        for leaf in config_io.leaves(config):
+            assert leaf.description, f"{type(config).__name__}.{leaf.name} has no description"
+            assert len(leaf.description) <= 300, f"{type(config).__name__}.{leaf.name}: {len(leaf.description)} chars"
+            assert not re.search(r"20[0-9]{2}-[01][0-9]-[0-3][0-9]", leaf.description), leaf.name

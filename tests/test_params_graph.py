@@ -7,6 +7,7 @@ sections to the nodes it starts."""
 from __future__ import annotations
 
 import json
+import re
 import signal
 import subprocess
 from pathlib import Path
@@ -63,9 +64,18 @@ def _parameters(ros, node: str) -> dict:
     return {n: (d, parameter_value_to_python(v)) for n, d, v in zip(names, described, values)}
 
 
+# What a user reads in `ros2 param describe`: one or two sentences, nothing dated.
+MAX_DESCRIPTION = 300
+DATED = re.compile(r"20[0-9]{2}-[01][0-9]-[0-3][0-9]")
+
+
 def _check_described_and_loaded(listed: dict, params: dict) -> None:
     undescribed = [n for n, (d, _) in listed.items() if n not in RCLPY_OWN and not d.description.strip()]
     assert not undescribed, f"parameters without a description: {undescribed}"
+    long = {n: len(d.description) for n, (d, _) in listed.items() if len(d.description) > MAX_DESCRIPTION}
+    assert not long, f"descriptions over {MAX_DESCRIPTION} characters: {long}"
+    dated = [n for n, (d, _) in listed.items() if DATED.search(d.description)]
+    assert not dated, f"descriptions with dated notes: {dated}"
     flat = _flat(params)
     assert set(flat) <= set(listed), f"YAML keys the node does not declare: {set(flat) - set(listed)}"
     for name, value in flat.items():

@@ -112,3 +112,50 @@ def test_every_protocol_has_a_valid_reproduce_section(name):
     assert section["seeds"] and section["table_episodes"] > 0
     argv = [arg for key, value in (section.get("set") or {}).items() for arg in ("--set", f"{key}={json.dumps(value)}")]
     resolve("--config", name, *argv, "--out", "X")  # every override names a real key
+
+
+def test_every_flag_is_an_alias_whose_help_names_its_key_and_default():
+    """One source for every default: the help of each alias flag prints the config key and the
+    default protocol's value of that key (what --print-config prints)."""
+    parser = train_node.build_parser()
+    defaults = train_node._flatten(resolve("--out", "X").to_dict())
+    aliased = {a.dest: a for a in parser._actions if a.dest in train_node.FLAG_KEYS}
+    assert set(aliased) == set(train_node.FLAG_KEYS)
+    own = {"help", "config", "overrides", "paper", "resume", "print_config"}
+    assert {a.dest for a in parser._actions} == own | set(train_node.FLAG_KEYS), "a flag that is no alias"
+    for dest, action in aliased.items():
+        key = train_node.FLAG_KEYS[dest]
+        assert key in defaults, f"--{dest}: {key} is not a configuration key"
+        expected = f"[{key}]" if dest == "out" else f"[{key}; default: {defaults[key]!r}]"
+        assert action.help.endswith(expected), (dest, action.help)
+
+
+def test_print_config_prints_what_config_reads_back(tmp_path, capsys):
+    assert train_node.main(["train", "--print-config", "--backend", "kinematic", "--set", "sac.batch_size=64",
+                            "--out", str(tmp_path / "run")]) == 0
+    text = capsys.readouterr().out
+    printed = tmp_path / "printed.yaml"
+    printed.write_text(text)
+    assert train_node.main(["train", "--print-config", "--config", str(printed)]) == 0
+    assert capsys.readouterr().out == text
+    back = resolve("--config", str(printed))
+    assert back.sections["graph"].backend == "kinematic" and back.root.sac.batch_size == 64
+
+
+def test_resume_keeps_what_the_run_learns_and_takes_how_it_runs(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    written = resolve("--backend", "kinematic", "--no-planner", "--out", str(run))
+    (run / "config.json").write_text(json.dumps(written.to_dict()))
+    back = resolve("--resume", str(run), "--plan-timeout", "2.0", "--no-progress")
+    assert back.sections["graph"].backend == "kinematic" and back.sections["graph"].planner is False
+    assert back.sections["graph"].plan_timeout == 2.0 and back.root.progress is False
+    with pytest.raises(ValueError, match=r"--seed, --algo cannot change|--algo, --seed cannot change"):
+        resolve("--resume", str(run), "--seed", "3", "--algo", "sac")
+
+
+def test_graph_choices_are_the_nodes_own():
+    from pripg_learner_node.config import EXECUTOR_KINDS
+    from pripg_ros import executors
+
+    assert tuple(executors.EXECUTORS) == EXECUTOR_KINDS

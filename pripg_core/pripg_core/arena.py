@@ -43,12 +43,9 @@ class Arena:
         obstacle_radius: physical cylinder radius (paper: 0.23 m).
         goal: goal position (paper: (0, 2.8)).
         goal_radius: success when the robot centre is closer than this (paper: 0.3 m).
-        robot_radius: radius of the disc that stands for the Go2's footprint in the kinematic
-            collision test (distance to a cylinder centre <= obstacle_radius + robot_radius, or
-            to a wall <= robot_radius). The MuJoCo backend uses real contacts instead; there the
-            Go2 (facing +y) first touches a cylinder at 0.567 m from its centre head-on, 0.537 m
-            diagonally and 0.35-0.40 m from the side. 0.32 makes the kinematic crash distance
-            0.23 + 0.32 = 0.55 m, the authors' rule (r + 0.3 + 0.02).
+        robot_radius: radius (m) of the disc that stands for the Go2 in the kinematic collision
+            test (and the planner's margins); the MuJoCo backend uses real contacts. 0.32 gives
+            the authors' crash distance r + 0.3 + 0.02 = 0.55 m.
         spawn_y_max: spawns are drawn with y <= spawn_y_max ("lower half"; the authors' code
             uses y <= 0).
         spawn_clearance: extra distance a spawn keeps beyond the collision distance.

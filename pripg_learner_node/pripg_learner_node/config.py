@@ -65,11 +65,9 @@ class SACConfig:
             then the learner's own actions are uniform random (the planner's are used as usual).
         gradient_steps: gradient updates per vector step once learning has started (the
             Stable-Baselines3 convention train_freq = 1 step, gradient_steps = 1).
-        update_kernel: who runs the update: "autograd" (sac.py's plain autograd update, the
-            reference), "manual" (fast/manual.py, hand-written backward), "compiled"
-            (fast/kernel.py, C; an error where it does not apply) or "auto" (compiled on a
-            CPU where it applies, else manual). "python" is the old name of "manual". Same
-            math either way (tests/test_sac.py); the compiled one is the fastest on a CPU.
+        update_kernel: who runs the same update: "autograd" (algorithms/sac.py, the reference),
+            "manual" (hand-written backward), "compiled" (C, CPU only) or "auto" (compiled
+            where it applies, else manual); "python" is the old name of "manual".
     """
 
     lr: float = 3e-4
@@ -133,11 +131,9 @@ class AccelSACConfig:
 
     Attributes:
         schedule: the plateau-then-decay weight beta_t of the pseudo-label loss.
-        substitute_during_plateau: execute the planner's action (where h = 1) during the plateau,
-            a reading of Beikmohammadi et al.'s prior-policy data collection. Off by default: the
-            paper describes the baseline as the loss and the schedule only, and behaviour
-            substitution is one of P2P-SAC's own mechanisms (`--set accel.substitute_during_plateau=true`
-            gives the variant).
+        substitute_during_plateau: execute the planner's action (where h = 1) during the
+            plateau, a reading of Beikmohammadi et al.'s prior-policy data collection; off by
+            default, as the paper describes the baseline by its loss and schedule only.
     """
 
     schedule: ScheduleConfig = field(
@@ -194,18 +190,12 @@ class RunConfig:
         run_dir: the run folder (config, metrics CSV, TensorBoard, checkpoints).
         control_dt: seconds per env step for the runtime metric (paper: 0.02 s).
         torch_threads: torch.set_num_threads (0 leaves torch's default).
-        flush_denormals: torch.set_flush_denormal(True) on the training thread (x86 FTZ/DAZ:
-            float values below 1.2e-38 computed as 0). Adam's first moments of a weight
-            whose gradient is 0 (a ReLU unit silent on the whole batch) decay through that range,
-            and the CPU computes with such numbers many times slower: with it the update is
-            about 1.2x faster late in a run on the development CPU. False keeps IEEE
-            subnormals.
-        update_thread: in-process (an env without step_async), the SAC family's update on a
-            second thread while the env steps (update_thread.py); False runs it on the main
-            thread, in the same order. Through ROS (RosVectorEnv) the update stays on the main
-            thread: the sim and planner nodes hold the other core there, the executor's
-            Python work and the update's contend for the GIL, and a second thread here gave
-            0.82-0.88x the env steps/s of one (side by side, 16k-step runs).
+        flush_denormals: torch.set_flush_denormal(True) on the training thread: float values
+            below 1.2e-38 compute as 0 (Adam's decaying moments of silent ReLU units otherwise
+            slow the CPU); False keeps IEEE subnormals.
+        update_thread: in-process, run the SAC family's update on a second thread while the env
+            steps (runners/update_thread.py), in the same order; False runs it on the main
+            thread. Through ROS the update stays on the main thread.
         progress: show a tqdm progress bar.
         tensorboard: also write TensorBoard events.
         network: the actor and critic networks.
@@ -249,6 +239,51 @@ class RunConfig:
         """Inverse of to_dict (keys it leaves out keep their defaults); an unknown key or a
         value of the wrong type raises config_io.ConfigError (a ValueError) naming the key."""
         return config_io.from_dict(cls, data)
+
+
+BACKENDS = ("mujoco", "kinematic")
+EXECUTOR_KINDS = ("events", "single")
+PIN_MODES = ("auto", "on", "off")
+
+
+@dataclass
+class GraphConfig:
+    """How `train` runs: the backend, the node graph it drives or starts, or no graph at all.
+
+    Attributes:
+        backend: "mujoco" (the MuJoCo Go2) or "kinematic" (the fast model of the same interface).
+        in_process: no ROS: the env and the REAP planner run in the learner's process.
+        planner: use the REAP planner (false: h = 0 at every step, and no planner is started).
+        sim_namespaces: namespaces of the sim nodes to train on ("" is the root namespace).
+        discovery_timeout: seconds to look for running sim and planner nodes before starting them.
+        step_timeout: seconds a sim may take to answer one step before training stops (exit 3).
+        plan_timeout: seconds to wait for the planner's answer; a later answer counts as h = 0.
+        pin_cpus: "auto" (on a 2-CPU machine with one sim), "on" or "off": pin the training
+            thread to one CPU and the nodes train starts, and the learner's other threads, to the others.
+        executor: rclpy executor of the learner and of the nodes it starts: "events" or "single".
+        record: record the graph's topics to an MCAP bag in this folder ("" : <run>/bag; unset: no bag).
+    """
+
+    backend: str = "mujoco"
+    in_process: bool = False
+    planner: bool = True
+    sim_namespaces: tuple[str, ...] = ("",)
+    discovery_timeout: float = 3.0
+    step_timeout: float = 30.0
+    plan_timeout: float = 0.5
+    pin_cpus: str = "auto"
+    executor: str = "events"
+    record: str | None = None
+
+    def __post_init__(self) -> None:
+        for name, allowed in (("backend", BACKENDS), ("pin_cpus", PIN_MODES), ("executor", EXECUTOR_KINDS)):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"graph.{name} must be one of {', '.join(allowed)}, got {getattr(self, name)!r}")
+        if not self.sim_namespaces:
+            raise ValueError("graph.sim_namespaces needs at least one namespace ('' is the root)")
+        for name in ("discovery_timeout", "step_timeout", "plan_timeout"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"graph.{name} must be > 0, got {getattr(self, name)}")
 
 
 def validate(cfg: RunConfig) -> None:

@@ -26,7 +26,7 @@ from rclpy.node import Node
 
 from pripg_core import config_io
 from pripg_core.atomic_file import write_text_atomically
-from pripg_learner_node.config import ALGORITHMS, RunConfig
+from pripg_learner_node.config import ALGORITHMS, BACKENDS, EXECUTOR_KINDS, PIN_MODES, GraphConfig, RunConfig
 from pripg_learner_node.ros import cpu_pinning
 from pripg_ros import entry, executors
 
@@ -40,89 +40,108 @@ DEFAULT_PROTOCOL, PAPER_PROTOCOL = "cpu", "paper"
 # Seconds after the reset that the learner waits for the planner's first plans (the arena may
 # reach the planner node after the first state; RosPlanner.wait_until_planning).
 PLANNER_READY_TIMEOUT = 10.0
-# Flags that set a field (flag dest -> dotted key); a flag given overrides the protocol file.
+GRAPH_SECTION = "graph"  # GraphConfig: how train runs (backend, the node graph, or in-process)
+# Every flag but --config, --paper, --set, --resume and --print-config is an alias of one key of
+# the configuration (flag dest -> dotted key); the help prints the key and its default.
 FLAG_KEYS = {"algo": "algo", "steps": "total_steps", "num_envs": "num_envs", "seed": "seed",
              "device": "device", "eval_every": "eval_every", "eval_episodes": "eval_episodes",
              "torch_threads": "torch_threads", "update_kernel": "sac.update_kernel",
              "plateau_steps": "p2p.schedule.plateau_steps", "anneal_steps": "p2p.schedule.anneal_steps",
-             "out": "run_dir"}
+             "out": "run_dir", "progress": "progress",
+             "backend": "graph.backend", "in_process": "graph.in_process", "planner": "graph.planner",
+             "sim_namespaces": "graph.sim_namespaces", "discovery_timeout": "graph.discovery_timeout",
+             "step_timeout": "graph.step_timeout", "plan_timeout": "graph.plan_timeout",
+             "pin_cpus": "graph.pin_cpus", "executor": "graph.executor", "record": "graph.record"}
+# What a flag may still change on --resume: how the run is driven, not what it learns.
+RESUME_FLAGS = {"steps", "update_kernel", "progress", "torch_threads", "device",
+                *(d for d, k in FLAG_KEYS.items() if k.startswith("graph."))}
 
 
-class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
-    """Shows each flag's default, except None: the flag then defaults to the protocol file."""
+def _default_values() -> dict[str, Any]:
+    """Dotted key -> value of the default protocol (what the help shows as each flag's default)."""
+    try:
+        data = config_io.load_yaml(find_protocol(DEFAULT_PROTOCOL))
+        data.pop(REPRODUCE_SECTION, None)
+        configs = default_configs().merge(data)
+    except (ValueError, OSError):  # no protocol file found: the dataclasses' own defaults
+        configs = default_configs()
+    return _flatten(configs.to_dict())
 
-    def _get_help_string(self, action: argparse.Action) -> str:
-        return (action.help or "") if action.default is None else super()._get_help_string(action)
+
+def _flatten(data: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in data.items():
+        if isinstance(value, dict):
+            out.update(_flatten(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="ros2 run pripg_learner_node train",
-        formatter_class=_HelpFormatter,
-        description="Train P2P-SAC (paper Algorithm 1) or a baseline on the Go2 arena. Defaults: "
-        "the CPU protocol, config/cpu.yaml (P2P-SAC, MuJoCo Go2, 8 envs, 300k env steps: plateau "
-        "T_p = 80k, annealing T_d = 20k, then maturity; about 5 min on the 2-core development CPU); "
-        "--paper gives the paper's (config/paper.yaml: 1M, T_p = 1e5, T_d = 0). Precedence: the "
-        "protocol file < these flags < --set. The run's config.json holds the resolved configuration.",
+        description="Train P2P-SAC (paper Algorithm 1) or a baseline on the Go2 arena. Defaults: the CPU "
+        "protocol, config/cpu.yaml (P2P-SAC, MuJoCo Go2, 8 envs, 300k env steps); --paper gives the paper's "
+        "(config/paper.yaml). Every flag below [in brackets] is an alias of a configuration key, which --set "
+        "and a protocol file also reach. Precedence: the protocol file < these flags < --set. --print-config "
+        "prints the resolved configuration; each run writes it to its config.json.",
     )
+    defaults = _default_values()
+
+    def alias(*names: str, dest: str, text: str, **kwargs: Any) -> None:
+        key = FLAG_KEYS[dest]
+        shown = "" if dest == "out" else f"; default: {defaults.get(key)!r}"  # run_dir: named per run
+        p.add_argument(*names, dest=dest, default=None, help=f"{text} [{key}{shown}]", **kwargs)
+
     p.add_argument("--config", default=None, metavar="FILE",
                    help="protocol file: a path, or the name of one in the installed config folder "
                    "(smoke, cpu, paper; default: cpu)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override any field of the run (RunConfig: sac.batch_size=128), the planner "
-                   "(reap.max_iterations=5) or the task (task.arena.goal_radius=0.25); VALUE is YAML, "
-                   "checked against the field's type; repeatable")
-    p.add_argument("--algo", choices=ALGORITHMS, default=None,
-                   help="learner (default: the protocol's, p2p_sac)")
-    p.add_argument("--backend", choices=["mujoco", "kinematic"], default="mujoco",
-                   help="the MuJoCo Go2 or the kinematic model of the same interface")
-    p.add_argument("--num-envs", type=int, default=None, help="envs per sim node (default: the protocol's, 8)")
-    p.add_argument("--steps", type=int, default=None,
-                   help="total env steps (default: the protocol's, 300k; --paper 1M)")
-    p.add_argument("--plateau-steps", type=int, default=None,
-                   help="T_p of the maturity schedule; Accelerated SAC's plateau follows, keeping its "
-                   "T_d / T_p (default: the protocol's, 80k)")
-    p.add_argument("--anneal-steps", type=int, default=None,
-                   help="T_d of the maturity schedule (default: the protocol's, 20k; paper: 0)")
-    p.add_argument("--seed", type=int, default=None,
-                   help="seeds python, numpy, torch and the envs (default: the protocol's, 0)")
-    p.add_argument("--device", default=None,
-                   help="cpu, cuda or auto (CUDA when present; default: the protocol's, auto)")
-    p.add_argument("--out", default=None, help="run folder (default runs/<algo>-<backend>-s<seed>-<time>)")
-    p.add_argument("--resume", default=None, metavar="DIR",
-                   help="continue the run in DIR exactly (its config.json)")
+                   help="override any key of the run (sac.batch_size=128), the planner (reap.max_iterations=5), "
+                   "the task (task.arena.goal_radius=0.25) or the graph (graph.plan_timeout=1.0); VALUE is "
+                   "YAML, checked against the field's type; repeatable")
     p.add_argument("--paper", action="store_true", help="the paper's protocol: --config paper")
-    p.add_argument("--eval-every", type=int, default=None,
-                   help="env steps between evaluations (default: the protocol's)")
-    p.add_argument("--eval-episodes", type=int, default=None, help="episodes per evaluation (default: the protocol's)")
-    p.add_argument("--torch-threads", type=int, default=None,
-                   help="torch threads (default: the protocol's, 1: the sim and planner nodes need the other "
-                   "core; 0: torch's default)")
-    p.add_argument("--update-kernel", choices=["autograd", "manual", "compiled", "auto", "python"],
-                   default=None,
-                   help="the SAC update: autograd (sac.py, the reference), manual (hand-written "
-                   "backward), compiled (C, CPU only) or auto (compiled where it applies, else "
-                   "manual; python: the old name of manual). Same math; any can continue another's "
-                   "run (default: the config's, auto)")
-    p.add_argument("--in-process", action="store_true", help="no ROS: env and planner in this process")
-    p.add_argument("--no-planner", action="store_true", help="do not use or start a planner (h = 0)")
-    p.add_argument("--sim-namespaces", nargs="+", default=[""], metavar="NS",
-                   help="namespaces of the sim nodes to train on ('' is the root namespace)")
-    p.add_argument("--discovery-timeout", type=float, default=3.0,
-                   help="seconds to look for running sim/planner nodes before starting them")
-    p.add_argument("--step-timeout", type=float, default=30.0,
-                   help="seconds a sim may take to answer one step before training stops")
-    p.add_argument("--plan-timeout", type=float, default=0.5,
-                   help="seconds to wait for the planner; later answers count as h = 0")
-    p.add_argument("--pin-cpus", dest="pin_cpus", choices=cpu_pinning.MODES, default="auto",
-                   help="pin the learner's training thread to one CPU, and the nodes train starts and the "
-                   "learner's other threads to the others: auto (where this process has exactly 2 CPUs and "
-                   "trains on one sim), on, off (cpu_pinning.py)")
-    executors.add_executor_flag(p, "of the learner and of the sim and planner nodes it starts")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--record", nargs="?", const="", default=None, metavar="DIR",
-                   help="record the training graph's topics (public and privileged, by a separate "
-                   "recorder process) to a rosbag2 MCAP bag (default DIR: <run>/bag)")
+    p.add_argument("--resume", default=None, metavar="DIR",
+                   help="continue the run in DIR exactly (its config.json); only the flags of how it runs "
+                   "(--steps, --update-kernel, --torch-threads, --device, --no-progress and the graph's) may change")
+    p.add_argument("--print-config", action="store_true",
+                   help="print the resolved configuration as YAML (what --config reads back) and exit")
+    alias("--algo", dest="algo", choices=ALGORITHMS, text="learner")
+    alias("--steps", dest="steps", type=int, text="total env steps")
+    alias("--num-envs", dest="num_envs", type=int, text="envs per sim node")
+    alias("--seed", dest="seed", type=int, text="seeds python, numpy, torch and the envs")
+    alias("--device", dest="device", text="cpu, cuda or auto (CUDA when present)")
+    alias("--eval-every", dest="eval_every", type=int, text="env steps between evaluations")
+    alias("--eval-episodes", dest="eval_episodes", type=int, text="episodes per evaluation")
+    alias("--torch-threads", dest="torch_threads", type=int,
+          text="torch threads (1 leaves the other core to the sim and planner nodes; 0: torch's default)")
+    alias("--update-kernel", dest="update_kernel", choices=["autograd", "manual", "compiled", "auto", "python"],
+          text="the SAC update: autograd (the reference), manual, compiled (C, CPU only) or auto; same math")
+    alias("--plateau-steps", dest="plateau_steps", type=int,
+          text="T_p of the maturity schedule; Accelerated SAC's plateau follows, keeping its T_d / T_p")
+    alias("--anneal-steps", dest="anneal_steps", type=int, text="T_d of the maturity schedule")
+    alias("--out", dest="out", text="run folder (unset: runs/<algo>-<backend>-s<seed>-<time>)")
+    alias("--no-progress", dest="progress", action="store_const", const=False, text="no progress bar")
+    alias("--backend", dest="backend", choices=BACKENDS, text="the MuJoCo Go2 or the kinematic model")
+    alias("--in-process", dest="in_process", action="store_const", const=True,
+          text="no ROS: env and planner in this process")
+    alias("--no-planner", dest="planner", action="store_const", const=False,
+          text="do not use or start a planner (h = 0)")
+    alias("--sim-namespaces", dest="sim_namespaces", nargs="+", metavar="NS",
+          text="namespaces of the sim nodes to train on ('' is the root namespace)")
+    alias("--discovery-timeout", dest="discovery_timeout", type=float,
+          text="seconds to look for running sim/planner nodes before starting them")
+    alias("--step-timeout", dest="step_timeout", type=float,
+          text="seconds a sim may take to answer one step before training stops")
+    alias("--plan-timeout", dest="plan_timeout", type=float,
+          text="seconds to wait for the planner; later answers count as h = 0")
+    alias("--pin-cpus", dest="pin_cpus", choices=PIN_MODES,
+          text="pin the training thread to one CPU, the nodes train starts and its other threads to the others")
+    alias("--executor", dest="executor", choices=EXECUTOR_KINDS,
+          text="rclpy executor of the learner and of the sim and planner nodes it starts")
+    alias("--record", dest="record", nargs="?", const="", metavar="DIR",
+          text="record the graph's topics (public and privileged) to an MCAP bag in DIR (no DIR: <run>/bag)")
     return p
 
 
@@ -139,11 +158,11 @@ def _in_process(configs: config_io.ConfigSet, flags: argparse.Namespace):
     from pripg_learner_node.runners.runner import Runner, reap_planner_fn
     from pripg_planner_node.reap import ReapPlanner
 
-    config, task = configs.root, configs.sections["task"]
-    env = make_arena_env(flags.backend, config.num_envs, seed=config.seed, config=task)
-    eval_env = make_arena_env(flags.backend, min(config.num_envs, config.eval_episodes), seed=config.seed + 1,
+    config, task, graph = configs.root, configs.sections["task"], configs.sections[GRAPH_SECTION]
+    env = make_arena_env(graph.backend, config.num_envs, seed=config.seed, config=task)
+    eval_env = make_arena_env(graph.backend, min(config.num_envs, config.eval_episodes), seed=config.seed + 1,
                               config=task)
-    planner = None if flags.no_planner else ReapPlanner(env.arena, configs.sections["reap"])
+    planner = ReapPlanner(env.arena, configs.sections["reap"]) if graph.planner else None
     runner = Runner(config, env, None if planner is None else reap_planner_fn(planner), eval_env,
                     planner_reset=None if planner is None else planner.reset, sections=_sections(configs))
     runner.on_evaluation = trajectory_plots(eval_env, configs)
@@ -171,7 +190,7 @@ def plot_training_curves(config: RunConfig) -> None:
         log.warning("training curves not drawn: %s", exc)
 
 
-def _start_recording(node, executor, launcher, env, flags: argparse.Namespace, config: RunConfig) -> None:
+def _start_recording(node, executor, launcher, env, graph: GraphConfig, config: RunConfig) -> None:
     """A recorder child process for every graph topic of every sim namespace, plus metrics."""
     from pripg_bag.bag_io import record_command
     from pripg_core import topics
@@ -179,11 +198,11 @@ def _start_recording(node, executor, launcher, env, flags: argparse.Namespace, c
     from pripg_learner_node.ros.ros_vector_env import namespaced_topic
 
     names = [topics.OBSERVATION, topics.ACTION, topics.PRIVILEGED_STATE, topics.PRIVILEGED_ARENA]
-    graph = [namespaced_topic(ns, name) for ns in flags.sim_namespaces for name in names]
+    public = [namespaced_topic(ns, name) for ns in graph.sim_namespaces for name in names]
     # and the live markers (sim and planner), for Foxglove/RViz on the bag
-    viz = [namespaced_topic(ns, name) for ns in flags.sim_namespaces for name in (topics.VIZ, topics.VIZ_PLAN)]
-    recorded = graph + ["/" + topics.METRICS] + viz
-    bag = Path(flags.record or Path(config.run_dir) / "bag")
+    viz = [namespaced_topic(ns, name) for ns in graph.sim_namespaces for name in (topics.VIZ, topics.VIZ_PLAN)]
+    recorded = public + ["/" + topics.METRICS] + viz
+    bag = Path(graph.record or Path(config.run_dir) / "bag")
     if bag.exists():
         raise ValueError(f"--record {bag}: already exists (a bag is never overwritten)")
     argv = record_command(bag, recorded, stop_with_parent=True,
@@ -252,11 +271,12 @@ def find_protocol(name: str) -> Path:
 
 
 def default_configs() -> config_io.ConfigSet:
-    """RunConfig, ReapConfig and TaskConfig with their defaults (the paper's values)."""
+    """RunConfig, ReapConfig, TaskConfig and GraphConfig with their defaults (the paper's values)."""
     from pripg_core.task import TaskConfig
     from pripg_planner_node.config import ReapConfig
 
-    return config_io.ConfigSet(RunConfig(), {"reap": ReapConfig(), "task": TaskConfig()})
+    return config_io.ConfigSet(RunConfig(), {"reap": ReapConfig(), "task": TaskConfig(),
+                                             GRAPH_SECTION: GraphConfig()})
 
 
 def resolve_configs(flags: argparse.Namespace) -> config_io.ConfigSet:
@@ -273,7 +293,12 @@ def resolve_configs(flags: argparse.Namespace) -> config_io.ConfigSet:
         except json.JSONDecodeError as err:
             raise ValueError(f"{path}: not JSON ({err})") from None
         source = str(path)
-        given = {"total_steps": flags.steps, "sac.update_kernel": flags.update_kernel, "run_dir": flags.resume}
+        given = {key: getattr(flags, dest) for dest, key in FLAG_KEYS.items() if dest in RESUME_FLAGS}
+        given["run_dir"] = flags.resume
+        fixed = sorted(f"--{d.replace('_', '-')}" for d in FLAG_KEYS if d not in RESUME_FLAGS and d != "out"
+                       and getattr(flags, d) is not None)
+        if fixed:
+            raise ValueError(f"--resume continues with the run's own config.json: {', '.join(fixed)} cannot change")
     else:
         if flags.config and flags.paper:
             raise ValueError("--paper is --config paper: give one of them")
@@ -282,8 +307,6 @@ def resolve_configs(flags: argparse.Namespace) -> config_io.ConfigSet:
         data.pop(REPRODUCE_SECTION, None)
         source = str(path)
         given = {key: getattr(flags, dest) for dest, key in FLAG_KEYS.items()}
-        if flags.no_progress:
-            given["progress"] = False
     try:
         configs = default_configs().merge(data)
     except config_io.ConfigError as err:
@@ -307,7 +330,8 @@ def resolve_configs(flags: argparse.Namespace) -> config_io.ConfigSet:
         keys.add(key)
     if not flags.resume and flags.out is None and "run_dir" not in data and "run_dir" not in keys:
         run = configs.root
-        name = time.strftime(f"runs/{run.algo}-{flags.backend}-s{run.seed}-%Y%m%d-%H%M%S")
+        backend = configs.sections[GRAPH_SECTION].backend
+        name = time.strftime(f"runs/{run.algo}-{backend}-s{run.seed}-%Y%m%d-%H%M%S")
         configs = configs.override("run_dir", name)
     return configs
 
@@ -359,30 +383,30 @@ class LearnerNode(Node):
         from pripg_learner_node.ros.ros_vector_env import RosPlanner, RosVectorEnv
         from pripg_learner_node.runners.runner import Runner
 
-        config, flags = self.config, self.flags
-        executor = executors.make_executor(flags.executor)
+        config, flags, graph = self.config, self.flags, self.configs.sections[GRAPH_SECTION]
+        executor = executors.make_executor(graph.executor)
         executor.add_node(self)
-        pinning = cpu_pinning.cpu_plan(flags.pin_cpus, sims=len(flags.sim_namespaces or [""]))
+        pinning = cpu_pinning.cpu_plan(graph.pin_cpus, sims=len(graph.sim_namespaces))
         launcher = GraphLauncher(Path(config.run_dir) / "nodes", node_cpus=pinning.nodes if pinning else None)
         unpinned = None  # the thread's CPUs before pinning, restored at the end
         try:
-            env = RosVectorEnv(self, executor, flags.sim_namespaces, timeout=flags.step_timeout)
+            env = RosVectorEnv(self, executor, list(graph.sim_namespaces), timeout=graph.step_timeout)
             sim_params, reap_params = _node_params_args(self.configs, launcher.log_dir)
-            own = ["--executor", flags.executor]
-            sim_args = ["--backend", flags.backend, "--num-envs", str(config.num_envs), *own, *sim_params]
+            own = ["--executor", graph.executor]
+            sim_args = ["--backend", graph.backend, "--num-envs", str(config.num_envs), *own, *sim_params]
             reap_params = [*own, *reap_params]
-            started = ensure_graph(launcher, env, flags.sim_namespaces, sim_args, reap_params,
-                                   flags.discovery_timeout, start_timeout=120.0, need_planner=not flags.no_planner)
+            started = ensure_graph(launcher, env, list(graph.sim_namespaces), sim_args, reap_params,
+                                   graph.discovery_timeout, start_timeout=120.0, need_planner=graph.planner)
             self.get_logger().info(f"graph ready (started: {', '.join(started) or 'nothing, all running'})")
             if pinning is not None:
                 unpinned = cpu_pinning.pin_this_thread(pinning.learner)
                 cpu_pinning.pin_other_threads(pinning.nodes)  # the DDS threads: beside the nodes
-                self.get_logger().info(f"--pin-cpus {flags.pin_cpus}: {pinning.describe()}")
-            if flags.record is not None:
-                _start_recording(self, executor, launcher, env, flags, config)
-            eval_env = make_arena_env(flags.backend, min(config.num_envs, config.eval_episodes),
+                self.get_logger().info(f"--pin-cpus {graph.pin_cpus}: {pinning.describe()}")
+            if graph.record is not None:
+                _start_recording(self, executor, launcher, env, graph, config)
+            eval_env = make_arena_env(graph.backend, min(config.num_envs, config.eval_episodes),
                                       seed=config.seed + 1, config=self.configs.sections["task"])
-            planner_fn = None if flags.no_planner else RosPlanner(env, timeout=flags.plan_timeout)
+            planner_fn = RosPlanner(env, timeout=graph.plan_timeout) if graph.planner else None
             if flags.resume:  # the batch sizes, the sims untouched: the checkpoint restores them
                 env.connect()
             else:
@@ -409,15 +433,40 @@ class LearnerNode(Node):
                 cpu_pinning.pin_other_threads(unpinned)
 
 
-def make_trainer(flags: argparse.Namespace) -> LearnerNode | InProcessTraining:
-    return InProcessTraining(flags) if flags.in_process else LearnerNode(flags)
+class ConfigPrinter:
+    """--print-config: the resolved configuration as YAML, the text --config reads back."""
+
+    def __init__(self, flags: argparse.Namespace) -> None:
+        self.configs = resolve_configs(flags)
+        self.config = self.configs.root
+
+    def train(self) -> None:
+        print(config_io.dump_yaml(self.configs.to_dict()), end="")
 
 
-def train(trainer: LearnerNode | InProcessTraining, stop: list[str]) -> int:
+def _runs_in_process(flags: argparse.Namespace) -> bool:
+    """graph.in_process of the resolved configuration (the flag, --set or the protocol file); a
+    configuration that does not resolve is reported by make_trainer, in a ROS-free mode."""
+    try:
+        return bool(resolve_configs(flags).sections[GRAPH_SECTION].in_process)
+    except (ValueError, OSError):
+        return True
+
+
+def make_trainer(flags: argparse.Namespace) -> LearnerNode | InProcessTraining | ConfigPrinter:
+    if flags.print_config:
+        return ConfigPrinter(flags)
+    return InProcessTraining(flags) if _runs_in_process(flags) else LearnerNode(flags)
+
+
+def train(trainer: LearnerNode | InProcessTraining | ConfigPrinter, stop: list[str]) -> int:
     """Train, then print the run's summary as one JSON line; exit code 0 (3: the sim nodes
     stopped answering, a network partition: the checkpoint resumes the run). The Runner's own
     SIGINT handler takes SIGINT and SIGTERM while it trains (it stops after the step and saves
     the checkpoints: summary "interrupted"); before that, either signal stops the start-up."""
+    if isinstance(trainer, ConfigPrinter):
+        trainer.train()
+        return 0
     result = trainer.train()
     plot_training_curves(trainer.config)
     summary = {k: v for k, v in result.items() if k != "recent"} | {"recent": result.get("recent", {})}
@@ -435,5 +484,6 @@ def _log_to_stderr(flags: argparse.Namespace) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     return entry.run_node("train", make_trainer, build_parser(), argv, (ValueError, RuntimeError, FileNotFoundError),
-                          loop=train, before_init=_log_to_stderr, uses_ros=lambda flags: not flags.in_process,
+                          loop=train, before_init=_log_to_stderr,
+                          uses_ros=lambda flags: not (flags.print_config or _runs_in_process(flags)),
                           interrupt=True)

@@ -24,10 +24,8 @@ class ReapConfig:
             equation of (A, B, L_x, L_u)) or "q" (the authors' code: L_N = L_x).
     Tightened sets (eq. TightenedSets):
         u_max: box input limit |u_i| <= u_max per world axis (paper: 0.5 m/s).
-        obstacle_margin: inflation = obstacle_radius + arena.robot_radius + obstacle_margin.
-            0.15 (0.70 m in all): on the MuJoCo Go2 (contact 0.567 m head-on, 0.2 s velocity
-            lag) REAP alone reached the goal from 8/8 envs x 33 episodes with 0.15, 91% with
-            0.12, 38% with 0.10 and 3% with 0.05; 0.20 closes the arena's passages.
+        obstacle_margin: extra clearance (m): inflation = obstacle_radius + arena.robot_radius
+            + obstacle_margin (0.70 m in all by default; docs/results.md gives the sweep).
         obstacle_inflation: if not None, the total inflation radius used instead (the
             authors' code uses 0.30 m, which is less than the physical collision distance
             0.23 + robot_radius of the Arena; use only to reproduce their planner).
@@ -45,11 +43,8 @@ class ReapConfig:
             feasibility of the linearization point).
     Barrier and flow (eq. BarrierFunction, eq. REAP):
         beta: barrier sharpness (paper: 100).
-        omega: tightening parameter omega of eq. (BarrierFunction); the flow converges to
-            the problem with every constraint tightened by 1/omega (rows of eq. Constraintall
-            are normalized to unit norm, so 1/omega is in m/s).
-            omega >= beta, so the barrier's domain contains the feasible set; the step rule
-            below keeps every iterate strictly feasible.
+        omega: tightening omega of eq. (BarrierFunction): the flow converges to the problem
+            with every (unit-norm) constraint tightened by 1/omega m/s; omega >= beta.
         zeta: primal flow speed (Euler step length before the step rule; 1 = full
             Newton-preconditioned step).
         zeta_dual: dual flow speed (Euler step in log-coordinates of lambda).
@@ -70,36 +65,17 @@ class ReapConfig:
         max_iterations: default iteration budget per plan() call.
         t_cpu: default wall-clock budget (s) per call, or None for iterations only.
         tol: an env stops iterating when its primal step and dual change are below tol.
-        kernel: "auto" (default: the compiled primitives of fast/reap_kernel.py where the
-            library loads, else numpy, logged once), "compiled" (an error where it does not
-            load) or "python" (reap.py's numpy path, the readable reference). Both give the
-            same iterates to float64 rounding; the default comes from $PRIPG_REAP_KERNEL
-            where set (it reaches node processes too).
+        kernel: "auto" (compiled C where it loads, else numpy), "compiled" or "python"
+            (reap.py's numpy reference); the same iterates to float64 rounding. The
+            environment variable PRIPG_REAP_KERNEL overrides the default.
     Recovery (inside a tightened margin but physically clear, Arena.in_collision false: the
     real robot lags the single integrator and overshoots into the margin):
-        recovery: "relax_push" (default): the rows z_0 violates are relaxed as in "relax"
-            and REAP plans as usual (valid, h = 1); its first input then gets an outward
-            velocity recovery_gain * (depth in each margin) along the cylinder's radial or the
-            wall's normal, clipped to the box and checked like the push-out. The robot keeps
-            sliding along the margin while it leaves it.
-            "push_out": the checked push-out action (below) is the planner's valid answer
-            until the robot is back inside the tightened set. A full-speed move along the
-            violated normals with no motion along the margin: on the MuJoCo Go2 the robot
-            then zig-zags in and out of the margin (REAP alone, 500 episodes: 96.2% success,
-            3.8% collisions, path optimality 1.56; relax_push with lag compensation: 100%,
-            0 collisions, 1.09; see the README's planner results).
-            "relax": the rows z_0 violates are moved to pass recovery_slack beyond z_0, so
-            u = 0 is a strictly feasible start and REAP plans as usual, never deeper into the
-            margin than now (plus the slack), valid. It commands no outward velocity, so a
-            lagging robot keeps drifting inwards: on the kinematic backend (lag 0.2 s) it
-            crashed where push_out did not; use it for robots that track the model.
-            "none": such states are unsafe (below), valid = False.
+        recovery: "relax_push" (relax the violated rows, plan, add an outward velocity
+            recovery_gain * depth), "push_out" (the checked push-out move), "relax" (relax
+            only, for robots that track the model) or "none" (such states are unsafe).
         recovery_slack: how far (m) a "relax"/"relax_push" plan may go deeper into a
             violated margin.
-        recovery_gain: relax_push's outward speed per metre of depth (1/s). On the MuJoCo Go2
-            (REAP alone, margin 0.15, no lag compensation, a scratch script, 2026-12-15):
-            6/s reached 96/96 with 0 collisions (path 1.18); 4/s and 8/s had 1 and 2
-            collisions in 96; on 24 episodes 3/s had 1 and 12/s none but a longer path (1.21).
+        recovery_gain: relax_push's outward speed per metre of depth in a margin (1/s).
     Lag compensation (lag_compensation.LagCompensator; beyond the paper):
         lag_lookahead: REAP plans from z_t + lag_lookahead * v_hat_t, the robot's position when
             the new input takes effect (the Go2's velocity lag is ~0.2 s); 0 plans from z_t

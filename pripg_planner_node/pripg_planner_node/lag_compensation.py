@@ -16,13 +16,7 @@ executed (during P2P-SAC the learner's action often is). A position jump larger 
 `jump` per step (an episode reset, a teleport) restarts the estimate at zero for that env.
 lookahead = 0 gives the paper's planner (plan from z_t).
 
-Measured on the MuJoCo Go2, REAP alone with relax_push recovery (2026-12-15, a script over
-the same vector env as benchmarks/bench_planner.py --mujoco-episodes): 500 episodes without
-compensation 98.4% reached, 1.6% collisions, path optimality 1.18; with lookahead 0.2 s 100%,
-0 collisions, path 1.09. On 96 episodes a lookahead of 0.3 s over-compensated (2 collisions),
-and an estimate from REAP's own previous command through the fitted lag model instead of the
-positions did as well as this one (96/96, path 1.08) but is wrong whenever another action
-was executed.
+docs/results.md gives the measurements behind the default lookahead of 0.2 s.
 """
 
 from __future__ import annotations

@@ -1,50 +1,21 @@
-"""REAP-based anytime-feasible planner agent (paper Section III, Definition AnytimePlanner).
+"""REAP, the anytime-feasible planner agent (paper Section III, Definition AnytimePlanner).
 
-The planner runs the primal-dual flow of eq. (REAP) on the modified barrier function of
-eq. (BarrierFunction),
+The primal-dual flow of eq. (REAP) on the modified barrier of eq. (BarrierFunction),
     B(u, lambda) = J(u) - sum_i lambda_i log(-beta (eta_i^T u + g_i + 1/omega) + 1),
-for the condensed MPC problem of mpc_problem.MpcProblem (eq. Constraintall), batched over B
-environments in one vectorized numpy computation.
-
-Discrete-time integration (documented step rule; every iterate is strictly feasible):
-* Primal: one Euler step of du/drho = -zeta M^{-1} grad_u B, i.e. the flow in the metric of
-  the barrier Hessian M = 2H + sum_i lambda_i beta^2 eta_i eta_i^T / s_i^2 (same fixed
-  points as the plain gradient flow, far better conditioned). The step length alpha is
-  (1) capped by a fraction-to-boundary rule, alpha <= tau (-c_i - m) / (eta_i^T d) for every
-      row with eta_i^T d > 0, so c_i(u_new) + m <= (1 - tau) (c_i(u) + m) < 0 with
-      m = STRICT_MARGIN (strict feasibility of eq. Constraintall is kept exactly: the rows
-      are linear in u), and
-  (2) backtracked (factor `backtrack`) until the Armijo condition on B(., lambda) holds;
-      if no candidate passes, the iterate does not move (still feasible).
-* Dual: one Euler step of d lambda/drho = zeta_dual (grad_lambda B + Psi) taken in
-  log-coordinates (lambda = e^theta, so the step is lambda <- lambda s^(-zeta_dual) with
-  s_i = 1 - beta (c_i + 1/omega)); the projection Psi clips lambda to
-  [lambda_min, lambda_max], which keeps the duals non-negative. Fixed points are those of
-  eq. (REAP): lambda_i = 0 or c_i = -1/omega (up to lambda_min = 1e-6 > 0, which keeps a
-  dormant row able to re-activate within a few iterations after a warm start; its bias on
-  u_dagger measured ~1e-5 m/s).
-  With dual_predictor (default) the dual gradient is evaluated at the primal flow's target
-  u + d (extragradient-type); the step is bounded by dual_growth_max.
-* Strictness guard: after each step the rows are re-evaluated exactly; an env whose new
-  iterate would not satisfy every row strictly (rounding) keeps its previous iterate.
-* omega >= beta: the barrier's domain c_i < 1/beta - 1/omega contains the feasible set,
-  and the fixed point is the QP tightened by 1/omega m/s (u_dagger -> u* as omega grows).
-
-Feasible start: the warm start (previous sequence shifted by one step, zero appended: the
-terminal law of Omega) re-linearized around its own prediction; if that is not strictly
-feasible (model mismatch), u = 0 linearized at z_0, which is strictly feasible whenever
-the robot is strictly inside the tightened set. Otherwise the env is unsafe: valid = False
-and a defined safe action (a checked push-out, or zero). The first input of the last iterate
-is the planner agent's action u_dagger.
-
-Kernel (ReapConfig.kernel): the hot parts of plan() are the feasible start (_feasible_start),
-the iterations of eq. (REAP) (_iterate) and the recovery push (_recovery_push), on the
-linearization of eq. (TightenedSets) and the rows of eq. (Constraintall) (MpcProblem). These
-numpy methods are the readable reference; fast/reap_kernel.py has the same compiled (one C
-call for the whole iteration budget), which at the training batch of 8 envs removes most of a
-call's time: the per-operation overhead of ~40 numpy calls per iteration and ~150 around
-them. The rest of plan() (lag compensation, warm-start storage, the unsafe action, the body
-frame) is this file's numpy either way.
+for the condensed MPC problem of mpc_problem.MpcProblem (eq. Constraintall), batched over
+the envs in one numpy computation. Every iterate is strictly feasible:
+* Primal: an Euler step of du/drho = -zeta M^{-1} grad_u B (M the barrier Hessian), capped by
+  a fraction-to-boundary rule and backtracked until the Armijo condition holds; a step that
+  finds no candidate leaves the iterate where it was.
+* Dual: an Euler step of d lambda/drho = zeta_dual (grad_lambda B + Psi) in log-coordinates,
+  with the projection Psi onto [lambda_min, lambda_max] (optionally at the primal target:
+  dual_predictor). Fixed points are those of eq. (REAP); omega >= beta, so the barrier's
+  domain holds the feasible set and u_dagger -> u* as omega grows.
+* Feasible start: the warm start (shifted, zero appended: the terminal law of Omega)
+  re-linearized at its prediction, else u = 0; with neither, the env is unsafe (valid = False)
+  and gets a checked push-out or zero.
+The first input of the last iterate is u_dagger. These numpy methods are the readable
+reference; fast/reap_kernel.py computes the same iterations in C (ReapConfig.kernel).
 """
 
 from __future__ import annotations

@@ -26,7 +26,7 @@ from pripg_core.task import TaskConfig
 @dataclass(frozen=True)
 class KinematicFit:
     """Parameters of the kinematic model, fitted to go2_mujoco.Go2Sim (benchmarks/bench_sim.py
-    --fit reproduces the numbers; measured 2026-12-13 with Go2Config() defaults).
+    --fit reproduces the numbers with Go2Config() defaults).
 
     tau: time constant of the first-order lag from the commanded to the measured body
         velocity (s). Fit: after 0.5 s standing, step the command 0 -> 0.3 and 0 -> 0.5 m/s in

@@ -4,13 +4,7 @@ The shipped network is a Gemm/Elu chain, 45 -> 512 -> 256 -> 128 -> 12, with a f
 1; dynamic_batch_onnx() makes the batch dim symbolic so one call serves N robots. Inference runs
 in ONNX Runtime through an IOBinding on buffers preallocated per batch size: the same kernels
 and numbers as session.run (tests assert equality), without its per-call allocation and
-conversion. At batch 1, timed inside the MuJoCo env loop (2-core dev machine, 2026-12-15), a
-call took ~43 us against ~55-60 us for session.run. A numpy evaluation of the same chain was
-also tried (~30 us per call in the same loop) and dropped: timed side by side with the method
-of benchmarks/bench_sim.py (5 rounds) the env's ratio to raw physics was 0.570 against 0.560
-at N = 1 and 0.754 against 0.759 at N = 8, not worth a second inference path. What did pay
-is the whole tick in C (go2_tick.py): gemm_elu_layers() below reads this chain's weights for
-it.
+conversion. The whole tick in C (go2_tick.py) reads this chain's weights through gemm_elu_layers() below.
 
 Not thread-safe: a call writes the buffers of its batch size.
 """

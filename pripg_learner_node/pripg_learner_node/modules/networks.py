@@ -6,9 +6,7 @@ mu_theta(s) is exactly the "logit" of Section V-C that eq. (PlannerLogit) target
 
 The twin critics Q_phi1, Q_phi2 are one module whose weights carry a leading dimension of 2:
 each layer is a single batched matmul (torch.baddbmm) for both critics, which halves the number
-of kernel launches and Python calls of an SAC update compared with two nn.Sequential critics
-(on the 2-core CPU at one thread, forward + backward measured the same as two nn.Linear
-stacks: the matmuls dominate there; the launch savings matter on a GPU).
+of kernel launches and Python calls of an SAC update compared with two nn.Sequential critics.
 
 Manual backward (used by the manual SAC update, fast/manual.py, under torch.no_grad()): both modules offer a
 forward that keeps the layer activations (forward_with_activations, the same math as forward,

@@ -32,7 +32,9 @@ import threading
 from collections.abc import Iterable
 from dataclasses import dataclass
 
-MODES = ("auto", "on", "off")
+from pripg_learner_node.config import PIN_MODES
+
+MODES = PIN_MODES  # GraphConfig.pin_cpus
 
 
 @dataclass(frozen=True)

@@ -1,42 +1,22 @@
-"""In-process training loop: vector env + optional planner_fn + an agent (rsl_rl-style runner).
+"""The training loop (rsl_rl's runner): a vector env, an optional planner_fn and an agent.
 
 The Runner owns the run folder, logging, evaluation and checkpoints; the algorithm lives in the
-agent (sac.py, p2p_sac.py, accel_sac.py, ppo.py) behind act / observe / update, so the ROS
-learner node can drive the same agent with observations from topics. One loop iteration is one
-vector step of B envs, batched end to end (no per-env Python loop in the hot path):
+agent (algorithms/: SAC, P2P-SAC, Accelerated SAC, PPO) behind act / observe / update, so the
+same loop trains in-process and through the ROS graph. One iteration is one vector step of B
+envs, batched end to end:
 
     u_dagger, h = planner_fn(env)                     # or zeros / False without a planner
     u = agent.act(s, u_dagger, h)                      # eq. (BehaviorSubstitution) inside
-    env.step_async(u); planner_fn.request(env)         # (where the env and planner_fn have them)
+    env.step_async(u); planner_fn.request(env)         # where the env and planner_fn have them
     agent.update()                                     # SAC family: while the env steps
-    s', r, terminated, truncated, info = env.step(u)   # (env.step_wait)
+    s', r, terminated, truncated, info = env.step(u)
     agent.observe((s, u, r, s'_final, terminated, truncated, u_dagger, h))
-                                                       # PPO: update() here, after observe
 
-The SAC family's update samples the replay buffer as it stands before this step's transition
-(one vector step of B transitions out of thousands), so that it overlaps the env's step instead
-of waiting for it: through ROS the sim nodes step in their processes, and in-process, with
-config.update_thread (the default), the update runs on a second thread while this one steps
-the env (update_thread.py: two cores at work, the same order of operations). A planner_fn with
-request(env) (ros_vector_env.RosPlanner) is asked for the plan of s' right after step_async:
-the planner node plans s' as soon as the sim publishes it, while the learner still updates,
-and the next step's planner_fn(env) finds the answer waiting (a pipelined step: sim, planner
-and learner at work at once). The transition is the same either way: u_dagger and h are those planned for s, a late
-answer is h = 0. In-process (no step_async) the plan of s' is computed at the start of the next
-step, the same position in the order of operations.
-
-Env contract: a gymnasium VectorEnv with Box spaces and same-step autoreset (info["final_obs"]
-holds s_{t+1} of envs that ended), like pripg_sim_node.vector_env.make_vector_env; for
-Gymnasium's own envs use `make_gym_vector_env`. planner_fn(env) reads what its planner needs
-from the env (in-process: env.privileged(); in the ROS graph: the sim step, for the plan
-service), so privileged state never passes through the learner's own code.
-Exact resume also restores the env if it offers `get_state() -> dict` / `set_state(dict)`
-(plain types and arrays); otherwise the env is reset on resume (learner state still exact).
-
-Run folder: config.json, train.csv (with the time/<part>_ms columns of step_times.py),
-eval.csv, tensorboard/, checkpoints/last.pt (full resume state), checkpoints/policy_last.pt and
-policy_best.pt (deployable policy files).
-Ctrl-C (SIGINT) finishes the current vector step, writes the checkpoints and returns.
+The SAC family's update samples the buffer as it stood before this step, so it overlaps the
+env's step (through ROS the sims step in their processes; in-process on a second thread,
+runners/update_thread.py); the transitions are the same either way. The env is a Gymnasium
+VectorEnv with same-step autoreset (info["final_obs"]); exact resume also restores an env that
+offers get_state() / set_state(). Ctrl-C finishes the step, writes the checkpoints and returns.
 """
 
 from __future__ import annotations
