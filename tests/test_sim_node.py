@@ -119,3 +119,14 @@ def test_arena_is_latched_on_the_privileged_topic_only(sim, ros):
 
     fields = set(ObservationBatch.get_fields_and_field_types())
     assert not fields & {"position", "yaw", "full_state", "obstacle_xy"}
+
+
+def test_tick_default_follows_its_environment_variable(monkeypatch):
+    """PRIPG_GO2_TICK overrides the default tick of the sim node and of Go2Config alike."""
+    from pripg_sim_node import go2_mujoco, sim_node
+
+    assert sim_node.TICK_ENV == go2_mujoco.TICK_ENV
+    monkeypatch.setenv(sim_node.TICK_ENV, "python")
+    assert sim_node.build_parser().parse_args([]).tick == "python" == go2_mujoco.Go2Config().tick
+    monkeypatch.delenv(sim_node.TICK_ENV)
+    assert sim_node.build_parser().parse_args([]).tick == "auto" == go2_mujoco.Go2Config().tick

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 from collections.abc import Sequence
 
 import numpy as np
@@ -29,6 +30,7 @@ from . import env_state
 from .env_state import EnvStateError
 from .vector_env import NavigationVectorEnv, make_vector_env
 
+TICK_ENV = "PRIPG_GO2_TICK"  # go2_mujoco.TICK_ENV (not imported here: it loads MuJoCo)
 # The node's own flags, ROS parameters of the same names (config/sim.yaml).
 PARAMETERS = ["backend", "num_envs", "seed", "tick", "viz_rate", "executor"]
 # Flags that set the TaskConfig field of the same name. Every TaskConfig field is a ROS parameter
@@ -245,9 +247,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="half-width of the uniform per-axis obstacle displacement (m)")
     parser.add_argument("--t-max", dest="t_max", type=int, default=task.t_max,
                         help="T_max, episode time limit in steps (a truncation)")
-    parser.add_argument("--tick", choices=["auto", "compiled", "python"], default="auto",
+    parser.add_argument("--tick", choices=["auto", "compiled", "python"], default=os.environ.get(TICK_ENV, "auto"),
                         help="MuJoCo control tick: compiled C (python -m pripg_sim_node.go2_tick builds it), "
-                        "Python, or auto: compiled where it is built")
+                        f"Python, or auto: compiled where it is built; ${TICK_ENV} overrides the default")
     parser.add_argument("--viz-rate", dest="viz_rate", type=float, default=5.0,
                         help=f"Hz of the live markers on {topics.VIZ} (arena, robots, recent paths; "
                         "published only while someone subscribes), 0: off (default: %(default)s)")
