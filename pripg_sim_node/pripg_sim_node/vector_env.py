@@ -4,11 +4,21 @@ Observation s_t = [x, y, x_goal, y_goal] (eq. sObs), float32; action u_t = body-
 in [-0.7, 0.7]^2 m/s (the agent's action bounds of Section VI-C). Obstacles and heading are not
 in s_t: they are privileged (privileged(), eq. zObs), for the planner agent only.
 
-Same-step autoreset (gymnasium AutoresetMode.SAME_STEP): when an env ends, the
-obs returned by step() is the first observation of its next episode and info["final_obs"] holds
-s_{t+1} of every env. Seeding: reset(seed=k) reseeds the single generator that draws spawns,
-obstacle randomization and backend noise, so the same seed and actions give identical
-trajectories.
+Autoreset (Gymnasium 1.x, metadata["autoreset_mode"]), chosen with autoreset_mode=:
+- SAME_STEP (the default; the learner's and the sim node's contract): when an env ends, the obs
+  returned by step() is the first observation of its next episode; info["final_obs"] holds
+  s_{t+1} of every env (a dense (B, 4) array, so rows of envs that did not end equal obs),
+  info["_final_obs"] marks the envs that ended, and info["final_info"] / info["_final_info"]
+  hold the ended episodes' info (outcome, episode_*, path_length, spawn) as SyncVectorEnv does.
+- NEXT_STEP: the ending step returns s_{t+1}; the env's next step() starts its next episode
+  instead of stepping it (obs its first observation, reward 0, not terminated or truncated).
+  Gymnasium's NormalizeObservation accepts only this mode.
+- DISABLED: an env that ended stays ended until reset(options={"reset_mask": mask}) (the
+  single env of navigation_env.py runs on this mode).
+Seeding: reset(seed=k) reseeds the single generator (np_random) that draws spawns, obstacle
+randomization and backend noise, so the same seed and actions give identical trajectories.
+render_mode="rgb_array": render() returns one top-down frame per env (render.py; the MuJoCo
+backend's camera with render_camera="mujoco" where an OpenGL context exists).
 """
 
 from __future__ import annotations
@@ -31,17 +41,45 @@ from .env_state import EnvStateError
 
 logger = logging.getLogger(__name__)
 
+RENDER_MODES = ("rgb_array",)
+# info keys of an ended episode: final_info's in SAME_STEP mode, and the single env's on its last step
+EPISODE_KEYS = ("outcome", "episode_return", "episode_length", "path_length", "spawn")
+
+
+def autoreset_mode_of(value: AutoresetMode | str) -> AutoresetMode:
+    """An AutoresetMode from itself or its value ("SameStep", "NextStep", "Disabled")."""
+    try:
+        return AutoresetMode(value)
+    except ValueError:
+        names = ", ".join(m.value for m in AutoresetMode)
+        raise ValueError(f"autoreset_mode must be one of {names}, got {value!r}") from None
 
 
 class NavigationVectorEnv(VectorEnv):
     """B navigation episodes stepped in lock-step on one backend."""
 
-    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": list(RENDER_MODES),
+                "render_fps": 50}
 
-    def __init__(self, backend: Any, config: TaskConfig, seed: int | None = None) -> None:
+    def __init__(self, backend: Any, config: TaskConfig, seed: int | None = None,
+                 render_mode: str | None = None,
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.SAME_STEP,
+                 render_camera: str = "auto", render_width: int = 480) -> None:
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(f"render_mode must be None or one of {', '.join(RENDER_MODES)}, "
+                             f"got {render_mode!r}")
         self.backend = backend
         self.config = config
-        self.render_mode = None
+        self.autoreset_mode = autoreset_mode_of(autoreset_mode)
+        self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode,
+                         "render_fps": round(1.0 / config.control_dt)}
+        self.render_mode = render_mode
+        self._renderer = None
+        if render_mode is not None:
+            from .render import ArenaRenderer
+
+            self._renderer = ArenaRenderer(backend, config.arena, camera=render_camera,
+                                           width=render_width)
         self.closed = False
         self.num_envs = int(backend.num_envs)
         self.single_observation_space = gym.spaces.Box(-np.inf, np.inf, (4,), np.float32)
@@ -53,7 +91,8 @@ class NavigationVectorEnv(VectorEnv):
         self.arena: Arena = config.arena
         self.arenas: list[Arena] = [config.arena] * self.num_envs
         self._goal = np.asarray(config.arena.goal, dtype=np.float32)
-        self._rng = np.random.default_rng(seed)
+        self._np_random = np.random.default_rng(seed)
+        self._np_random_seed = seed
         b = self.num_envs
         self._return = np.zeros(b)
         self._length = np.zeros(b, dtype=np.int64)
@@ -64,6 +103,12 @@ class NavigationVectorEnv(VectorEnv):
         self._nan_b, self._nan_b2 = np.full(b, np.nan), np.full((b, 2), np.nan)
         self._zero_i8, self._false = np.zeros(b, dtype=np.int8), np.zeros(b, dtype=bool)
         self._needs_reset = True
+        self._ended = np.zeros(b, dtype=bool)  # NEXT_STEP / DISABLED: ended and not yet reset
+
+    @property
+    def _rng(self) -> np.random.Generator:
+        """The env's generator, np_random (spawns, obstacles, backend noise)."""
+        return self.np_random
 
     # ------------------------------------------------------------------------- helpers
     def _obs(self, pos: np.ndarray) -> np.ndarray:
@@ -99,15 +144,29 @@ class NavigationVectorEnv(VectorEnv):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """options={"spawns": (B, 2) array}: fixed spawn positions for this reset (the same
-        spawns for several policies); episodes after an autoreset draw theirs as usual."""
+        spawns for several policies); episodes after an autoreset draw theirs as usual.
+        options={"reset_mask": (B,) bool array}: reset only those envs (Gymnasium's DISABLED
+        autoreset convention; spawns then has one row per True)."""
         if seed is not None:
-            self._rng = np.random.default_rng(seed)
-        spawns = None if not options or options.get("spawns") is None else \
+            self._np_random = np.random.default_rng(seed)
+            self._np_random_seed = seed
+        options = options or {}
+        index = np.arange(self.num_envs)
+        if options.get("reset_mask") is not None:
+            mask = np.asarray(options["reset_mask"])
+            if mask.shape != (self.num_envs,) or mask.dtype != np.bool_ or not mask.any():
+                raise ValueError(f"options['reset_mask'] must be a bool array of shape ({self.num_envs},) "
+                                 "with at least one True")
+            if self._needs_reset and not mask.all():
+                raise ValueError("the first reset() must reset every env (no reset_mask)")
+            index = np.flatnonzero(mask)
+        spawns = None if options.get("spawns") is None else \
             np.asarray(options["spawns"], dtype=np.float64)
-        if spawns is not None and spawns.shape != (self.num_envs, 2):
-            raise ValueError(f"options['spawns'] must have shape ({self.num_envs}, 2), got {spawns.shape}")
-        self._reset_envs(np.arange(self.num_envs), spawns)
+        if spawns is not None and spawns.shape != (len(index), 2):
+            raise ValueError(f"options['spawns'] must have shape ({len(index)}, 2), got {spawns.shape}")
+        self._reset_envs(index, spawns)
         self._pos = self.backend.position()
+        self._ended[index] = False
         self._needs_reset = False
         return self._obs(self._pos), {"spawn": self._spawn.copy()}
 
@@ -123,9 +182,21 @@ class NavigationVectorEnv(VectorEnv):
             raise ValueError("actions contain NaN or inf")
         u = np.minimum(np.maximum(u, -ACTION_LIMIT), ACTION_LIMIT)
         cfg = self.config
+        mode = self.autoreset_mode
+        restart = None  # NEXT_STEP: envs that ended last step start their next episode now
+        if mode is not AutoresetMode.SAME_STEP and self._ended.any():
+            if mode is AutoresetMode.DISABLED:
+                raise RuntimeError(f"envs {np.flatnonzero(self._ended).tolist()} ended: reset them "
+                                   "(reset(options={'reset_mask': mask})) before step()")
+            restart = np.flatnonzero(self._ended)
 
         self.backend.step(u)
         pos, collided, fallen = self.backend.readings()
+        if restart is not None:  # their step is discarded: new episodes from their spawns
+            self._reset_envs(restart)
+            pos = self.backend.position()
+            collided[restart] = fallen[restart] = False
+            self._pos[restart] = pos[restart]
         delta = pos - self._pos
         self._path += np.hypot(delta[:, 0], delta[:, 1])
         self._length += 1
@@ -133,6 +204,10 @@ class NavigationVectorEnv(VectorEnv):
         b = self.num_envs
         reward = cfg.step_reward(u)
         ended = success | collided | fallen | (self._length >= cfg.t_max)
+        if restart is not None:
+            self._length[restart] = 0
+            reward[restart] = 0.0
+            success[restart] = ended[restart] = False
         any_ended = bool(ended.any())
         if any_ended:
             outcome = cfg.outcome(success, collided, fallen, self._length)
@@ -144,6 +219,9 @@ class NavigationVectorEnv(VectorEnv):
             truncated = self._false.copy()
             terminated = self._false.copy()
         self._return += reward
+
+        if mode is not AutoresetMode.SAME_STEP:
+            return self._step_without_autoreset(pos, reward, terminated, truncated, outcome, ended)
 
         final_obs = self._obs(pos)
         ep_return = self._nan_b.copy()
@@ -165,8 +243,42 @@ class NavigationVectorEnv(VectorEnv):
                                 "episode_return": ep_return, "episode_length": ep_length,
                                 "path_length": ep_path, "spawn": ep_spawn}
         info["ended"] = ended
+        # Gymnasium's same-step keys: the mask of final_obs, and the ended episodes' info
+        info["_final_obs"] = ended.copy()
+        final_info: dict[str, Any] = {}
+        if any_ended:
+            for key in EPISODE_KEYS:
+                final_info[key] = info[key].copy()
+                final_info[f"_{key}"] = ended.copy()
+        info["final_info"], info["_final_info"] = final_info, ended.copy()
         self._pos = pos
         return obs, reward.astype(np.float32), terminated, truncated, info
+
+    def _step_without_autoreset(self, pos, reward, terminated, truncated, outcome, ended):
+        """step()'s end in NEXT_STEP / DISABLED mode: obs is s_{t+1} of every env; the envs
+        that ended are marked (restarted on the next step, or by a reset)."""
+        b = self.num_envs
+        info: dict[str, Any] = {"outcome": outcome, "ended": ended}
+        ep_return, ep_length = self._nan_b.copy(), np.zeros(b, dtype=np.int64)
+        ep_path, ep_spawn = self._nan_b.copy(), self._nan_b2.copy()
+        if ended.any():
+            ep_return[ended] = self._return[ended]
+            ep_length[ended] = self._length[ended]
+            ep_path[ended] = self._path[ended]
+            ep_spawn[ended] = self._spawn[ended]
+        info.update(episode_return=ep_return, episode_length=ep_length, path_length=ep_path,
+                    spawn=ep_spawn)
+        self._ended = ended.copy()
+        self._pos = pos
+        return self._obs(pos), reward.astype(np.float32), terminated, truncated, info
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        """render_mode "rgb_array": one (H, W, 3) uint8 frame per env (a tuple, as Gymnasium's
+        vector envs return); None without a render mode."""
+        if self._renderer is None:
+            return None
+        return tuple(self._renderer.frame(i, self.arenas[i], None if self._needs_reset else self._pos[i])
+                     for i in range(self.num_envs))
 
     def privileged(self) -> PrivilegedState:
         """z_t (position), yaw and the backend's full state of the CURRENT (post-reset) state."""
@@ -185,6 +297,7 @@ class NavigationVectorEnv(VectorEnv):
         then give the same trajectories as from the moment of the snapshot."""
         return {"num_envs": self.num_envs, "backend": type(self.backend).__name__,
                 "rng": self._rng.bit_generator.state, "needs_reset": self._needs_reset,
+                "ended": self._ended.copy(),
                 "return": self._return.copy(), "length": self._length.copy(), "path": self._path.copy(),
                 "spawn": self._spawn.copy(), "pos": self._pos.copy(),
                 "obstacles": ([a.obstacle_centers() for a in self.arenas]
@@ -215,6 +328,8 @@ class NavigationVectorEnv(VectorEnv):
             self.arenas = [replace(self.config.arena, obstacles=tuple(map(tuple, np.asarray(c).tolist())))
                            for c in snap["obstacles"]]
         self._needs_reset = bool(snap["needs_reset"])
+        ended = np.array(snap.get("ended", np.zeros(self.num_envs, dtype=bool)), dtype=bool)
+        self._ended = ended if ended.shape == (self.num_envs,) else np.zeros(self.num_envs, dtype=bool)
 
     def get_state(self) -> dict[str, Any]:
         """The snapshot packed as bytes (env_state.pack), plain data a checkpoint can hold."""
@@ -226,6 +341,8 @@ class NavigationVectorEnv(VectorEnv):
 
     def close(self, **kwargs: Any) -> None:
         if not self.closed:
+            if self._renderer is not None:
+                self._renderer.close()
             self.backend.close()
             self.closed = True
 
@@ -235,14 +352,24 @@ def make_vector_env(
     num_envs: int = 1,
     seed: int | None = None,
     config: TaskConfig | None = None,
+    render_mode: str | None = None,
+    autoreset_mode: AutoresetMode | str = AutoresetMode.SAME_STEP,
+    max_episode_steps: int | None = None,
+    render_camera: str = "auto",
+    render_width: int = 480,
     **backend_kwargs: Any,
 ) -> NavigationVectorEnv:
     """The navigation vector env on the "kinematic" or "mujoco" backend.
 
-    backend_kwargs go to the backend (kinematic: fit=KinematicFit; mujoco: see
-    go2_mujoco.Go2MujocoBackend).
+    max_episode_steps replaces TaskConfig.t_max (the timeout, a truncation); render_camera
+    "auto" | "topdown" | "mujoco" (render.ArenaRenderer). backend_kwargs go to the backend
+    (kinematic: fit=KinematicFit; mujoco: see go2_mujoco.Go2MujocoBackend).
     """
     config = config or TaskConfig()
+    if max_episode_steps is not None:
+        if int(max_episode_steps) < 1:
+            raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps}")
+        config = replace(config, t_max=int(max_episode_steps))
     if int(num_envs) < 1:
         raise ValueError(f"num_envs must be >= 1, got {num_envs}")
     if backend == "kinematic":
@@ -255,7 +382,9 @@ def make_vector_env(
         impl = Go2MujocoBackend(int(num_envs), config, **backend_kwargs)
     else:
         raise ValueError(f"backend must be 'kinematic' or 'mujoco', got {backend!r}")
-    return NavigationVectorEnv(impl, config, seed=seed)
+    return NavigationVectorEnv(impl, config, seed=seed, render_mode=render_mode,
+                               autoreset_mode=autoreset_mode, render_camera=render_camera,
+                               render_width=render_width)
 
 
 def make_mujoco_vector_env(num_envs: int = 1, **kwargs: Any) -> NavigationVectorEnv:
