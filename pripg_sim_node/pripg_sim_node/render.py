@@ -9,8 +9,8 @@ disc (blue, robot_radius) with a red tick along its body x axis (heading yaw).
 
 MuJoCo (the Go2 backend): a fixed camera looking straight down on the arena's centre, the goal
 disc drawn into the scene. It needs an OpenGL context (MUJOCO_GL=egl or osmesa set before mujoco
-is first imported); camera="auto" falls back to the top-down frame with one logged line where
-none can be made, camera="mujoco" raises RenderUnavailable.
+is first imported, or a DISPLAY for glfw); camera="auto" renders the top-down frame where none is
+configured or one cannot be made (one logged line), camera="mujoco" raises RenderUnavailable.
 """
 
 from __future__ import annotations
@@ -47,6 +47,13 @@ class TopDown:
         self._x = arena.x_min - margin + (np.arange(self.width) + 0.5) / self.scale  # pixel centres
         self._y = arena.y_max + margin - (np.arange(self.height) + 0.5) / self.scale
         self._base: dict[tuple, np.ndarray] = {}
+
+    def pixel(self, x: float, y: float) -> tuple[int, int]:
+        """(row, column) of world point (x, y) in this raster's frames."""
+        a = self.arena
+        row = int((a.y_max + self.margin - y) * self.scale)
+        col = int((x - a.x_min + self.margin) * self.scale)
+        return min(max(row, 0), self.height - 1), min(max(col, 0), self.width - 1)
 
     def _disc(self, img: np.ndarray, x: float, y: float, r: float, color) -> None:
         cols = np.flatnonzero(np.abs(self._x - x) <= r)
@@ -102,6 +109,8 @@ class MujocoCamera:
         import mujoco
 
         self._mujoco, self.arena = mujoco, arena
+        visual = model.vis.global_  # the offscreen buffer must hold the frame (no effect on physics)
+        visual.offwidth, visual.offheight = max(visual.offwidth, width), max(visual.offheight, height)
         try:
             self._renderer = mujoco.Renderer(model, height, width)
         except Exception as exc:  # no OpenGL platform or library here
@@ -129,6 +138,12 @@ class MujocoCamera:
         self._renderer.close()
 
 
+def _gl_configured() -> bool:
+    """MUJOCO_GL names a headless platform (egl, osmesa), or glfw has a display to open."""
+    gl = os.environ.get("MUJOCO_GL", "").lower()
+    return gl in ("egl", "osmesa") or (gl in ("", "glfw") and bool(os.environ.get("DISPLAY")))
+
+
 class ArenaRenderer:
     """The frames of a vector env's robots: MuJoCo's camera on the Go2 backend (camera "auto"
     where it can run, or "mujoco"), the top-down raster otherwise (or with "topdown")."""
@@ -142,7 +157,10 @@ class ArenaRenderer:
         sims = getattr(backend, "sims", None)
         if camera == "mujoco" and sims is None:
             raise ValueError("render camera 'mujoco' needs the MuJoCo backend")
-        if camera != "topdown" and sims is not None:
+        if camera == "auto" and sims is not None and not _gl_configured():
+            logger.info("no OpenGL platform configured (MUJOCO_GL unset and no DISPLAY): "
+                        "rendering the top-down frame")
+        elif camera != "topdown" and sims is not None:
             try:
                 self.mujoco = MujocoCamera(backend.model, arena, self.topdown.width, self.topdown.height)
             except RenderUnavailable as exc:
