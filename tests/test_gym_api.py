@@ -277,7 +277,7 @@ def test_cleanrl_style_loop_reports_episodes():
 def test_sb3_sac_smoke():
     sb3 = pytest.importorskip("stable_baselines3", reason="stable-baselines3 not installed")
     env = gym.make(KIN, max_episode_steps=200)
-    model = sb3.SAC("MlpPolicy", env, learning_starts=500, batch_size=64, train_freq=1,
+    model = sb3.SAC("MlpPolicy", env, learning_starts=1000, batch_size=64, train_freq=10,
                     policy_kwargs={"net_arch": [32, 32]}, seed=0, device="cpu")
     model.learn(total_timesteps=2000)
     action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)
