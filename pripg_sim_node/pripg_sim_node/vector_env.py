@@ -12,13 +12,14 @@ Autoreset (Gymnasium 1.x, metadata["autoreset_mode"]), chosen with autoreset_mod
   hold the ended episodes' info (outcome, episode_*, path_length, spawn) as SyncVectorEnv does.
 - NEXT_STEP: the ending step returns s_{t+1}; the env's next step() starts its next episode
   instead of stepping it (obs its first observation, reward 0, not terminated or truncated).
-  Gymnasium's NormalizeObservation accepts only this mode.
+  Gymnasium's vector observation wrappers need it (NormalizeObservation: only this mode;
+  TransformObservation, DtypeObservation and the others: this or DISABLED).
 - DISABLED: an env that ended stays ended until reset(options={"reset_mask": mask}) (the
   single env of navigation_env.py runs on this mode).
 Seeding: reset(seed=k) reseeds the single generator (np_random) that draws spawns, obstacle
 randomization and backend noise, so the same seed and actions give identical trajectories.
-render_mode="rgb_array": render() returns one top-down frame per env (render.py; the MuJoCo
-backend's camera with render_camera="mujoco" where an OpenGL context exists).
+render_mode="rgb_array": render() returns one (H, W, 3) uint8 frame per env (render.py: the
+top-down raster; on the MuJoCo backend its camera where an OpenGL platform is configured).
 """
 
 from __future__ import annotations
