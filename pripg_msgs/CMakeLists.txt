@@ -13,6 +13,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/TrainingMetrics.msg"
   "srv/Plan.srv"
   "srv/SimState.srv"
+  "srv/PlannerState.srv"
   DEPENDENCIES std_msgs
 )
 

@@ -30,7 +30,8 @@ TRAIN = ["--backend", "kinematic", "--num-envs", str(ENVS), "--eval-every", "0",
 
 
 class TrainLan:
-    def __init__(self, lan_factory, processes, tmp_path: Path, sims: tuple[str, ...], planner: bool = True) -> None:
+    def __init__(self, lan_factory, processes, tmp_path: Path, sims: tuple[str, ...],
+                 planner_args: tuple[str, ...] = ()) -> None:
         self.lan = lan_factory(["a", *sims])
         self.hosts = HostProcesses(self.lan, processes)
         self.run = tmp_path / "run"
@@ -40,8 +41,7 @@ class TrainLan:
             ns = ["--ros-args", "-r", f"__ns:=/{host}"]
             self.nodes[host] = [self.hosts.ros2_run(host, "pripg_sim_node", "sim", "--backend", "kinematic",
                                                     "--num-envs", str(ENVS), *ns)]
-            if planner:
-                self.nodes[host].append(self.hosts.ros2_run(host, "pripg_planner_node", "reap", *ns))
+            self.nodes[host].append(self.hosts.ros2_run(host, "pripg_planner_node", "reap", *planner_args, *ns))
             # the sim's own steps, seen on its host (a local reader: no traffic on the link)
             self.hosts.wire_log(host, self.steps_log, f"/{host}/pripg/observation:obs")
 
@@ -151,10 +151,13 @@ def test_partition_longer_than_step_timeout_stops_cleanly_and_resume_continues(l
 
 
 def test_resumed_graph_run_continues_exactly(lan_factory, processes, tmp_path):
-    """A Ctrl-C and resume across hosts ends with the same replay buffer, networks and counters
-    as the same run without a break (no planner: REAP's warm starts are not saved)."""
-    rig = TrainLan(lan_factory, processes, tmp_path, ("b",), planner=False)
-    args = ["--steps", "1500", "--sim-namespaces", "/b", "--step-timeout", "20", "--no-planner"]
+    """A Ctrl-C and resume across hosts, with the REAP planner on the sim's host, ends with the same
+    replay buffer, networks and counters as the same run without a break: the checkpoint holds the
+    sim's state and the planner's warm starts (over pripg/sim_state and pripg/planner_state)."""
+    # a planner that waits for its states as long as the learner waits for it: no h = 0 from load
+    rig = TrainLan(lan_factory, processes, tmp_path, ("b",), planner_args=("--state-timeout", "10"))
+    # (the CPU protocol's plateau, 80k env steps: u = u_dagger where h = 1, the planner drives)
+    args = ["--steps", "1500", "--sim-namespaces", "/b", "--step-timeout", "20", "--plan-timeout", "10"]
     straight = rig.train(*args, "--out", str(tmp_path / "straight"))
     assert finish(straight) == 0, straight.output()[-3000:]
     broken = rig.train(*args, "--out", str(rig.run))
@@ -164,12 +167,14 @@ def test_resumed_graph_run_continues_exactly(lan_factory, processes, tmp_path):
     at = summary(broken)["env_steps"]
     assert at < 1500
     resumed = rig.hosts.ros2_run("a", "pripg_learner_node", "train", "--resume", str(rig.run), "--steps", "1500",
-                                 "--sim-namespaces", "/b", "--no-planner", "--discovery-timeout", "20",
+                                 "--sim-namespaces", "/b", "--plan-timeout", "10", "--discovery-timeout", "20",
                                  "--no-progress", "--backend", "kinematic")
     assert finish(resumed) == 0, resumed.output()[-3000:]
-    assert "restored at step" in resumed.output()
+    assert "restored at step" in resumed.output() and "restored its warm starts" in resumed.output()
+    assert summary(resumed)["planner_unanswered_steps"] == 0
     a, ra = stored(tmp_path / "straight")
     b, rb = stored(rig.run)
+    assert a["planner_valid"].mean() > 0.5
     for k in a:
         np.testing.assert_array_equal(a[k], b[k], err_msg=k)
     np.testing.assert_array_equal(ra["obs"].numpy(), rb["obs"].numpy())
@@ -178,7 +183,8 @@ def test_resumed_graph_run_continues_exactly(lan_factory, processes, tmp_path):
     sb = torch.load(rig.run / "checkpoints/last.pt", weights_only=True)["agent"]["actor"]
     for k in sa:
         torch.testing.assert_close(sa[k], sb[k], rtol=0, atol=0, msg=k)
-    print(f"observed: interrupted at {at} env steps, resumed to 1500: buffers, actor and counters identical")
+    print(f"observed: interrupted at {at} env steps, resumed to 1500 with the planner: buffers, actor and "
+          "counters identical")
 
 
 def test_a_killed_sim_host_is_dropped_and_training_goes_on(lan_factory, processes, tmp_path):

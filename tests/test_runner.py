@@ -228,10 +228,9 @@ def test_bad_inputs(tmp_path):
 
 def test_project_env_and_reap_planner(tmp_path):
     vector_env = pytest.importorskip("pripg_sim_node.vector_env")
-    reap = pytest.importorskip("pripg_planner_node.reap")
     from pripg_learner_node.runners.runner import reap_planner_fn
     env = vector_env.make_vector_env("kinematic", num_envs=4, seed=0)
-    planner = reap.ReapPlanner(env.arena)
+    planner = pytest.importorskip("pripg_planner_node.planner_agent").PlannerAgent([env.arena])
     cfg = tiny_config(tmp_path, "p2p_sac", total=800, eval_every=400, eval_episodes=4)
     cfg.p2p.schedule.plateau_steps = 600
     runner = Runner(cfg, env, planner_fn=reap_planner_fn(planner),
@@ -245,6 +244,38 @@ def test_project_env_and_reap_planner(tmp_path):
     for key in ("success_rate", "crash_rate", "path_optimality", "runtime_s", "average_velocity"):
         assert key in ev
     assert 0.0 <= float(ev["success_rate"]) + float(ev["crash_rate"]) <= 100.0
+
+
+def _reap_runner(run_dir, total):
+    """P2P-SAC on the kinematic arena with REAP in-process (PlannerAgent, the planner node's)."""
+    vector_env = pytest.importorskip("pripg_sim_node.vector_env")
+    from pripg_learner_node.runners.runner import reap_planner_fn
+    from pripg_planner_node.planner_agent import PlannerAgent
+
+    env = vector_env.make_vector_env("kinematic", num_envs=4, seed=0)
+    planner = PlannerAgent([env.arena])
+    cfg = tiny_config(run_dir, "p2p_sac", total=total, eval_every=0, checkpoint_every=0)
+    cfg.p2p.schedule.plateau_steps = 1000  # u = u_dagger where h = 1: the planner drives
+    return Runner(cfg, env, planner_fn=reap_planner_fn(planner), planner_reset=planner.reset)
+
+
+def test_exact_resume_with_the_reap_planner(tmp_path):
+    """REAP's warm starts (and lag history) are in the checkpoint: a run stopped at 400 env steps
+    and resumed in a new Runner, env and planner ends as the same run without a break."""
+    total = 1200
+    straight = _reap_runner(tmp_path / "a", total)
+    straight.train()
+    _reap_runner(tmp_path / "b", 400).train()
+    data = torch.load(tmp_path / "b/p2p_sac/checkpoints/last.pt", weights_only=True)
+    assert isinstance(data["runner"]["planner_state"]["planner_state"], bytes)
+    resumed = _reap_runner(tmp_path / "b", total)
+    resumed.train(resume=True)
+    a, b = straight.agent.state_dict(), resumed.agent.state_dict()
+    h = a["buffer"]["planner"]["data"]["planner_valid"][:total]
+    assert h.float().mean() > 0.5
+    torch.testing.assert_close(a["buffer"], b["buffer"], rtol=0, atol=0)
+    for k in a["actor"]:
+        torch.testing.assert_close(a["actor"][k], b["actor"][k], rtol=0, atol=0)
 
 
 class _Recorder:

@@ -5,7 +5,8 @@ learner, deploy and bag nodes agree on names and QoS by construction. Training t
 relative: a sim started in namespace /sim1 publishes /sim1/pripg/observation, and its planner
 and the learner follow it there.
 
-Public (learner) topics: OBSERVATION, ACTION, PLAN (service), SIM_STATE (service), METRICS.
+Public (learner) topics: OBSERVATION, ACTION, PLAN (service), SIM_STATE and PLANNER_STATE
+(services), METRICS.
 Privileged (planner-only) topics: PRIVILEGED_STATE, PRIVILEGED_ARENA. Their names all start
 with PRIVILEGED_PREFIX, which the learner must never subscribe to (a graph test checks).
 """
@@ -19,6 +20,7 @@ OBSERVATION = "pripg/observation"
 ACTION = "pripg/action"
 PLAN = "pripg/plan"
 SIM_STATE = "pripg/sim_state"  # service pripg_msgs/SimState: save / restore the sim's envs
+PLANNER_STATE = "pripg/planner_state"  # service pripg_msgs/PlannerState: REAP's warm starts
 METRICS = "pripg/metrics"
 PRIVILEGED_PREFIX = "pripg/privileged/"
 PRIVILEGED_STATE = PRIVILEGED_PREFIX + "state"

@@ -137,13 +137,13 @@ def make_arena_env(backend: str, num_envs: int, **kwargs: Any):
 
 def _in_process(configs: config_io.ConfigSet, flags: argparse.Namespace):
     from pripg_learner_node.runners.runner import Runner, reap_planner_fn
-    from pripg_planner_node.reap import ReapPlanner
+    from pripg_planner_node.planner_agent import PlannerAgent
 
     config, task = configs.root, configs.sections["task"]
     env = make_arena_env(flags.backend, config.num_envs, seed=config.seed, config=task)
     eval_env = make_arena_env(flags.backend, min(config.num_envs, config.eval_episodes), seed=config.seed + 1,
                               config=task)
-    planner = None if flags.no_planner else ReapPlanner(env.arena, configs.sections["reap"])
+    planner = None if flags.no_planner else PlannerAgent([env.arena], configs.sections["reap"])  # the node's
     runner = Runner(config, env, None if planner is None else reap_planner_fn(planner), eval_env,
                     planner_reset=None if planner is None else planner.reset, sections=_sections(configs))
     runner.on_evaluation = trajectory_plots(eval_env, configs)

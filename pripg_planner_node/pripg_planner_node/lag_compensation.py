@@ -58,6 +58,24 @@ class LagCompensator:
             mask = np.asarray(mask, dtype=bool)
             self._z, self._v = self._z[mask], self._v[mask]
 
+    def state(self) -> dict[str, np.ndarray | None]:
+        """The history (copies): last positions z and smoothed velocities v, None before any."""
+        return {"z": None if self._z is None else self._z.copy(),
+                "v": None if self._v is None else self._v.copy()}
+
+    def set_state(self, state: dict[str, np.ndarray | None]) -> None:
+        """Put a state() back; ValueError if it is not one."""
+        z, v = state.get("z"), state.get("v")
+        if z is None or v is None:
+            if z is not None or v is not None:
+                raise ValueError("lag compensator state: z and v must both be given or both be None")
+            self._z = self._v = None
+            return
+        z, v = np.array(z, dtype=np.float64), np.array(v, dtype=np.float64)
+        if z.ndim != 2 or z.shape[1] != 2 or v.shape != z.shape:
+            raise ValueError(f"lag compensator state: z {z.shape} and v {v.shape} must both be (B, 2)")
+        self._z, self._v = z, v
+
     def velocity(self) -> np.ndarray | None:
         return None if self._v is None else self._v.copy()
 

@@ -137,6 +137,37 @@ class ReapPlanner:
             return None
         return self._u_warm.copy(), self._has_warm.copy()
 
+    def state(self) -> dict:
+        """What the next plan() starts from besides its input, as copies: the warm starts (u, lam,
+        has_warm; None before the first call) and the lag compensator's history. set_state() puts
+        it back, so a restored planner plans exactly as this one would."""
+        warm = None if self._u_warm is None else {
+            "u": self._u_warm.copy(), "lam": self._lam_warm.copy(), "has_warm": self._has_warm.copy()}
+        return {"warm": warm, "lag": None if self.lag is None else self.lag.state()}
+
+    def set_state(self, state: dict) -> None:
+        """Put a state() back (of a planner with the same configuration); ValueError where it
+        does not fit this planner's problem (shapes) or lag compensation."""
+        warm, lag = state.get("warm"), state.get("lag")
+        if (lag is None) != (self.lag is None):
+            raise ValueError("planner state and planner differ in lag compensation (lag_lookahead)")
+        if warm is None:
+            u = lam = has = None
+        else:
+            try:
+                u = np.array(warm["u"], dtype=np.float64)
+                lam = np.array(warm["lam"], dtype=np.float64)
+                has = np.array(warm["has_warm"], dtype=bool)
+            except (KeyError, TypeError, ValueError) as exc:
+                raise ValueError(f"planner state: bad warm start ({exc})") from None
+            b, pr = len(has), self.problem
+            if has.shape != (b,) or u.shape != (b, pr.n_u) or lam.shape != (b, pr.n_rows):
+                raise ValueError(f"planner state: warm start u {u.shape}, lam {lam.shape}, has_warm {has.shape}; "
+                                 f"this planner needs (B, {pr.n_u}), (B, {pr.n_rows}), (B,)")
+        if self.lag is not None:
+            self.lag.set_state(lag)
+        self._u_warm, self._lam_warm, self._has_warm = u, lam, has
+
     def _store_warm(self, u: np.ndarray, lam: np.ndarray, ok: np.ndarray) -> None:
         """Shift + append (eq. Tconstraints terminal law u = 0) for the next call."""
         pr = self.problem

@@ -10,7 +10,16 @@ is kept and planned when the arena comes. When the requested step is not planned
 `state_timeout` seconds of the request (no state, or no arena yet), the answer is valid = false
 (h_t = 0) with a zero action for every env, so the learner goes on without the planner (the
 learner asks once more after the step's observation, when it was early: ros_vector_env).
-The node holds no algorithm: REAP is reap.ReapPlanner.
+A state whose step is not past the last one planned (the sim was reset or restored) drops the
+plans of that step and later: they belong to the sim's old history.
+
+The service pripg/planner_state (pripg_msgs/PlannerState) saves and restores the warm starts:
+GET gives those a planned step was planned from (kept with each of the last KEEP_STEPS plans),
+SET puts them back for a step, and that step's state, which the sim publishes again after its
+own restore as an episode start, is planned from them instead. The learner's checkpoint holds
+them (ros/planner_states.py), so a resumed run plans exactly as the run it continues.
+The node holds no algorithm: REAP is planner_agent.PlannerAgent (reap.ReapPlanner), the same
+object `train --in-process` plans with.
 """
 
 from __future__ import annotations
@@ -30,8 +39,10 @@ from pripg_core import topics
 from pripg_ros import codecs, entry, executors, markers, parameters, qos
 from pripg_ros.live_viz import LiveMarkers
 
+from . import planner_agent
 from .config import ReapConfig
-from .reap import PlanResult, ReapPlanner
+from .planner_agent import PlannerAgent, PlannerStateError
+from .reap import PlanResult
 
 # The node's own flags, ROS parameters of the same names (config/reap.yaml).
 PARAMETERS = ["state_timeout", "stats_period", "viz_rate", "executor"]
@@ -70,7 +81,7 @@ class ReapNode(Node):
     def __init__(self, flags: argparse.Namespace) -> None:
         super().__init__("pripg_reap")
         from pripg_msgs.msg import ArenaGeometry, PrivilegedStateBatch
-        from pripg_msgs.srv import Plan
+        from pripg_msgs.srv import Plan, PlannerState
 
         parameters.declare_flags(self, flags, build_parser(), PARAMETERS, ranges=RANGES, dynamic=["state_timeout"])
         self.flags = flags
@@ -79,9 +90,12 @@ class ReapNode(Node):
                                                 choices=CONFIG_CHOICES, dynamic=DYNAMIC)
         parameters.warn_unused_overrides(self)
         self.add_on_set_parameters_callback(self.on_set_parameters)
-        self.planners: list[ReapPlanner] = []  # one for a shared arena, else one per env
+        self.agent: PlannerAgent | None = None  # REAP for the sim's envs, once an arena came
         self.arena_version = -1
-        self.plans: OrderedDict[int, tuple[PlanResult, int]] = OrderedDict()
+        # step -> (plan, B, the warm starts it was planned from: PlannerAgent.snapshot(), a GET's answer)
+        self.plans: OrderedDict[int, tuple[PlanResult, int, dict]] = OrderedDict()
+        # SET: (step, packed warm starts) that the state of that step is planned from
+        self.restored: tuple[int, bytes] | None = None
         # States that came before any arena (at start-up the two topics race): planned when it comes.
         self.early_states: OrderedDict[int, object] = OrderedDict()
         # Requests that came before their state: step -> [(_Waiting, the request's header)].
@@ -90,6 +104,8 @@ class ReapNode(Node):
         self.create_subscription(ArenaGeometry, topics.PRIVILEGED_ARENA, self.on_arena, qos.LATCHED_QOS)
         self.create_subscription(PrivilegedStateBatch, topics.PRIVILEGED_STATE, self.on_state, STATE_QOS)
         self.plan_service = self.create_service(Plan, topics.PLAN, self.on_plan)
+        self._state_ops = PlannerState.Request
+        self.create_service(PlannerState, topics.PLANNER_STATE, self.on_planner_state)
         # A request that waits for its state is answered later, from on_state or the deadline
         # timer: both executors (SingleThreaded and Events) send what the callback returns
         # through service.send_response, which holds a waiting request's header instead.
@@ -113,18 +129,20 @@ class ReapNode(Node):
         except ValueError as err:
             self.get_logger().error(f"bad arena geometry ignored: {err}")
             return
-        if len(arenas) == 1 or all(a == arenas[0] for a in arenas):
-            self.planners = [ReapPlanner(arenas[0], self.config)]
-        else:
-            self.planners = [ReapPlanner(a, self.config) for a in arenas]
+        self.agent = PlannerAgent(arenas, self.config)
         self.arena_version = int(msg.version)
         self.get_logger().info(f"arena version {msg.version}: {len(arenas[0].obstacles)} cylinders")
         early, self.early_states = list(self.early_states.values()), OrderedDict()
         for state in early:  # in step order; their waiting requests are answered now
             self.on_state(state)
 
+    @property
+    def planners(self) -> list:
+        """The ReapPlanner(s): one for a shared arena, else one per env (none before an arena)."""
+        return [] if self.agent is None else self.agent.planners
+
     def on_state(self, msg) -> None:
-        if not self.planners:
+        if self.agent is None:
             self.get_logger().warning("state received before any arena geometry: planned when the arena comes",
                                       throttle_duration_sec=5.0)
             self.early_states[int(msg.step)] = msg
@@ -142,38 +160,33 @@ class ReapNode(Node):
         except ValueError as err:
             self.get_logger().error(f"bad privileged state ignored: {err}")
             return
+        step = int(msg.step)
+        if self.plans and step <= next(reversed(self.plans)):  # the sim went back: reset or restored
+            for old in [s for s in self.plans if s >= step]:
+                del self.plans[old]
         start = np.asarray(msg.episode_start, dtype=bool)
-        result = self._plan(position, yaw, start if start.shape == (b,) else np.ones(b, bool))
-        self.plans[int(msg.step)] = (result, b)
+        start = start if start.shape == (b,) else np.ones(b, bool)
+        if self.restored is not None:
+            restored_step, warm = self.restored
+            self.restored = None
+            if restored_step == step:  # the restored step, published again by the sim: not an episode start
+                try:
+                    self.agent.set_state(warm)
+                    start = np.zeros(b, bool)
+                except PlannerStateError as err:
+                    self.get_logger().error(f"restored warm starts not used for step {step}: {err}")
+            else:
+                self.get_logger().warning(f"warm starts restored for step {restored_step}, but the sim "
+                                          f"published step {step}: planned as the sim says")
+        self.agent.reset(start)  # new episodes drop their warm starts
+        planned_from = self.agent.snapshot()
+        result = self.agent.plan(position, yaw, budget=self.config.max_iterations, t_cpu=self.config.t_cpu)
+        self.plans[step] = (result, b, planned_from)
         self.last_plan = (position, result)
         while len(self.plans) > KEEP_STEPS:
             self.plans.popitem(last=False)
         for waiting, header in self.waiting.pop(int(msg.step), []):
             self._send_response(self._answer(waiting.request, waiting.response), header)
-
-    def _plan(self, position: np.ndarray, yaw: np.ndarray, episode_start: np.ndarray) -> PlanResult:
-        if len(self.planners) == 1:
-            planner = self.planners[0]
-            warm = planner.warm_start()
-            if warm is not None and warm[1].shape[0] == len(position):
-                planner.reset(episode_start)  # new episodes drop their warm start
-            else:
-                planner.reset()
-            return planner.plan(position, yaw, budget=self.config.max_iterations, t_cpu=self.config.t_cpu)
-        parts = []
-        for i, planner in enumerate(self.planners):
-            if episode_start[i]:
-                planner.reset()
-            parts.append(planner.plan(position[i:i + 1], yaw[i:i + 1], budget=self.config.max_iterations,
-                                      t_cpu=self.config.t_cpu))
-        return PlanResult(
-            u_world=np.concatenate([p.u_world for p in parts]),
-            u_body=np.concatenate([p.u_body for p in parts]),
-            valid=np.concatenate([p.valid for p in parts]),
-            iterations=np.concatenate([p.iterations for p in parts]),
-            compute_time_s=sum(p.compute_time_s for p in parts),
-            u_sequence=np.concatenate([p.u_sequence for p in parts]),
-        )
 
     def _markers(self) -> list:
         """Live markers: the last plan's predicted horizon per env and the inflated cylinders."""
@@ -237,8 +250,8 @@ class ReapNode(Node):
             response.iterations = codecs.u32(np.zeros(b))
             response.message = why
             return response
-        result, _ = entry
-        response.u_dagger = codecs.f32(np.clip(result.u_body, -self.config.u_max, self.config.u_max))
+        result = entry[0]
+        response.u_dagger = codecs.f32(self.agent.u_dagger(result))
         response.valid = [bool(v) for v in result.valid]
         response.iterations = codecs.u32(result.iterations)
         response.compute_time_s = float(result.compute_time_s)
@@ -249,6 +262,68 @@ class ReapNode(Node):
         self.stats["time"] += result.compute_time_s
         self.stats["iterations"] += float(np.mean(result.iterations)) if len(result.iterations) else 0.0
         return response
+
+    # ------------------------------------------------------------------ planner state
+    def on_planner_state(self, request, response):
+        """pripg/planner_state (pripg_msgs/PlannerState): GET the warm starts a planned step was
+        planned from (-1: those the next plan starts from), or SET those a step is planned from
+        when its state comes again."""
+        try:
+            if request.op == self._state_ops.GET:
+                step, b, snapshot = self._warm_starts_of(int(request.step))
+                response.state = planner_agent.pack(snapshot)
+            elif request.op == self._state_ops.SET:
+                if request.step < 0:
+                    raise PlannerStateError(f"SET needs the state's step, got {request.step}")
+                data, step = bytes(request.state), int(request.step)
+                b = self._batch_of(planner_agent.unpack(data)) if self.agent is None else self._check(data)
+                self.restored = (step, data)
+                self.plans.clear()  # planned from other warm starts
+                self.early_states.clear()
+                self.get_logger().info(f"warm starts restored for step {step}")
+            else:
+                raise PlannerStateError(f"unknown op {request.op} (GET {self._state_ops.GET}, "
+                                        f"SET {self._state_ops.SET})")
+        except PlannerStateError as err:
+            self.get_logger().error(f"planner state request refused: {err}")
+            response.ok, response.message, response.step = False, str(err), int(request.step)
+            return response
+        response.ok, response.step, response.num_envs = True, step, b
+        return response
+
+    def _warm_starts_of(self, step: int) -> tuple[int, int, dict]:
+        """(step, B, PlannerAgent.snapshot()) that `step` was (or, -1, the next plan is) planned from."""
+        if step in self.plans:
+            _, b, snapshot = self.plans[step]
+            return step, b, snapshot
+        if self.restored is not None and step in (-1, self.restored[0]):
+            snapshot = planner_agent.unpack(self.restored[1])
+            return self.restored[0], self._batch_of(snapshot), snapshot
+        if step == -1 and self.agent is not None:
+            snapshot = self.agent.snapshot()
+            return (next(reversed(self.plans)) + 1 if self.plans else 0), self._batch_of(snapshot), snapshot
+        held = f"steps {min(self.plans)}..{max(self.plans)}" if self.plans else "no step"
+        raise PlannerStateError(f"no warm starts for step {step}: not planned (yet) here; this node holds {held}")
+
+    def _check(self, data: bytes) -> int:
+        """Whether `data` fits these planners (PlannerStateError if not); its batch size."""
+        backup = self.agent.state()
+        self.agent.set_state(data)
+        snapshot = self.agent.snapshot()
+        self.agent.set_state(backup)
+        return self._batch_of(snapshot)
+
+    @staticmethod
+    def _batch_of(snapshot: dict) -> int:
+        """B of a PlannerAgent.snapshot(): its warm starts' rows (one planner per env: their count)."""
+        try:
+            planners = snapshot["planners"]
+            if len(planners) > 1:
+                return len(planners)
+            warm = planners[0]["warm"]
+            return 0 if warm is None else len(warm["has_warm"])
+        except (KeyError, IndexError, TypeError) as exc:
+            raise PlannerStateError(f"not a planner state: {type(exc).__name__} {exc}") from None
 
     def on_set_parameters(self, params: list) -> SetParametersResult:
         """`ros2 param set` of the budget (DYNAMIC) or state_timeout, checked like at start-up."""

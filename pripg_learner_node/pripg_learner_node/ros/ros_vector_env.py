@@ -27,7 +27,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 
 from pripg_core import topics
 from pripg_core.task import ACTION_LIMIT
-from pripg_learner_node.ros import sim_states
+from pripg_learner_node.ros import planner_states, sim_states
 from pripg_ros import codecs, qos
 
 log = logging.getLogger(__name__)
@@ -47,6 +47,7 @@ class _Sim:
     num_envs: int = 0
     step: int = 0
     state_client: Any = None  # pripg_msgs/SimState client of the sim's pripg/sim_state
+    planner_state_client: Any = None  # pripg_msgs/PlannerState client of its planner (RosPlanner's)
 
 
 class RosVectorEnv(VectorEnv):
@@ -278,10 +279,18 @@ class RosPlanner:
     then costs no round trip. An early answer with no valid env at all may have come before
     the state reached the planner (a sim slower than the node's state_timeout): that sim is
     asked once more, now that its observation, published after the state, is in.
+
+    get_state / set_state save and restore the planners' warm starts over their
+    pripg/planner_state services (planner_states.py), so a resumed run plans as it would have.
     """
 
     def __init__(self, env: RosVectorEnv, timeout: float = 0.5, budget_s: float = 0.0) -> None:
+        from pripg_msgs.srv import PlannerState
+
         self.env, self.timeout, self.budget_s = env, float(timeout), float(budget_s)
+        for sim in env.sims:
+            sim.planner_state_client = env.node.create_client(
+                PlannerState, namespaced_topic(sim.namespace, topics.PLANNER_STATE))
         self.unanswered_steps = 0
         self._warned = 0.0
         self._pending: tuple[list[int], list[PlanCall | None]] | None = None  # (steps, calls) asked early
@@ -309,6 +318,16 @@ class RosPlanner:
         self._cancel_pending()
         steps = [sim.step + 1 for sim in env.sims]
         self._pending = (steps, self._ask(env, steps))
+
+    def get_state(self) -> dict:
+        """Every sim's planner's warm starts for the checkpoint (planner_states.save)."""
+        return planner_states.save(self.env)
+
+    def set_state(self, state: dict) -> bool:
+        """Restore the planners' warm starts from a checkpoint, before the sims (planner_states.
+        restore); False where one cannot take them (it then plans that step cold)."""
+        self._cancel_pending()
+        return planner_states.restore(self.env, state)
 
     def _cancel_pending(self) -> None:
         if self._pending is not None:

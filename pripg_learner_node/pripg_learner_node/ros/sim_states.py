@@ -28,16 +28,15 @@ FORMAT = "pripg-graph-sims-v1"
 ATTEMPT_S = 2.0  # a service answer can be lost while a new client's reader is matched: ask again
 
 
-def _call(env: Any, sim: Any, request: Any, timeout: float) -> Any | None:
-    """The SimState answer of `sim`, or None within `timeout` s (the request resent every
-    ATTEMPT_S s)."""
-    client = sim.state_client
+def call(env: Any, client: Any, request: Any, timeout: float) -> Any | None:
+    """The answer of the service `client` (a sim's SimState, a planner's PlannerState), or None
+    within `timeout` s (the request resent every ATTEMPT_S s)."""
     deadline = time.monotonic() + timeout
-    if not env._spin_until(client.service_is_ready, "sim_state", timeout):
+    if not env._spin_until(client.service_is_ready, "state service", timeout):
         return None
     while (left := deadline - time.monotonic()) > 0:
         future = client.call_async(request)
-        if env._spin_until(future.done, "sim_state", min(ATTEMPT_S, left)):
+        if env._spin_until(future.done, "state service", min(ATTEMPT_S, left)):
             return future.result()
         client.remove_pending_request(future)
     return None
@@ -52,7 +51,7 @@ def _request(op: int, step: int, state: bytes = b"") -> Any:
 def _get(env: Any, sim: Any, step: int, timeout: float) -> tuple[Any | None, str]:
     from pripg_msgs.srv import SimState
 
-    answer = _call(env, sim, _request(SimState.Request.GET, step), timeout)
+    answer = call(env, sim.state_client, _request(SimState.Request.GET, step), timeout)
     if answer is None:
         return None, f"no answer within {timeout:.0f} s"
     if not answer.ok:
@@ -96,7 +95,7 @@ def restore(env: Any, saved: dict) -> bool:
                 log.warning("sim %s cannot give back its state at step %d (%s)", sim.namespace, entry["step"], why)
                 return False
             state = bytes(answer.state)
-        answer = _call(env, sim, _request(SimState.Request.SET, entry["step"], state), env.timeout)
+        answer = call(env, sim.state_client, _request(SimState.Request.SET, entry["step"], state), env.timeout)
         if answer is None or not answer.ok:
             log.warning("sim %s did not restore its state at step %d (%s)", sim.namespace, entry["step"],
                         "no answer" if answer is None else answer.message)

@@ -31,7 +31,9 @@ Gymnasium's own envs use `make_gym_vector_env`. planner_fn(env) reads what its p
 from the env (in-process: env.privileged(); in the ROS graph: the sim step, for the plan
 service), so privileged state never passes through the learner's own code.
 Exact resume also restores the env if it offers `get_state() -> dict` / `set_state(dict)`
-(plain types and arrays); otherwise the env is reset on resume (learner state still exact).
+(plain types and arrays); otherwise the env is reset on resume (learner state still exact). A
+planner_fn with the same pair (InProcessPlanner, ros_vector_env.RosPlanner: REAP's warm starts)
+is restored first (a sim node's restore publishes the step again, for its planner to plan).
 
 Run folder: config.json, train.csv (with the time/<part>_ms columns of step_times.py),
 eval.csv, tensorboard/, checkpoints/last.pt (full resume state), checkpoints/policy_last.pt and
@@ -102,13 +104,36 @@ def make_gym_vector_env(env_id: str, num_envs: int = 1, **kwargs):
                         **kwargs)
 
 
-def reap_planner_fn(planner) -> PlannerFn:
-    """Adapt pripg_planner_node.reap.ReapPlanner to planner_fn: (u_body float32, valid)."""
-    def planner_fn(env):
+class InProcessPlanner:
+    """planner_fn of a planner object in this process: pripg_planner_node's PlannerAgent, the
+    one the planner node plans with (act(position, yaw) -> (u_dagger, h), the same answer on both
+    paths), reading the env's privileged() view; get_state / set_state carry its warm starts in
+    the resume checkpoint."""
+
+    def __init__(self, planner) -> None:
+        self.planner = planner
+
+    def __call__(self, env) -> tuple[np.ndarray, np.ndarray]:
         privileged = env.privileged()
-        result = planner.plan(privileged.position, privileged.yaw)
-        return np.asarray(result.u_body, np.float32), np.asarray(result.valid, bool)
-    return planner_fn
+        return self.planner.act(privileged.position, privileged.yaw)
+
+    def get_state(self) -> dict:
+        return {"planner_state": self.planner.state()}
+
+    def set_state(self, state: dict) -> bool:
+        """Restore get_state()'s result; False (logged) where it does not fit this planner."""
+        try:
+            self.planner.set_state(state["planner_state"])
+        except (KeyError, TypeError, ValueError) as exc:
+            log.warning("the checkpoint's planner state does not fit this planner (%s): it starts cold", exc)
+            self.planner.reset()
+            return False
+        return True
+
+
+def reap_planner_fn(planner) -> InProcessPlanner:
+    """planner_fn of a pripg_planner_node.planner_agent.PlannerAgent (InProcessPlanner)."""
+    return InProcessPlanner(planner)
 
 
 def final_next_obs(next_obs: np.ndarray, info: dict, ended: np.ndarray) -> np.ndarray:
@@ -356,6 +381,12 @@ class Runner:
             self.dropped_transitions = int(r.get("dropped_transitions", 0))
         except (KeyError, AttributeError, TypeError) as exc:
             raise CheckpointError(f"{path}: bad runner state: {exc}") from None
+        set_planner = getattr(self.planner_fn, "set_state", None)
+        if set_planner is not None:  # before the env: a sim node's restore republishes its step
+            if r.get("planner_state") is None:
+                log.warning("the checkpoint holds no planner state: the planner's warm starts start cold")
+            elif set_planner(r["planner_state"]) is False:
+                log.warning("the planner's warm starts were not all restored: resumed, not exactly")
         # set_state False: the env could not restore it (RosVectorEnv: a sim lost its state)
         if r.get("env_state") is not None and hasattr(self.env, "set_state") and \
                 self.env.set_state(r["env_state"]) is not False:
@@ -365,16 +396,20 @@ class Runner:
             self.obs, _ = self.env.reset(seed=self.config.seed + self.env_steps)
             self.ep_return[:] = 0.0
             self.ep_length[:] = 0
+            if self.planner_reset is not None:  # new episodes everywhere
+                self.planner_reset(np.ones(self.num_envs, bool))
         log.info("resumed from %s at %d env steps", path, self.env_steps)
 
     def _runner_state(self) -> dict:
         env_state = self.env.get_state() if hasattr(self.env, "get_state") else None
+        get_planner = getattr(self.planner_fn, "get_state", None)
         return {"obs": torch.from_numpy(np.asarray(self.obs, np.float32).copy()),
                 "ep_return": torch.from_numpy(self.ep_return.copy()),
                 "ep_length": torch.from_numpy(self.ep_length.copy()),
                 "recent": [list(x) for x in self.recent], "best_eval": self.best_eval,
                 "episodes": self.episodes, "wall_time": self.wall_time,
-                "env_state": env_state, "last_update_metrics": self._last_update_metrics,
+                "env_state": env_state, "planner_state": None if get_planner is None else get_planner(),
+                "last_update_metrics": self._last_update_metrics,
                 "dropped_transitions": self.dropped_transitions}
 
     # ------------------------------------------------------------------ logging / evaluation
