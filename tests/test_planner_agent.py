@@ -116,3 +116,19 @@ def test_bad_planner_states_are_one_line_errors():
     kept = unpack(agent.state())["planners"][0]  # a refused state changes nothing
     for key, value in unpack(before)["planners"][0]["warm"].items():
         np.testing.assert_array_equal(kept["warm"][key], value)
+
+
+@pytest.mark.parametrize("jitter", [0.0, 0.0137])
+def test_the_in_process_arena_is_the_one_the_node_receives(jitter):
+    """wire_arena(arena) is the arena the planner node reads from the serialized ArenaGeometry."""
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from pripg_msgs.msg import ArenaGeometry
+    from pripg_planner_node.planner_agent import wire_arena
+    from pripg_ros import codecs
+
+    arena = Arena(obstacles=tuple((x + jitter, y - jitter) for x, y in Arena().obstacles), goal_radius=0.3 + jitter)
+    wire = deserialize_message(serialize_message(codecs.arena_to_msg([arena], version=0)), ArenaGeometry)
+    [received] = codecs.arenas_from_msg(wire)
+    assert received == wire_arena(arena) and wire_arena(received) == received
+    assert PlannerAgent([arena]).planners[0].arena == received

@@ -4,8 +4,9 @@ The planner node (`reap`, reap_node.py) and `train --in-process` (the Runner's p
 plan with a PlannerAgent, so the same privileged states give the same u_dagger, h and warm
 starts on either path:
 
-- the input is the privileged state at the wire's precision: positions and yaws are rounded to
-  float32, as pripg_msgs/PrivilegedStateBatch carries them to the node;
+- the input is the privileged information at the wire's precision: positions and yaws are
+  rounded to float32, as pripg_msgs/PrivilegedStateBatch carries them to the node, and so is the
+  arena's geometry (cylinders, walls, goal, radii), as pripg_msgs/ArenaGeometry does;
 - the envs that start an episode drop their warm starts before the plan (the node: the state's
   episode_start; in-process: the Runner's planner_reset after the step that ended them);
 - the answer is the paper's u_dagger in the learner's action frame (Section VI-A and eq.
@@ -26,6 +27,7 @@ node's pripg/planner_state service in the graph.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 
 import numpy as np
@@ -54,11 +56,22 @@ def wire_precision(values: np.ndarray) -> np.ndarray:
     return np.asarray(values, dtype=np.float32).astype(np.float64)
 
 
+def wire_arena(arena: Arena) -> Arena:
+    """The arena as the arena message carries it to the planner node: every length and position
+    it holds (cylinders, radii, walls, goal) rounded to float32."""
+    f = lambda v: float(np.float32(v))  # noqa: E731
+    return dataclasses.replace(
+        arena, x_min=f(arena.x_min), x_max=f(arena.x_max), y_min=f(arena.y_min), y_max=f(arena.y_max),
+        obstacles=tuple((f(x), f(y)) for x, y in arena.obstacles), obstacle_radius=f(arena.obstacle_radius),
+        goal=(f(arena.goal[0]), f(arena.goal[1])), goal_radius=f(arena.goal_radius),
+        robot_radius=f(arena.robot_radius))
+
+
 class PlannerAgent:
     """The ReapPlanner(s) of one sim's envs: plan, the learner's answer, reset, state."""
 
     def __init__(self, arenas: Sequence[Arena], config: ReapConfig | None = None) -> None:
-        arenas = list(arenas)
+        arenas = [wire_arena(a) for a in arenas]
         if not arenas:
             raise ValueError("PlannerAgent needs at least one arena")
         self.config = ReapConfig() if config is None else config
