@@ -35,17 +35,31 @@ def _request(op: int, step: int, state: bytes = b"") -> Any:
     return PlannerState.Request(op=op, step=int(step), state=state)
 
 
-def _get(env: Any, sim: Any, step: int, discover: bool) -> tuple[Any | None, str]:
-    """The GET answer of `sim`'s planner for `step`, asked again while it is not planned yet;
-    discover: wait up to TIMEOUT s for the service to appear (else: none now, None at once)."""
+def client(env: Any, sim: Any) -> tuple[Any, bool]:
+    """(the PlannerState client of `sim`'s planner, whether it was made just now)."""
+    from pripg_core import topics
+    from pripg_learner_node.ros.ros_vector_env import namespaced_topic
     from pripg_msgs.srv import PlannerState
 
-    client = sim.planner_state_client
-    if client is None or not (discover or client.service_is_ready()):
+    if sim.planner_state_client is not None:
+        return sim.planner_state_client, False
+    sim.planner_state_client = env.node.create_client(PlannerState,
+                                                      namespaced_topic(sim.namespace, topics.PLANNER_STATE))
+    return sim.planner_state_client, True
+
+
+def _get(env: Any, sim: Any, step: int, discover: bool) -> tuple[Any | None, str]:
+    """The GET answer of `sim`'s planner for `step`, asked again while it is not planned yet;
+    discover: wait up to TIMEOUT s for the service to appear (else, for a client made before:
+    none now, None at once)."""
+    from pripg_msgs.srv import PlannerState
+
+    service, new = client(env, sim)
+    if not (discover or new or service.service_is_ready()):
         return None, "no planner_state service"
     deadline = time.monotonic() + TIMEOUT
     while True:
-        answer = call(env, client, _request(PlannerState.Request.GET, step), TIMEOUT)
+        answer = call(env, service, _request(PlannerState.Request.GET, step), TIMEOUT)
         if answer is None:
             return None, f"no answer within {TIMEOUT:.0f} s"
         if answer.ok:
@@ -95,9 +109,7 @@ def restore(env: Any, saved: Any) -> bool:
                 ok = False
                 continue
             state = bytes(answer.state)
-        client = sim.planner_state_client
-        answer = None if client is None else call(env, client, _request(PlannerState.Request.SET, entry["step"], state),
-                                                  TIMEOUT)
+        answer = call(env, client(env, sim)[0], _request(PlannerState.Request.SET, entry["step"], state), TIMEOUT)
         if answer is None or not answer.ok:
             log.warning("the planner of sim %s did not restore its warm starts for step %d (%s): it plans that "
                         "step cold", sim.namespace, entry["step"], "no answer" if answer is None else answer.message)

@@ -285,12 +285,10 @@ class RosPlanner:
     """
 
     def __init__(self, env: RosVectorEnv, timeout: float = 0.5, budget_s: float = 0.0) -> None:
-        from pripg_msgs.srv import PlannerState
-
         self.env, self.timeout, self.budget_s = env, float(timeout), float(budget_s)
-        for sim in env.sims:
-            sim.planner_state_client = env.node.create_client(
-                PlannerState, namespaced_topic(sim.namespace, topics.PLANNER_STATE))
+        if env is not None:  # the planner_state clients, discovered by the first checkpoint
+            for sim in env.sims:
+                planner_states.client(env, sim)
         self.unanswered_steps = 0
         self._warned = 0.0
         self._pending: tuple[list[int], list[PlanCall | None]] | None = None  # (steps, calls) asked early
