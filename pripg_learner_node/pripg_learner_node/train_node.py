@@ -208,7 +208,7 @@ def _start_recording(node, executor, launcher, env, graph: GraphConfig, config: 
     argv = record_command(bag, recorded, stop_with_parent=True,
                           custom_data={"pripg.run_dir": str(config.run_dir), "pripg.algo": config.algo})
     launcher.start_argv("recorder", argv)
-    for topic in graph:  # every topic that has a publisher now (metrics and markers may have none)
+    for topic in public:  # every topic that has a publisher now (metrics and markers may have none)
         wait_for_recorder(node, executor, topic, 30.0, launcher)
     deadline = time.monotonic() + 30.0  # and our own action publishers have matched it
     while any(sim.publisher.get_subscription_count() < 2 for sim in env.sims):
