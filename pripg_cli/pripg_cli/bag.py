@@ -1,4 +1,4 @@
-"""`ros2 bag info|record|play` for the pip route (rosbag2's CLI is not on PyPI), over this package:
+"""`ros2 bag info|record|play` for the pip route (rosbag2's CLI is not on PyPI), over pripg_bag:
 info reads the bag with bag_io.BagReader, record runs record_node, play runs replay_node.
 scripts/ros2 (installed as .venv/bin/ros2) dispatches `ros2 bag ...` here. The output of
 `info` has rosbag2's shape.
@@ -112,7 +112,7 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 # ----------------------------------------------------------------------- record, play
 def cmd_record(args: argparse.Namespace) -> int:
-    from .record_node import main as record_main
+    from pripg_bag.record_node import main as record_main
 
     if args.all and args.topics:
         raise BagError("give topics or --all, not both")
@@ -124,7 +124,7 @@ def cmd_record(args: argparse.Namespace) -> int:
 
 
 def cmd_play(args: argparse.Namespace) -> int:
-    from .replay_node import main as replay_main
+    from pripg_bag.replay_node import main as replay_main
 
     if not args.rate > 0:
         raise BagError(f"--rate must be > 0, got {args.rate}")
