@@ -1,7 +1,9 @@
-# The paper's protocol (Section VI-B/C): 1M-step curves, P2P-SAC with T_p = 1e5, T_d = 0,
-# beta_0 = beta_f = 10; Accelerated SAC with T_p = 1e5, T_d = 5e4; 8 envs.
+# The paper's protocol (Section VI-B/C): 5M env steps, the length of Fig. 2's curves (its text
+# reads the 1M point, Table I is the best checkpoint); P2P-SAC with T_p = 1e5, T_d = 0,
+# beta_0 = beta_f = 10; Accelerated SAC with T_p = 1e5, T_d = 5e4; 8 envs. One gradient step per
+# vector step of the 8 envs (sac.gradient_steps = 1): 5M env steps are 625k updates.
 # `train --paper` is `train --config paper.yaml`. Layout and precedence: see cpu.yaml.
-total_steps: 1000000
+total_steps: 5000000
 num_envs: 8
 eval_every: 50000
 eval_episodes: 10
@@ -23,8 +25,11 @@ accel:
 reap: {}
 task: {}
 
-# scripts/reproduce_results.py --protocol paper: 5 seeds, 100 evaluation episodes per policy.
+# scripts/reproduce_results.py --protocol paper: 5 seeds, 100 evaluation episodes per policy;
+# Table I also reports the periodic evaluation at 1M (the text's "100 % after 1M steps") and the
+# last one. A run finished at fewer steps (the 1M protocol before) is continued to total_steps.
 reproduce:
   seeds: [0, 1, 2, 3, 4]
   table_episodes: 100
+  report_steps: [1000000]
   set: {}

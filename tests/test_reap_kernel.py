@@ -22,7 +22,7 @@ from pripg_planner_node.fast import reap_kernel
 from pripg_planner_node.reap import ReapPlanner
 
 ARENA = Arena()
-U_TOL = 1e-7  # m/s: measured worst ~2e-9 over these cases (the duals reach 1e6)
+U_TOL = 2e-9  # m/s: the compiled kernel against the NumPy path over these cases (the duals reach 1e6)
 
 
 def test_library_loads() -> None:

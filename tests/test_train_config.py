@@ -39,7 +39,7 @@ def test_default_is_the_cpu_protocol_of_make_train():
 
 def test_paper_protocol():
     c = resolve("--paper", "--out", "X").root
-    assert (c.total_steps, c.eval_every, c.eval_episodes, c.sac.learning_starts) == (1_000_000, 50_000, 10, 5_000)
+    assert (c.total_steps, c.eval_every, c.eval_episodes, c.sac.learning_starts) == (5_000_000, 50_000, 10, 5_000)
     assert (c.p2p.schedule.plateau_steps, c.p2p.schedule.anneal_steps) == (100_000, 0)
     assert (c.accel.schedule.plateau_steps, c.accel.schedule.anneal_steps) == (100_000, 50_000)
     assert resolve("--config", "config/paper.yaml", "--out", "X").root == c

@@ -62,7 +62,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Train P2P-SAC (paper Algorithm 1) or a baseline on the Go2 arena. Defaults: "
         "the CPU protocol, config/cpu.yaml (P2P-SAC, MuJoCo Go2, 8 envs, 300k env steps: plateau "
         "T_p = 80k, annealing T_d = 20k, then maturity; about 5 min on the 2-core development CPU); "
-        "--paper gives the paper's (config/paper.yaml: 1M, T_p = 1e5, T_d = 0). Precedence: the "
+        "--paper gives the paper's (config/paper.yaml: 5M, T_p = 1e5, T_d = 0). Precedence: the "
         "protocol file < these flags < --set. The run's config.json holds the resolved configuration.",
     )
     p.add_argument("--config", default=None, metavar="FILE",
@@ -78,7 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the MuJoCo Go2 or the kinematic model of the same interface")
     p.add_argument("--num-envs", type=int, default=None, help="envs per sim node (default: the protocol's, 8)")
     p.add_argument("--steps", type=int, default=None,
-                   help="total env steps (default: the protocol's, 300k; --paper 1M)")
+                   help="total env steps (default: the protocol's, 300k; --paper 5M)")
     p.add_argument("--plateau-steps", type=int, default=None,
                    help="T_p of the maturity schedule; Accelerated SAC's plateau follows, keeping its "
                    "T_d / T_p (default: the protocol's, 80k)")

@@ -121,20 +121,36 @@ class EvalResult:
 
 
 def better(a: EvalResult | dict | None, b: EvalResult | dict) -> bool:
-    """Is b better than a? Best model (authors' rule): higher success, then shorter runtime,
-    then better (lower) path optimality; for envs without success, higher return."""
+    """Is b better than a (strictly)? The best checkpoint's rule, lexicographic:
+
+        1. higher success %                      (the authors' rule,
+        2. shorter runtime over the successes      their code's
+        3. lower path optimality                   order)
+        4. lower crash %                         (ties at 0 % success: the authors' rule says
+        5. higher mean return                     nothing; this project's choice)
+
+    Without a success (runtime and path are NaN) 2 and 3 tie, so two evaluations with no
+    success are ranked by crash %, then return. For envs without outcomes (success NaN), higher
+    return. An equal evaluation is not better: the earlier one stays best."""
     if a is None:
         return True
-    a = a.summary() if isinstance(a, EvalResult) else a
-    b = b.summary() if isinstance(b, EvalResult) else b
+    return best_key(b) > best_key(a)
 
-    def key(r: dict) -> tuple:
-        succ = r["success_rate"]
-        if math.isnan(succ):
-            return (r["mean_return"],)
-        nan_inf = lambda x: math.inf if math.isnan(x) else x  # noqa: E731
-        return (succ, -nan_inf(r["runtime_s"]), -nan_inf(r["path_optimality"]))
-    return key(b) > key(a)
+
+def best_key(result: EvalResult | dict) -> tuple:
+    """The sort key of `better` (greater is better), from an EvalResult or its summary (an
+    eval.csv row with float values)."""
+    r = result.summary() if isinstance(result, EvalResult) else result
+    succ = float(r["success_rate"])
+    if math.isnan(succ):
+        return (float(r["mean_return"]),)
+    neg = lambda x: -math.inf if math.isnan(float(x)) else -float(x)  # noqa: E731  NaN ranks last
+    return (succ, neg(r["runtime_s"]), neg(r["path_optimality"]), neg(r["crash_rate"]),
+            -math.inf if math.isnan(float(r["mean_return"])) else float(r["mean_return"]))
+
+
+BEST_RULE = ("success %, then shorter runtime, then lower path optimality (the authors' rule); "
+             "at equal success without a success: lower crash %, then higher return")
 
 
 # on_step(env, episode_ids): before every env.step, episode_ids (B,) is the index of the episode

@@ -6,8 +6,9 @@
   its outcome, spawns and crash points marked. One panel per policy, side by side.
   The panels sit at fixed places in the figure (no tight layout), so `figure_pixels` tells
   where a world point lands in the saved PNG.
-- Training curves: episodic reward (train.csv) and deterministic evaluation success
-  (eval.csv) against env steps, mean +- std over the runs of each label.
+- Training curves: episodic reward (train.csv; without it the evaluation's return) and
+  deterministic evaluation success (eval.csv) against env steps, mean +- std over the runs of
+  each label.
 """
 
 from __future__ import annotations
@@ -251,19 +252,33 @@ def _curve(path: Path, column: str) -> np.ndarray | None:
     return np.array(data) if data else None
 
 
-def plot_training_curves(runs: Mapping[str, Sequence[str | os.PathLike]],
+@dataclass
+class RunCurves:
+    """One run's curve files: its train.csv (or a copy with env_steps and episode/return;
+    None when not kept) and its eval.csv (or a copy)."""
+
+    train: Path | None
+    eval: Path
+
+
+def plot_training_curves(runs: Mapping[str, Sequence[str | os.PathLike | RunCurves]],
                          path: str | os.PathLike) -> Path | None:
     """Episodic reward (train.csv "episode/return", the last 100 episodes) and deterministic
     evaluation success (eval.csv "success_rate") against env steps: per label, the mean +- std
-    over its run folders (interpolated onto the union of their steps). None if no run has
-    either curve."""
+    over its runs (run folders, or RunCurves), interpolated onto the union of their steps.
+    Where no run has a train curve, the left panel draws the deterministic evaluation's mean
+    return (eval.csv "mean_return") instead, and says so. None if no run has either curve."""
     plt = _pyplot()
+    runs = {label: [r if isinstance(r, RunCurves) else RunCurves(Path(r) / "train.csv", Path(r) / "eval.csv")
+                    for r in items] for label, items in runs.items()}
+    have_train = any(r.train is not None and r.train.exists() for items in runs.values() for r in items)
+    left = (lambda r: r.train, "episode/return") if have_train else (lambda r: r.eval, "mean_return")
     fig, (ax_r, ax_s) = plt.subplots(1, 2, figsize=(11, 4))
     drawn = False
     try:
-        for label, run_dirs in runs.items():
-            for ax, group, column in ((ax_r, "train", "episode/return"), (ax_s, "eval", "success_rate")):
-                curves = [c for c in (_curve(Path(d) / f"{group}.csv", column) for d in run_dirs)
+        for label, items in runs.items():
+            for ax, (pick, column) in ((ax_r, left), (ax_s, (lambda r: r.eval, "success_rate"))):
+                curves = [c for c in (_curve(pick(r), column) for r in items if pick(r) is not None)
                           if c is not None]
                 if not curves:
                     continue
@@ -275,7 +290,8 @@ def plot_training_curves(runs: Mapping[str, Sequence[str | os.PathLike]],
                 drawn = True
         if not drawn:
             return None
-        ax_r.set(xlabel="env steps", ylabel="episodic reward (last 100 episodes)")
+        ax_r.set(xlabel="env steps", ylabel="episodic reward (last 100 episodes)" if have_train
+                 else "deterministic eval return (mean)")
         ax_s.set(xlabel="env steps", ylabel="deterministic eval success (%)", ylim=(-5, 105))
         ax_s.legend()
         fig.tight_layout()
