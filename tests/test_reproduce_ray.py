@@ -133,3 +133,28 @@ def test_smoke_protocol_on_embedded_ray_resumes_a_run_whose_worker_was_killed(tm
     left = {pid: line for pid, line in seen.items() if _alive(pid, line)}
     left |= {pid: line for pid, (_, line) in _processes().items() if str(ray_dir) in line or str(out) in line}
     assert not left, f"left running: {left}"
+
+
+def test_the_documented_cluster_line_is_the_command_the_cluster_benchmark_ran():
+    """benchmarks/bench_ray_cluster.py (a head, a worker and a spare node in network namespaces,
+    the worker killed mid-run; minutes, so a benchmark) runs reproduce_results.CLUSTER_COMMAND,
+    the line docs/results.md and --help give; its committed result says the lost runs resumed on
+    the spare node and the table came out whole."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("reproduce_results", REPO / "scripts" / "reproduce_results.py")
+    reproduce = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(reproduce)
+    line = reproduce.CLUSTER_COMMAND.format(protocol="paper", head="HEAD", out="/shared/results/paper")
+    assert line in (REPO / "docs" / "results.md").read_text()
+    assert line in reproduce.CLUSTER_HELP
+    result = json.loads((REPO / "results" / "bench" / "ray_cluster.json").read_text())
+    hosts = result["hosts"]
+    ran = reproduce.CLUSTER_COMMAND.format(protocol="smoke", head=hosts["head"], out="OUT")
+    assert result["command"].split()[:6] == ran.split()[:6] and result["ray"] == reproduce.RAY_VERSION
+    assert result["ok"] and result["driver_exit"] == 0 and result["runs_lost_with_a_checkpoint"]
+    for name in result["runs_lost_with_the_worker"]:
+        assert result["runs"][name]["node_ip"] == hosts["spare"] and result["runs"][name]["attempts"] == 2
+    for name in result["runs_lost_with_a_checkpoint"]:
+        assert result["runs"][name]["resumed_at_steps"] and not result["runs"][name]["restarted_from_step_0"]
+    assert hosts["worker"] not in result["scheduler"]["node_addresses"]
