@@ -114,9 +114,11 @@ def test_smoke_protocol_on_embedded_ray_resumes_a_run_whose_worker_was_killed(tm
     # the table and protocol.json list every run
     with open(out / "table1.csv") as f:
         methods = sorted((row["method"], row["seed"]) for row in csv.DictReader(f))
-    assert methods == [("p2p_sac", "0"), ("ppo", "0"), ("reap", "0")]
-    for name in ("p2p_sac-s0", "ppo-s0"):  # each run's evaluation curve, outside the run folders
+    assert methods == [("p2p_sac", "0"), ("ppo", "0"), ("reap", "0"), ("reap_u025", "0")]
+    for name in ("p2p_sac-s0", "ppo-s0"):  # each run's curves, outside the run folders
         assert (out / "eval_curves" / f"{name}.csv").read_text() == (out / "runs" / name / "eval.csv").read_text()
+        with open(out / "train_curves" / f"{name}.csv") as f:
+            assert int(list(csv.DictReader(f))[-1]["env_steps"]) > TOTAL // 2
     protocol = json.loads((out / "protocol.json").read_text())
     record = protocol["invocations"][-1]
     assert set(record["run_wall_s"]) == {"p2p_sac-s0", "ppo-s0"}
