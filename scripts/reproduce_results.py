@@ -742,11 +742,13 @@ def main() -> int:
     if args.table_only:
         seeds, args.algos = [], []
     out = Path(args.out or ROOT / "results" / args.protocol).resolve()  # absolute: the workers' paths too
+    kept = read_table_csv(out / "table1.csv")
+    if args.table_only and not kept:
+        p.error(f"--table-only: no {relative(out / 'table1.csv')} to write the table from")
     (out / "runs").mkdir(parents=True, exist_ok=True)
     # Table I's {row: seeds}: this invocation's runs, every finished one already in --out, and
     # every row of an earlier table1.csv (a run folder gone: its eval curve stands for it)
     earlier = finished_runs(out)
-    kept = read_table_csv(out / "table1.csv")
     table = {a: sorted(set(earlier.get(a, [])) | set(seeds if a in args.algos else [])
                        | {s for (m, s) in kept if m == a}) for a in ALGOS}
     table = {a: row for a, row in table.items() if row}
