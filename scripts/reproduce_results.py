@@ -521,13 +521,14 @@ def write_table(rows: dict[str, list[dict]], out: Path, protocol: str, report_st
 def copy_curves(out: Path, table: dict[str, list[int]]) -> None:
     """out/eval_curves/<run>.csv (each run's eval.csv) and out/train_curves/<run>.csv (the
     env_steps and episode/return columns of its train.csv), small enough to commit where the
-    run folders (checkpoints, TensorBoard) are not. Runs whose folder is gone keep theirs."""
+    run folders (checkpoints, TensorBoard) are not. Runs whose folder is gone, or not finished,
+    keep those already there."""
     for folder in ("eval_curves", "train_curves"):
         (out / folder).mkdir(exist_ok=True)
     for algo, seeds in table.items():
         for seed in seeds:
             run = out / "runs" / f"{algo}-s{seed}"
-            if not (run / "eval.csv").exists():
+            if not (run / "summary.json").exists():  # gone, or unfinished: the curve kept stands
                 continue
             shutil.copyfile(run / "eval.csv", out / "eval_curves" / f"{algo}-s{seed}.csv")
             if (run / "train.csv").exists():
