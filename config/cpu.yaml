@@ -28,15 +28,9 @@ accel:                    # Accelerated SAC on the same plateau, T_d / T_p = 0.5
 reap: {}
 task: {}
 
-# scripts/reproduce_results.py --protocol cpu (Table I on this CPU): these seeds, each Table I
-# policy evaluated on table_episodes fresh spawns, every run trained with the protocol above
-# plus the `set` overrides (shorter, so that the 15 runs of `reproduce_results.py --protocol cpu`
-# fit in about 40 min on 2 cores; P2P-SAC matures at T_p + T_d = 60k). `train` ignores this section.
+# scripts/reproduce_results.py --protocol cpu: Table I of this protocol as it stands (300k env
+# steps per run). The CPU Table I committed in results/cpu150k/ is config/cpu150k.yaml's.
+# `train` ignores this section.
 reproduce:
   seeds: [0, 1, 2]
   table_episodes: 32
-  set:
-    total_steps: 150000
-    p2p.schedule.plateau_steps: 40000
-    accel.schedule.plateau_steps: 40000
-    accel.schedule.anneal_steps: 20000

@@ -32,4 +32,3 @@ reproduce:
   seeds: [0, 1, 2, 3, 4]
   table_episodes: 100
   report_steps: [1000000]
-  set: {}

@@ -22,4 +22,3 @@ task: {}
 reproduce:
   seeds: [0]
   table_episodes: 8
-  set: {}

@@ -42,9 +42,9 @@ and writes into --out:
                                  repository
 
 The protocols are config/<protocol>.yaml, the files `train --config` reads: every run trains
-with that file plus the overrides of its `reproduce.set` section, which also gives the seeds,
-the evaluation episodes of each Table I policy (`reproduce.table_episodes`) and the steps whose
-periodic evaluation the table reports (`reproduce.report_steps`). A finished run shorter than
+with that file alone (the same runs as `train --config <protocol>`); its `reproduce` section
+gives the seeds, the evaluation episodes of each Table I policy (`reproduce.table_episodes`) and
+the steps whose periodic evaluation the table reports (`reproduce.report_steps`). A finished run shorter than
 the protocol's total_steps (the paper protocol raised from 1M to 5M) is continued from its last
 checkpoint (train --resume --steps), so a long protocol runs in parts.
 
@@ -54,9 +54,9 @@ then return. A row whose best policy file was not evaluated on fresh spawns (a r
 or a run trained under another rule) shows the periodic evaluation at its best step instead,
 and says so.
 
-    .venv/bin/python scripts/reproduce_results.py --protocol cpu      # this 2-core CPU
+    .venv/bin/python scripts/reproduce_results.py --protocol cpu150k  # this 2-core CPU, 150k steps
     .venv/bin/python scripts/reproduce_results.py --protocol paper    # 5M steps, 5 seeds
-    .venv/bin/python scripts/reproduce_results.py --protocol cpu --table-only   # the table and
+    .venv/bin/python scripts/reproduce_results.py --protocol cpu150k --table-only   # the table and
                                  # figure again from table1.csv and the curves (seconds)
     .venv/bin/python scripts/reproduce_results.py --protocol smoke    # minutes: checks the pipeline
 
@@ -90,7 +90,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "config"
 RAY_VERSION = "2.61.0"  # requirements.txt's pin, whose nodes authenticate with a token (token auth)
-PROTOCOLS = ("smoke", "cpu", "paper")  # config/<name>.yaml, each with a `reproduce` section
+PROTOCOLS = ("smoke", "cpu150k", "cpu", "paper")  # config/<name>.yaml, each with a `reproduce` section
 ALGOS = ["p2p_sac", "accel_sac", "accel_sac_sub", "sac", "ppo"]  # the rows of Table I, in order
 # a row that trains another algorithm with overrides of its own: Accelerated SAC as this
 # project ran it before it followed the paper's text (the planner's action executed during
@@ -110,18 +110,22 @@ PAPER = {"p2p_sac": "100 / 0 / 1.060 / 9.7 / 0.352", "accel_sac": "35 / 65 / 1.1
 
 
 def load_protocol(name: str) -> dict:
-    """The `reproduce` section of config/<name>.yaml: seeds, table_episodes, report_steps (the
-    steps whose periodic evaluation Table I reports, e.g. the paper's 1M point) and the `set`
-    overrides (dotted keys, as train's --set) of every Table I run."""
+    """The `reproduce` section of config/<name>.yaml: seeds, table_episodes and report_steps (the
+    steps whose periodic evaluation Table I reports, e.g. the paper's 1M point). It says which
+    runs and evaluations make the table, never how a run trains: a protocol name means the same
+    runs to `train --config NAME` and here ("set" holds only this invocation's --set)."""
     from pripg_core import config_io
 
     path = CONFIG / f"{name}.yaml"
     section = config_io.load_yaml(path).get("reproduce")
     if not isinstance(section, dict) or not {"seeds", "table_episodes"} <= set(section):
         raise SystemExit(f"reproduce_results: error: {path} has no reproduce section with seeds and table_episodes")
+    if section.get("set"):
+        raise SystemExit(f"reproduce_results: error: {path}: reproduce.set would train other runs than "
+                         f"`train --config {name}`; put those settings in a protocol file of their own")
     return {"file": str(path), "seeds": list(section["seeds"]), "episodes": int(section["table_episodes"]),
             "report_steps": [int(x) for x in section.get("report_steps") or []],
-            "set": dict(section.get("set") or {})}
+            "set": {}}
 
 
 def relative(path: str | Path) -> str:
@@ -681,7 +685,7 @@ install.)"""
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0], epilog=CLUSTER_HELP.format(version=RAY_VERSION),
                                 formatter_class=_HelpFormatter)
-    p.add_argument("--protocol", choices=PROTOCOLS, default="cpu", help="config/<protocol>.yaml")
+    p.add_argument("--protocol", choices=PROTOCOLS, default="cpu150k", help="config/<protocol>.yaml")
     p.add_argument("--algos", nargs="*", choices=ALGOS, default=ALGOS,
                    help="Table I rows to train and evaluate (none: evaluate REAP alone); accel_sac_sub is "
                    "Accelerated SAC with behaviour substitution during its plateau. The table also covers every "

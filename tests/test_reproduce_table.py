@@ -26,14 +26,35 @@ def reproduce():
 
 @pytest.mark.parametrize(("row", "substitutes"), [("accel_sac", False), ("accel_sac_sub", True)])
 def test_each_accelerated_sac_row_trains_what_its_label_says(reproduce, tmp_path: Path, row: str, substitutes: bool):
-    proto = reproduce.load_protocol("cpu")
+    proto = reproduce.load_protocol("cpu150k")
     argv = reproduce.train_argv(row, 2, proto, tmp_path / f"{row}-s2", None)
     root = resolve_configs(build_parser().parse_args(argv)).root
     assert root.algo == "accel_sac" and root.seed == 2
     assert root.accel.substitute_during_plateau is substitutes
-    # the protocol's own overrides still apply to the variant
-    assert root.total_steps == proto["set"]["total_steps"]
-    assert root.accel.schedule.plateau_steps == proto["set"]["accel.schedule.plateau_steps"]
+    # the variant trains the protocol's runs, as `train --config cpu150k` does
+    protocol = resolve_configs(build_parser().parse_args(["--config", "cpu150k", "--out", "X"])).root
+    assert root.total_steps == protocol.total_steps == 150_000
+    assert root.accel.schedule.plateau_steps == protocol.accel.schedule.plateau_steps == 40_000
+
+
+@pytest.mark.parametrize("name", ["smoke", "cpu150k", "cpu", "paper"])
+def test_a_protocol_name_means_the_same_runs_to_train_and_to_reproduce(reproduce, tmp_path: Path, name: str):
+    """reproduce_results.py trains each row with the protocol file alone, so its runs are
+    `train --config NAME`'s; a reproduce section that would change them is refused."""
+    proto = reproduce.load_protocol(name)
+    argv = reproduce.train_argv("p2p_sac", 0, proto, tmp_path / "run", None)
+    assert resolve_configs(build_parser().parse_args(argv)).root == \
+        resolve_configs(build_parser().parse_args(["--config", name, "--out", str(tmp_path / "run")])).root
+    bad = tmp_path / "config"
+    bad.mkdir()
+    (bad / "bad.yaml").write_text("reproduce:\n  seeds: [0]\n  table_episodes: 4\n  set:\n    total_steps: 10\n")
+    monkey = reproduce.CONFIG
+    reproduce.CONFIG = bad
+    try:
+        with pytest.raises(SystemExit, match="reproduce.set would train other runs"):
+            reproduce.load_protocol("bad")
+    finally:
+        reproduce.CONFIG = monkey
 
 
 def test_the_table_covers_every_finished_run_and_nothing_else(reproduce, tmp_path: Path):
@@ -134,7 +155,7 @@ def _table_lines(text: str) -> list[str]:
     return [line for line in text.splitlines() if line.startswith("|")]
 
 
-@pytest.mark.parametrize("protocol", ["cpu", "paper"])
+@pytest.mark.parametrize("protocol", ["cpu150k", "paper"])
 def test_the_committed_table_is_what_its_committed_files_give(reproduce, tmp_path: Path, protocol: str):
     """results/<protocol>/table1.md written again (--table-only) from the committed table1.csv and
     curves is the committed table, docs/results.md shows it line for line, and the invocation is

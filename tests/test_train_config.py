@@ -105,13 +105,13 @@ def test_resume_reads_every_section_of_config_json(tmp_path):
         resolve("--resume", str(run), "--config", "cpu")
 
 
-@pytest.mark.parametrize("name", ["smoke", "cpu", "paper"])
+@pytest.mark.parametrize("name", ["smoke", "cpu150k", "cpu", "paper"])
 def test_every_protocol_has_a_valid_reproduce_section(name):
     data = config_io.load_yaml(REPO / "config" / f"{name}.yaml")
     section = data[train_node.REPRODUCE_SECTION]
     assert section["seeds"] and section["table_episodes"] > 0
-    argv = [arg for key, value in (section.get("set") or {}).items() for arg in ("--set", f"{key}={json.dumps(value)}")]
-    resolve("--config", name, *argv, "--out", "X")  # every override names a real key
+    assert not section.get("set"), "a reproduce section says which runs make Table I, not how they train"
+    resolve("--config", name, "--out", "X")
 
 
 def test_every_flag_is_an_alias_whose_help_names_its_key_and_default():
