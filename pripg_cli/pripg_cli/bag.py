@@ -1,4 +1,4 @@
-"""`ros2 bag info|record|play` for the pip route (rosbag2's CLI is not on PyPI), over this package:
+"""`ros2 bag info|record|play` for the pip route (rosbag2's CLI is not on PyPI), over pripg_bag:
 info reads the bag with bag_io.BagReader, record runs record_node, play runs replay_node.
 scripts/ros2 (installed as .venv/bin/ros2) dispatches `ros2 bag ...` here. The output of
 `info` has rosbag2's shape.

@@ -16,13 +16,7 @@ executed (during P2P-SAC the learner's action often is). A position jump larger 
 `jump` per step (an episode reset, a teleport) restarts the estimate at zero for that env.
 lookahead = 0 gives the paper's planner (plan from z_t).
 
-Measured on the MuJoCo Go2, REAP alone with relax_push recovery (2026-12-15, a script over
-the same vector env as benchmarks/bench_planner.py --mujoco-episodes): 500 episodes without
-compensation 98.4% reached, 1.6% collisions, path optimality 1.18; with lookahead 0.2 s 100%,
-0 collisions, path 1.09. On 96 episodes a lookahead of 0.3 s over-compensated (2 collisions),
-and an estimate from REAP's own previous command through the fitted lag model instead of the
-positions did as well as this one (96/96, path 1.08) but is wrong whenever another action
-was executed.
+docs/results.md gives the measurements behind the default lookahead of 0.2 s.
 """
 
 from __future__ import annotations
@@ -57,6 +51,24 @@ class LagCompensator:
         if self._z is not None:
             mask = np.asarray(mask, dtype=bool)
             self._z, self._v = self._z[mask], self._v[mask]
+
+    def state(self) -> dict[str, np.ndarray | None]:
+        """The history (copies): last positions z and smoothed velocities v, None before any."""
+        return {"z": None if self._z is None else self._z.copy(),
+                "v": None if self._v is None else self._v.copy()}
+
+    def set_state(self, state: dict[str, np.ndarray | None]) -> None:
+        """Put a state() back; ValueError if it is not one."""
+        z, v = state.get("z"), state.get("v")
+        if z is None or v is None:
+            if z is not None or v is not None:
+                raise ValueError("lag compensator state: z and v must both be given or both be None")
+            self._z = self._v = None
+            return
+        z, v = np.array(z, dtype=np.float64), np.array(v, dtype=np.float64)
+        if z.ndim != 2 or z.shape[1] != 2 or v.shape != z.shape:
+            raise ValueError(f"lag compensator state: z {z.shape} and v {v.shape} must both be (B, 2)")
+        self._z, self._v = z, v
 
     def velocity(self) -> np.ndarray | None:
         return None if self._v is None else self._v.copy()
