@@ -289,12 +289,14 @@ def reap(sim, tmp_path_factory):
 
 
 def test_service_list_and_type(sim, reap):
-    plain = _lines(ros2("service", "list"))
+    # two nodes: a fresh participant may find the second one only at its next announcement (3 s
+    # later, graph.py), so the list waits that long
+    plain = _lines(ros2("service", "list", "--spin-time", "4"))
     assert "/pripg/plan" in plain and "/pripg/sim_state" in plain, plain
     assert "/pripg_sim/describe_parameters" in plain and plain == sorted(plain)
-    typed = _lines(ros2("service", "list", "-t"))
+    typed = _lines(ros2("service", "list", "-t", "--spin-time", "4"))
     assert "/pripg/plan [pripg_msgs/srv/Plan]" in typed and "/pripg/sim_state [pripg_msgs/srv/SimState]" in typed
-    assert int(_lines(ros2("service", "list", "-c"))[0]) == len(plain)
+    assert int(_lines(ros2("service", "list", "-c", "--spin-time", "4"))[0]) == len(plain)
     assert _lines(ros2("service", "type", "/pripg/plan")) == ["pripg_msgs/srv/Plan"]
     assert _lines(ros2("service", "type", "pripg/sim_state")) == ["pripg_msgs/srv/SimState"]
     missing = ros2("service", "type", "/no/such/service", "--timeout", "0.3")
