@@ -15,5 +15,9 @@
     up_axis: z                    # z | y (Motive's default)
     noise: 0.0
     dropout: 0.0
-    move_timeout: 0.5
+    move_timeout: 1.0             # the last Move is held this long (s)
     seed: 0
+    standing: false               # true: start balanced (mode 1); false: lying damp (mode 7)
+    state_topic: /sportmodestate
+    state_rate: 100.0
+    damp_after: 0.0               # go limp this long after the first Move (s), 0: never

@@ -8,8 +8,9 @@ Per control cycle (50 Hz):
   2. clamp to the robot limits (per axis);
   3. first-order smoothing with time constant 0.2 s: v += (1 - exp(-dt / tau)) (u - v);
   4. yaw hold: wz = gain * wrap(psi_ref - psi), gain 1.5 (authors), clipped to the wz limit;
-  5. the Unitree sport request: Move (api_id 1008, parameter JSON {"x": vx, "y": vy, "z": wz})
-     on /api/sport/request, StopMove (api_id 1003) to stop; or geometry_msgs/Twist
+  5. the Unitree sport request: Move (api_id 1008, parameter JSON {"x": vx, "y": vy, "z": wz},
+     header.policy.noreply = true as SportClient sends it) on /api/sport/request, StopMove
+     (api_id 1003, parameter "{}", answered) to stop; or geometry_msgs/Twist
      (linear.x, linear.y, angular.z) for bridges such as go2_ros2_sdk, where the stop is a zero
      Twist. Note: go2_ros2_sdk ignores an all-zero Twist, so with that bridge zero does NOT
      stop the robot; prefer the sport API output (the default) on a real Go2.
@@ -33,10 +34,24 @@ API_ID_STOP_MOVE = sport_api.STOP_MOVE
 API_ID_MOVE = sport_api.MOVE
 
 
+# The Go2 sport service's Move ranges (Unitree): vx in [-2.5, 3.8] m/s, vy in [-1, 1] m/s,
+# vyaw in [-4, 4] rad/s. The shaper's limits are symmetric, so each must fit both sides.
+SPORT_RANGES = {"max_vx": (-2.5, 3.8), "max_vy": (-1.0, 1.0), "max_wz": (-4.0, 4.0)}
+
+
 @dataclass(frozen=True)
 class CommandConfig:
-    """Robot limits (m/s, rad/s), smoothing time constant (s; 0 = off), yaw hold gain
-    (0 = off), heading reference psi_ref = training heading psi_0 (rad), heading compensation."""
+    """How a policy action becomes the robot's velocity command (steps 1-4 above).
+
+    max_vx: forward speed limit |vx| (m/s, > 0; the Go2's sport range allows up to 2.5).
+    max_vy: sideways speed limit |vy| (m/s, > 0; the Go2's sport range allows up to 1.0).
+    max_wz: yaw rate limit |wz| (rad/s, >= 0; the Go2's sport range allows up to 4.0).
+    smoothing_tau: time constant of the first-order command smoothing (s), 0 = off.
+    yaw_hold_gain: yaw hold gain wz = gain * (yaw_ref - yaw) (1/s), 0 = off.
+    yaw_ref: the heading held, and the one the policy was trained at (rad).
+    heading_compensation: rotate the policy's action by yaw_ref - yaw (step 1), so that it
+        means the world velocity it was trained for at any heading.
+    """
 
     max_vx: float = ACTION_LIMIT
     max_vy: float = ACTION_LIMIT
@@ -49,6 +64,11 @@ class CommandConfig:
     def __post_init__(self) -> None:
         if not (self.max_vx > 0 and self.max_vy > 0 and self.max_wz >= 0):
             raise ValueError("robot limits must be > 0 (max_wz >= 0)")
+        for name, (lo, hi) in SPORT_RANGES.items():
+            value = getattr(self, name)
+            if value > min(-lo, hi):
+                raise ValueError(f"--{name.replace('_', '-')} {value:g} is outside the Go2's sport range "
+                                 f"[{lo:g}, {hi:g}] (the limit applies both ways: at most {min(-lo, hi):g})")
         if self.smoothing_tau < 0 or self.yaw_hold_gain < 0:
             raise ValueError("smoothing_tau and yaw_hold_gain must be >= 0")
         if not math.isfinite(self.yaw_ref):
@@ -122,16 +142,23 @@ def move_parameter(cmd: VelocityCommand) -> str:
     return f'{{"x": {cmd.vx:.5f}, "y": {cmd.vy:.5f}, "z": {cmd.wz:.5f}}}'  # json.dumps is 5x slower
 
 
-def fill_sport_request(msg, cmd: VelocityCommand | None, identity: int | None = None):
-    """Fill a unitree_api/msg/Request: Move for a command, StopMove for None. Returns msg."""
+def fill_request(msg, api_id: int, parameter: str = "{}", noreply: bool = False, identity: int | None = None):
+    """Fill a unitree_api/msg/Request as Unitree's SportClient does: a time-based id, the api id,
+    the JSON parameter ("{}" for a request without one), and header.policy.noreply (True: the
+    robot sends no Response). Returns msg."""
     msg.header.identity.id = request_id() if identity is None else int(identity)
-    if cmd is None:
-        msg.header.identity.api_id = API_ID_STOP_MOVE
-        msg.parameter = ""
-    else:
-        msg.header.identity.api_id = API_ID_MOVE
-        msg.parameter = move_parameter(cmd)
+    msg.header.identity.api_id = int(api_id)
+    msg.header.policy.noreply = bool(noreply)
+    msg.parameter = parameter
     return msg
+
+
+def fill_sport_request(msg, cmd: VelocityCommand | None, identity: int | None = None, noreply: bool = True):
+    """Move for a command (noreply, as SportClient sends it at 50 Hz), StopMove ("{}", an
+    answer wanted) for None. Returns msg."""
+    if cmd is None:
+        return fill_request(msg, API_ID_STOP_MOVE, "{}", False, identity)
+    return fill_request(msg, API_ID_MOVE, move_parameter(cmd), noreply, identity)
 
 
 def fill_twist(msg, cmd: VelocityCommand | None):

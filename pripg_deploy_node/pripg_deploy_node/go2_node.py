@@ -2,23 +2,27 @@
 
 OptiTrack PoseStamped (sensor-data QoS) -> s_t (eq. sObs) -> deterministic policy action ->
 command shaping -> sport Move on /api/sport/request (or Twist on cmd_vel) every 20 ms, with the
-stops of safety.py. The logic lives in the ROS-free modules policy, pose_input, safety, command;
-this node wires them to the topics (senders.py: the two outputs), and runtime.py runs it (the
-stop guard, the recorder, the control loop, the final StopMove).
-Latency: on the timer a pose waits up to one pose interval plus the cycle phase for its
-command; following the pose stream (`--trigger auto`, the default, does so when the mocap rate
-is a multiple of the control rate; trigger.py) the cycle runs on the pose's arrival at once;
-`--realtime-priority N` (SCHED_FIFO) removes most scheduling jitter on a busy computer
-(benchmarks/bench_deploy.py measures all of these).
+stops of safety.py. The logic lives in the ROS-free modules policy, pose_input, safety, command,
+robot_state; this node wires them to the topics (senders.py: the two outputs), config.py builds
+its flags and parameters, and runtime.py runs it.
 
-Ctrl-Z (SIGTSTP) sends StopMove before the process suspends itself.
-Exit codes: 0 goal reached or stopped by SIGINT/SIGTERM, 1 an error in the control loop, 2 bad
-policy file, arguments or parameters (one line on stderr, nothing sent), 3 geofence breached.
+A managed (lifecycle) node, as ROS drivers of hardware are: configure loads and checks the
+policy and arms the stop guard; activate checks the robot (its SportModeState shows a mode that
+walks, unless --stand-up; no other publisher on the command topic) and lets commands flow;
+deactivate sends StopMove and keeps the node configured; shutdown and errors end on StopMove.
+`--autostart` (the default) configures and activates by itself once the robot's state and the
+graph are known; `--no-autostart` waits for `ros2 lifecycle set /pripg_go2_deploy ...`.
+
+Exit codes (each with one line saying why): 0 goal reached, SIGINT/SIGTERM or the shutdown
+transition; 1 an error in the control loop; 2 bad policy file, arguments or parameters (nothing
+sent); 3 geofence breached; 4 the robot refuses (a mode that does not walk, a refused Move or
+stand-up); 5 another publisher on the command topic; 6 the robot is not ready (not standing
+without --stand-up, or no standing mode after the stand-up).
 On every exit the last message sent is a StopMove (zero Twist), published reliably; the node
-then waits (<= stop_ack_timeout) for the sport Response to it or the subscribers' DDS
+then waits (<= stop_ack_timeout) for the robot's answer to it or the subscribers' DDS
 acknowledgement. A death the node cannot handle (SIGKILL, the OOM killer, a crash), or a control
-loop that stops running (hang_timeout), is covered by the stop guard (stop_guard.py), a second
-process armed before the first command, which then sends the StopMove.
+loop that stops running (hang_timeout), is covered by the stop guard (stop_guard.py).
+Ctrl-Z (SIGTSTP) sends StopMove before the process suspends itself.
 """
 
 from __future__ import annotations
@@ -27,171 +31,214 @@ import argparse
 import json
 import math
 import time
-from dataclasses import dataclass
-from typing import Any
 
 from geometry_msgs.msg import PoseStamped
-from rclpy.node import Node
-from rclpy.parameter import Parameter
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from std_msgs.msg import Float64MultiArray, String
 
 from pripg_core import topics
-from pripg_core.arena import PAPER_GOAL
-from pripg_core.frames import HEADING_REF, body_to_world
-from pripg_core.task import ACTION_LIMIT
-from pripg_ros import entry, markers, parameters
+from pripg_core.frames import body_to_world
+from pripg_ros import entry, markers
 from pripg_ros.live_viz import LiveMarkers
 
-from . import runtime
-from .command import CommandConfig, CommandShaper, VelocityCommand
+from . import config, runtime
+from .command import CommandShaper, VelocityCommand
+from .other_publishers import OtherPublishers
 from .policy import PolicyLoadError, load_deploy_policy
-from .pose_input import PoseConfig, observation, planar_pose, stamp_seconds
-from .safety import Decision, SafetyConfig, SafetyMonitor
+from .pose_input import observation, planar_pose, stamp_seconds
+from .robot_state import API_NAMES, WALKING_MODES, RobotWatch, StandUp, mode_name
+from .safety import Decision, SafetyMonitor
 from .senders import SENDERS
-from .stop_guard import StopGuard
-from .trigger import MODES as TRIGGER_MODES
+from .stop_guard import GUARD_NODE, StopGuard
 from .trigger import CycleTrigger, TriggerConfig
 
-EXIT_CODES = {Decision.GOAL: 0, Decision.GEOFENCE: 3}
+NODE_NAME = "pripg_go2_deploy"
+EXIT_GOAL, EXIT_ERROR, EXIT_USER, EXIT_GEOFENCE, EXIT_REFUSED, EXIT_OTHER_PUBLISHER, EXIT_NOT_READY = range(7)
+EXIT_CODES = {Decision.GOAL: EXIT_GOAL, Decision.GEOFENCE: EXIT_GEOFENCE}
 STATUS_TOPIC = "/" + topics.DEPLOY_STATUS
 TRACE_TOPIC = "/pripg/deploy/trace"
-
-
-@dataclass(frozen=True)
-class Param:
-    """A deploy parameter (also a --flag of the same name): its default, its description, and
-    its range (inclusive) or the only values a string may take, for its descriptor. Every one
-    is read once at the start (read-only). The configs' own checks (e.g. pose_timeout > 0)
-    still apply inside a range."""
-
-    default: Any
-    description: str
-    range: tuple[float, float] | None = None
-    choices: tuple[str, ...] | None = None
-
-
-TWO_PI = 2 * math.pi
-PARAMS: dict[str, Param] = {
-    "policy": Param("", "policy file (pripg-policy-v1)"),
-    "goal": Param(list(PAPER_GOAL), "goal X Y (m)"),
-    "pose_topic": Param(topics.POSE, "PoseStamped topic"),
-    "rate": Param(50.0, "control rate (Hz)", (1.0, 1000.0)),
-    "output": Param("sport", "sport (unitree_api Request) | twist (geometry_msgs/Twist)", choices=tuple(SENDERS)),
-    "command_topic": Param("", "default /api/sport/request (sport) or cmd_vel (twist)"),
-    "dry_run": Param(False, "compute and report commands, send nothing"),
-    "trigger": Param("auto", "timer: a cycle every 1/rate s on the latest pose; pose: a cycle on the "
-                     "arrival of a pose once 1/rate - half a pose interval has passed (50 or 100 Hz mocap: "
-                     "50 Hz, 120 Hz: 60 Hz); auto: pose while the mocap rate is a multiple of the rate "
-                     "(within 2 percent), else timer. The timer always catches stale poses",
-                     choices=tuple(TRIGGER_MODES)),
-    "up_axis": Param("z", "mocap up axis: z | y (Motive default)", choices=("z", "y")),
-    "pose_frame": Param("", "accept only poses whose header.frame_id is this, e.g. world (empty: any)"),
-    "origin": Param([0.0, 0.0], "arena coordinates X Y of the mocap origin (m), added to every position"),
-    "yaw_offset": Param(0.0, "added to the measured heading (rad): for a rigid body whose x axis is not "
-                        "the Go2's forward direction", (-TWO_PI, TWO_PI)),
-    "pose_timeout": Param(0.1, "stop when the last good pose is older (s, > 0)", (0.0, 10.0)),
-    "max_jump": Param(0.25, "reject a pose farther than this (+ 1 m/s * min(dt, 0.5 s)) from the last "
-                      "(m, > 0)", (0.0, 10.0)),
-    "geofence": Param([-2.2, 2.0, -2.0, 3.5], "X_MIN X_MAX Y_MIN Y_MAX (m)"),
-    "goal_radius": Param(0.3, "goal reached within (m, > 0)", (0.0, 5.0)),
-    "max_vx": Param(ACTION_LIMIT, "robot limit (m/s, > 0)", (0.0, 1.5)),
-    "max_vy": Param(ACTION_LIMIT, "robot limit (m/s, > 0)", (0.0, 1.5)),
-    "max_wz": Param(0.6, "robot limit (rad/s)", (0.0, 3.0)),
-    "smoothing_tau": Param(0.2, "command smoothing time constant (s), 0 = off", (0.0, 5.0)),
-    "yaw_hold_gain": Param(1.5, "yaw hold gain, 0 = off", (0.0, 10.0)),
-    "yaw_ref": Param(HEADING_REF, "heading held and trained at (rad)", (-TWO_PI, TWO_PI)),
-    "status_period": Param(1.0, "status topic / log line period (s)", (0.05, 60.0)),
-    "stop_ack_timeout": Param(3.5, "wait this long for the final StopMove to be acknowledged (s)", (0.0, 30.0)),
-    "stop_guard": Param(True, "run the stop guard: a second process that sends StopMove if this one is "
-                        "killed (SIGKILL, OOM, a crash) or its loop stops; --no-stop-guard: none"),
-    "hang_timeout": Param(0.3, "the stop guard sends StopMove when the control loop has not run for this "
-                          "long (s), 0 = only on death", (0.0, 10.0)),
-    "executor": Param("single", "single (SingleThreadedExecutor) | events (rclpy EventsExecutor)",
-                      choices=("single", "events")),
-    "realtime_priority": Param(0, "SCHED_FIFO priority of the node's threads (command line only; needs "
-                               "CAP_SYS_NICE or an rtprio limit), 0 = normal scheduling", (0, 99)),
-    "viz_rate": Param(5.0, f"Hz of the live markers on /{topics.VIZ} (path, goal, geofence, commanded "
-                      "velocity; built only while someone subscribes), 0 = off", (0.0, 50.0)),
-    "trace": Param(False, "publish [id >> 32, id & 0xffffffff, pose stamp, pose arrival, tick, publish] "
-                   "(wall s)"),
-}
+SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="go2", description=__doc__.splitlines()[0],
-                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    for name, param in PARAMS.items():
-        flag, default = "--" + name.replace("_", "-"), param.default
-        if isinstance(default, bool):
-            p.add_argument(flag, action=argparse.BooleanOptionalAction if default else "store_true",
-                           default=default, help=param.description)
-        elif isinstance(default, list):
-            p.add_argument(flag, type=float, nargs=len(default), default=default, help=param.description)
-        else:
-            p.add_argument(flag, type=type(default), default=default, help=param.description,
-                           choices=param.choices)
-    p.add_argument("--record", nargs="?", const="", default=None, metavar="DIR",
-                   help="record poses, commands and status to a rosbag2 MCAP bag by a recorder "
-                   "process (DIR without a value: bags/go2-<time>); it is stopped after the final StopMove")
-    return p
+    return config.build_parser(__doc__.splitlines()[0])
 
 
-class Go2DeployNode(Node):
-    """Poses in, the policy's shaped commands out, one control cycle per tick()."""
+class Go2DeployNode(LifecycleNode):
+    """Poses in, the policy's shaped commands out, one control cycle per tick() while active."""
 
     def __init__(self, args: argparse.Namespace) -> None:
-        super().__init__("pripg_go2_deploy")
-        cfg = {name: parameters.declare(self, name, getattr(args, name),
-                                        Parameter.Type.from_parameter_value(p.default), p.description,
-                                        value_range=p.range, choices=p.choices)
-               for name, p in PARAMS.items()}
-        self.cfg = cfg
+        super().__init__(NODE_NAME)
+        self.config = config.declare(self, args)  # a ValueError of one line for a bad value
+        cfg = self.cfg = self.config.node
         self.record: str | None = args.record  # command line only, like realtime_priority
-        if not cfg["policy"]:
+        if not cfg.policy:
             raise ValueError("no policy file given (--policy PATH or -p policy:=PATH)")
-        self.policy = load_deploy_policy(cfg["policy"])  # PolicyLoadError before any publisher
-        self.trigger = CycleTrigger(TriggerConfig(mode=cfg["trigger"], rate=cfg["rate"]))
-        goal = tuple(float(v) for v in cfg["goal"])
-        self.goal = goal
-        self.pose_cfg = PoseConfig(up_axis=cfg["up_axis"], origin=tuple(float(v) for v in cfg["origin"]),
-                                   yaw_offset=float(cfg["yaw_offset"]))
-        self.safety = SafetyMonitor(SafetyConfig(
-            pose_timeout=cfg["pose_timeout"], max_jump=cfg["max_jump"], geofence=tuple(cfg["geofence"]),
-            goal=goal, goal_radius=cfg["goal_radius"], frame_id=cfg["pose_frame"]))
-        self.shaper = CommandShaper(CommandConfig(cfg["max_vx"], cfg["max_vy"], cfg["max_wz"],
-                                                  cfg["smoothing_tau"], cfg["yaw_hold_gain"],
-                                                  cfg["yaw_ref"]))
-        self.period = 1.0 / cfg["rate"]
-        sender_class = SENDERS[cfg["output"]]
-        topic = cfg["command_topic"] or sender_class.default_topic
-        self.sender = None if cfg["dry_run"] else sender_class(self, topic)
+        self.policy = None  # loaded at configure
+        self.trigger = CycleTrigger(TriggerConfig(mode=cfg.trigger, rate=cfg.rate))
+        self.goal = self.config.safety.goal
+        self.pose_cfg = self.config.pose
+        self.safety = SafetyMonitor(self.config.safety)
+        self.shaper = CommandShaper(self.config.command)
+        self.period = 1.0 / cfg.rate
+        sender_class = SENDERS[cfg.output]
+        self.command_topic = cfg.command_topic or sender_class.default_topic
+        self.use_state = cfg.output == "sport" and bool(cfg.state_topic) and not cfg.dry_run
+        self.robot = RobotWatch(cfg.state_timeout, cfg.refusal_timeout)
+        self.sender = None if cfg.dry_run else sender_class(self, self.command_topic, on_answer=self.on_answer)
+        if self.sender is not None and cfg.output == "sport":
+            self.sender.noreply_moves = self.use_state  # without a state, Move's answer shows a refusal
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.status_pub = self.create_publisher(String, STATUS_TOPIC, reliable)
-        self.trace_pub = self.create_publisher(Float64MultiArray, TRACE_TOPIC, reliable) if cfg["trace"] else None
-        self.create_subscription(PoseStamped, cfg["pose_topic"], self.on_pose, qos_profile_sensor_data)
+        self.trace_pub = self.create_publisher(Float64MultiArray, TRACE_TOPIC, reliable) if cfg.trace else None
+        self.create_subscription(PoseStamped, cfg.pose_topic, self.on_pose, qos_profile_sensor_data)
+        if cfg.output == "sport" and cfg.state_topic:
+            from unitree_go.msg import SportModeState
+
+            self.create_subscription(SportModeState, cfg.state_topic, self.on_robot_state, qos_profile_sensor_data)
         self.create_timer(self.period, self.on_timer)
         # the pose deadline, restarted by every accepted pose: a stale pose stops the robot
-        # pose_timeout after its arrival, not up to one control period later (measured across
-        # hosts: StopMove at the robot 103-121 ms after the last pose on the 20 ms timer alone)
-        self.pose_deadline = self.create_timer(cfg["pose_timeout"] + 0.001, self.on_pose_deadline)
-        self.create_timer(cfg["status_period"], self.on_status)
+        # pose_timeout after its arrival, not up to one control period later
+        self.pose_deadline = self.create_timer(self.config.safety.pose_timeout + 0.001, self.on_pose_deadline)
+        self.create_timer(cfg.status_period, self.on_status)
+        self.others = OtherPublishers((self.get_namespace(), self.get_name()))
+        if self.sender is not None and not cfg.allow_other_publishers:
+            self.create_timer(0.1, self.on_graph)
         self.path = markers.RecentPaths(1, length=300, stride=1, min_step=0.02)  # poses sampled at viz_rate
-        self.viz = LiveMarkers(self, "/" + topics.VIZ, cfg["viz_rate"], self.viz_markers)
+        self.viz = LiveMarkers(self, "/" + topics.VIZ, cfg.viz_rate, self.viz_markers)
         self.exit_code: int | None = None
+        self.failure: tuple[int, str] | None = None  # the exit code and line of a refused transition
+        self.exit_reason = ""
+        self.active = False
+        self.lifecycle = "unconfigured"
+        self.stand_up: StandUp | None = None
         self.decision = Decision.WAIT
+        self.state = "unconfigured"  # what the status reports: the decision, or why there is none
         self.last_cmd = "none"
         self.last_stop = -math.inf
         self.ticks = self.sent = 0
         self.status_ticks, self.status_accepted, self.status_t = 0, 0, time.monotonic()
         self.following = self.trigger.following
-        self.guard: StopGuard | None = None  # runtime.start arms it before the first cycle
+        self.guard: StopGuard | None = None  # configure arms it before the first command
+        self.recorder = None
         self.guard_lost = False
         self.guard_ok = False  # see guard_matched
         self.pose_wall = self.tick_wall = 0.0
-        self.get_logger().info(f"policy {cfg['policy']} ({self.policy.meta.get('algo')}, "
-                               f"{self.policy.meta.get('env_steps')} steps), goal {goal}, "
-                               f"pose {cfg['pose_topic']}, output {topic if self.sender else 'dry-run'}")
+        self.get_logger().info(f"policy {cfg.policy}, goal {self.goal}, pose {cfg.pose_topic}, output "
+                               f"{self.command_topic if self.sender else 'dry-run'}, robot state "
+                               f"{cfg.state_topic if self.use_state else 'not read'}")
+
+    # ------------------------------------------------------------------ lifecycle
+    def fail(self, code: int, line: str) -> TransitionCallbackReturn:
+        self.failure = (code, line)
+        self.get_logger().error(line)
+        return FAILURE
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Load and check the policy; arm the stop guard and start the recorder."""
+        try:
+            self.policy = load_deploy_policy(self.cfg.policy)
+            self.guard, self.recorder = runtime.start(self)
+        except (PolicyLoadError, ValueError) as exc:
+            return self.fail(EXIT_USER, entry.one_line(exc))
+        meta = self.policy.meta
+        self.lifecycle = self.state = "inactive"
+        self.get_logger().info(f"configured: policy {meta.get('algo')} ({meta.get('env_steps')} steps), "
+                               f"stop guard {'armed' if self.guard else 'off'}")
+        return SUCCESS
+
+    def activation_blocker(self, now: float) -> tuple[int, str] | None:
+        """Why the node may not activate now (exit code, line), or None."""
+        if self.sender is not None and self.others.persistent(now):
+            return EXIT_OTHER_PUBLISHER, self.others.line(self.command_topic)
+        if not self.use_state:
+            return None
+        if self.robot.mode is None or not self.robot.fresh(now):
+            return EXIT_NOT_READY, (f"no robot state on {self.cfg.state_topic} (is the robot on, its sport "
+                                    "service running, the network and ROS_DOMAIN_ID right?): not activating")
+        if not self.cfg.stand_up and not self.robot.walks():
+            return EXIT_NOT_READY, (f"the robot is not standing (mode {mode_name(self.robot.mode)}; Move walks in "
+                                    "1 balanceStand or 3 locomotion): stand it up first (go2 --stand-up, or "
+                                    "Unitree's app or remote), then activate")
+        return None
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        blocker = self.activation_blocker(time.monotonic())
+        if blocker is not None:
+            return self.fail(*blocker)
+        self.failure = None
+        self.robot.reset()
+        self.shaper.reset()
+        self.stand_up = StandUp(self.cfg.request_timeout) if self.cfg.stand_up and self.sender is not None else None
+        self.active = True
+        self.lifecycle = "active"
+        what = "standing the robot up, then commands" if self.stand_up else "commands flow"
+        self.get_logger().info(f"activated: {what} (robot mode {mode_name(self.robot.mode)})")
+        return SUCCESS
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.active = False
+        self.lifecycle = self.state = "inactive"
+        self.stop_now()
+        self.get_logger().info("deactivated: StopMove sent; configured, activate to resume")
+        return SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        runtime.release(self)
+        self.policy = None
+        self.lifecycle = self.state = "unconfigured"
+        return SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.active = False
+        self.lifecycle = "finalized"
+        if self.exit_code is None:
+            self.get_logger().info("shutdown transition: stopping")
+            self.exit_code = EXIT_GOAL
+        return SUCCESS
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.active = False
+        self.stop_now()
+        if self.exit_code is None:
+            self.exit_code = EXIT_ERROR
+        return SUCCESS
+
+    def finish(self, code: int, line: str, error: bool = True) -> None:
+        """End the run: StopMove now, the exit code, its one line."""
+        self.active = False
+        self.stop_now()
+        self.exit_code = code
+        self.exit_reason = line
+        (self.get_logger().error if error else self.get_logger().info)(f"{line} (exit {code})")
+
+    def stop_now(self) -> None:
+        self.shaper.reset()
+        if self.sender is not None:
+            self.send(None)
+            self.last_stop, self.last_cmd = time.monotonic(), "stop"
+
+    # ------------------------------------------------------------------ the robot's side
+    def on_robot_state(self, msg) -> None:
+        now = time.monotonic()
+        before = self.robot.mode
+        self.robot.on_state(msg.mode, now)
+        if before is not None and msg.mode != before and not (before in WALKING_MODES and msg.mode in WALKING_MODES):
+            self.get_logger().info(f"robot mode {mode_name(before)} -> {mode_name(msg.mode)}")
+
+    def on_answer(self, request_id: int, api_id: int, code: int) -> None:
+        self.robot.on_answer(request_id, api_id, code, time.monotonic())
+        if code != 0:
+            self.get_logger().error(f"the robot refused {API_NAMES.get(api_id, api_id)} (code {code})",
+                                    throttle_duration_sec=1.0)
+
+    def on_graph(self) -> None:
+        infos = self.get_publishers_info_by_topic(self.resolve_topic_name(self.command_topic))
+        guard = ("/", GUARD_NODE) if self.guard is not None else None
+        self.others.update(infos, guard, time.monotonic())
+        if self.active and self.others.persistent(time.monotonic()):
+            self.finish(EXIT_OTHER_PUBLISHER, self.others.line(self.command_topic))
 
     # ------------------------------------------------------------------ callbacks
     def on_pose(self, msg: PoseStamped) -> None:
@@ -201,7 +248,7 @@ class Go2DeployNode(Node):
         reason = self.safety.offer(pose, now, stamp_seconds(msg.header.stamp.sec, msg.header.stamp.nanosec),
                                    msg.header.frame_id)
         if reason is not None:
-            what = f"frame {msg.header.frame_id!r}, expected {self.cfg['pose_frame']!r}" \
+            what = f"frame {msg.header.frame_id!r}, expected {self.config.safety.pose_frame!r}" \
                 if reason == "frame" else str(pose)
             self.get_logger().warning(f"pose rejected ({reason}): {what}", throttle_duration_sec=1.0)
             return
@@ -222,7 +269,7 @@ class Go2DeployNode(Node):
     def on_pose_deadline(self) -> None:
         """No pose accepted for pose_timeout: run a cycle now, which sends the StopMove."""
         now = time.monotonic()
-        if self.decision is Decision.RUN and self.safety.age(now) > self.cfg["pose_timeout"]:
+        if self.decision is Decision.RUN and self.safety.age(now) > self.config.safety.pose_timeout:
             self.tick(now)
 
     def log_trigger(self) -> None:
@@ -231,10 +278,24 @@ class Go2DeployNode(Node):
             rate = self.trigger.pose_rate()
             stream = "no pose stream" if rate is None else f"pose stream {rate:.1f} Hz"
             self.get_logger().info(f"cycles {'follow the poses' if self.following else 'on the timer'}"
-                                   f" ({stream}, control {self.cfg['rate']:g} Hz)")
+                                   f" ({stream}, control {self.cfg.rate:g} Hz)")
+
+    def set_state(self, state: str, now: float) -> None:
+        if state != self.state:
+            self.get_logger().info(f"state {self.state} -> {state} (pose age {1e3 * self.safety.age(now):.0f} ms, "
+                                   f"pose {self.safety.pose}, robot mode {mode_name(self.robot.mode)})")
+            self.state = state
+
+    def hold_stopped(self, now: float) -> None:
+        """A StopMove now, then re-asserted at 2 Hz."""
+        self.shaper.reset()
+        if self.sender is not None and (self.last_cmd != "stop" or now - self.last_stop > 0.5):
+            self.send(None)
+            self.last_stop, self.last_cmd = now, "stop"
 
     def tick(self, now: float) -> None:
-        """One control cycle: the safety decision, then a Move (RUN) or a StopMove (a stop)."""
+        """One control cycle: while active, the robot's checks and the safety decision, then a
+        Move (RUN) or a StopMove (a stop)."""
         if self.exit_code is not None:
             return
         self.trigger.cycle(now)
@@ -242,13 +303,30 @@ class Go2DeployNode(Node):
             self.guard.beat()
         self.tick_wall = time.time()
         self.ticks += 1
+        if not self.active:
+            return
+        if not self.guard_matched():  # no first command before the stop guard reaches the robot too
+            self.set_state("wait", now)
+            return
+        if self.stand_up is not None and not self.stand_up.done:
+            self.stand_up_step(now)
+            return
+        if self.use_state and not self.robot.fresh(now):
+            self.set_state("no_robot_state", now)  # moves again once the state is fresh
+            self.hold_stopped(now)
+            return
+        refusal = self.robot.refusal(now, self.use_state)
+        if refusal is not None:
+            self.finish(EXIT_REFUSED, f"the robot refuses to walk: {refusal} for "
+                        f"{1e3 * self.cfg.refusal_timeout:.0f} ms; stand it up (go2 --stand-up) and run again")
+            return
+        if self.robot.refused():
+            self.set_state("refused", now)
+            self.hold_stopped(now)
+            return
         d = self.safety.decide(now)
-        if d is Decision.RUN and not self.guard_matched():
-            d = Decision.WAIT  # no first Move before the stop guard reaches the robot too
-        if d is not self.decision:
-            self.get_logger().info(f"state {self.decision.value} -> {d.value} (pose age "
-                                   f"{1e3 * self.safety.age(now):.0f} ms, pose {self.safety.pose})")
         self.decision = d
+        self.set_state(d.value, now)
         if d is Decision.RUN:
             pose = self.safety.pose
             u = self.policy(observation(pose, self.goal))
@@ -256,13 +334,25 @@ class Go2DeployNode(Node):
             self.send(cmd)
             self.last_cmd = [round(v, 4) for v in cmd.as_tuple()]
         elif d.stops:
-            self.shaper.reset()
-            if self.last_cmd != "stop" or now - self.last_stop > 0.5:  # re-assert at 2 Hz
-                self.send(None)
-                self.last_stop, self.last_cmd = now, "stop"
+            self.hold_stopped(now)
             if d.terminal:
-                self.exit_code = EXIT_CODES[d]
-                self.get_logger().info(f"{d.value}: stopped at {self.safety.pose}, exit {self.exit_code}")
+                self.finish(EXIT_CODES[d], f"{d.value}: stopped at {self.safety.pose}", error=d is not Decision.GOAL)
+
+    def stand_up_step(self, now: float) -> None:
+        """--stand-up: StandUp, then BalanceStand, each answered, then a walking mode."""
+        s = self.stand_up
+        self.set_state("stand_up", now)
+        api = s.next_request()
+        if api is not None:
+            s.sent(self.sender.request(api), now)
+            self.sent += 1
+            self.get_logger().info(f"{API_NAMES[api]} sent, waiting for its answer")
+        code = self.sender.answer(s.request_id) if s.request_id is not None else None
+        error = s.step(now, code, self.robot.walks() and self.robot.fresh(now))
+        if error is not None:
+            self.finish(EXIT_REFUSED if "refused" in error else EXIT_NOT_READY, f"stand-up failed: {error}")
+        elif s.done:
+            self.get_logger().info(f"standing (mode {mode_name(self.robot.mode)}): commands flow")
 
     def guard_matched(self) -> bool:
         """False while our publisher has matched more subscribers than the stop guard's. Once
@@ -293,7 +383,8 @@ class Go2DeployNode(Node):
 
     def viz_markers(self) -> list:
         """Live markers: goal, geofence, and the robot's heading, path and commanded velocity."""
-        out = [markers.goal_marker(self.goal, self.cfg["goal_radius"]), markers.geofence_marker(self.cfg["geofence"])]
+        out = [markers.goal_marker(self.goal, self.config.safety.goal_radius),
+               markers.geofence_marker(self.config.safety.geofence)]
         pose = self.safety.pose
         if pose is None:
             return out
@@ -312,7 +403,8 @@ class Go2DeployNode(Node):
         self.status_ticks, self.status_accepted, self.status_t = self.ticks, self.safety.accepted, now
         age = self.safety.age(now)
         pose_rate = self.trigger.pose_rate()
-        status = {"state": self.decision.value, "loop_rate_hz": round(rate, 2),
+        robot_age = self.robot.state_age(now)
+        status = {"state": self.state, "lifecycle": self.lifecycle, "loop_rate_hz": round(rate, 2),
                   "trigger": self.trigger.current,
                   "pose_rate_hz": None if pose_rate is None else round(pose_rate, 1),
                   "pose_arrivals_hz": round(arrivals, 1),
@@ -321,6 +413,10 @@ class Go2DeployNode(Node):
                   "pose": None if self.safety.pose is None else
                   [round(v, 4) for v in (self.safety.pose.x, self.safety.pose.y, self.safety.pose.yaw)],
                   "poses_accepted": self.safety.accepted, "poses_rejected": dict(self.safety.rejected),
+                  "robot_mode": mode_name(self.robot.mode),
+                  "robot_state_age_ms": round(1e3 * robot_age, 1) if math.isfinite(robot_age) else None,
+                  "answer_codes": {str(k): v for k, v in sorted(self.robot.codes.items())},
+                  "other_publishers": self.others.names,
                   "stop_guard": "off" if self.guard is None else self.guard.state()}
         self.status_pub.publish(String(data=json.dumps(status)))
         if self.guard is not None and status["stop_guard"] != "armed" and not self.guard_lost:

@@ -25,8 +25,13 @@ _C_YUP_TO_ZUP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 
 @dataclass(frozen=True)
 class PoseConfig:
-    """up_axis "z" | "y"; origin: arena coordinates of the mocap origin; yaw_offset (rad)
-    added to the measured heading."""
+    """How a mocap pose becomes the arena pose.
+
+    up_axis: the mocap frame's up axis: z, or y (Motive's default).
+    origin: arena coordinates X Y of the mocap origin (m), added to every position.
+    yaw_offset: added to the measured heading (rad), for a rigid body whose x axis is not the
+        Go2's forward direction.
+    """
 
     up_axis: str = "z"
     origin: tuple[float, float] = (0.0, 0.0)

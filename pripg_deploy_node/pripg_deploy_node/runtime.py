@@ -1,11 +1,16 @@
 """The deploy node's run (go2_node.py builds the node, pripg_ros.entry.run_node calls run()):
 
-1. the stop guard (stop_guard.py) starts and arms, and the recorder (`--record`) starts and
-   listens, before the first cycle; a failure there is one line and exit 2, nothing sent;
-2. the control loop spins the node until the goal, the geofence, an error or SIGINT/SIGTERM;
-   Ctrl-Z (SIGTSTP) sends StopMove, acknowledged, before the process suspends itself;
-3. the final StopMove, acknowledged; only then is the guard released (a death before that
-   leaves the stop to the guard) and the recorder stopped (so the final StopMove is in the bag).
+1. configure (the node's on_configure): the policy is loaded, the stop guard (stop_guard.py)
+   starts and arms, and the recorder (`--record`) starts and listens; a failure there is one
+   line and exit 2, nothing sent;
+2. --autostart: once the robot's state has come and the graph has settled, activate (a refusal
+   is one line and its exit code); --no-autostart: the lifecycle services drive the node;
+3. the control loop spins the node until the goal, the geofence, a refusal, another controller,
+   an error, the shutdown transition or SIGINT/SIGTERM; Ctrl-Z (SIGTSTP) sends StopMove,
+   acknowledged, before the process suspends itself;
+4. the final StopMove, answered or acknowledged; only then is the guard released (a death
+   before that leaves the stop to the guard) and the recorder stopped (so the final StopMove is
+   in the bag).
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ from typing import TYPE_CHECKING
 
 from rclpy.duration import Duration
 from rclpy.executors import Executor
+from rclpy.lifecycle import TransitionCallbackReturn
 
 from pripg_ros.executors import make_executor
 
@@ -43,22 +49,25 @@ def set_realtime_priority(flags: argparse.Namespace) -> None:
 
 
 def run(node: Go2DeployNode, stop: list[str]) -> int:
-    """Steps 1-3 above; the exit code (go2_node.py's docstring lists them)."""
-    if stop:  # a signal while the policy loaded: nothing was sent, nothing to stop
+    """Steps 1-4 above; the exit code (go2_node.py's docstring lists them)."""
+    if stop:  # a signal while the node was built: nothing was sent, nothing to stop
         node.get_logger().info(f"{stop[0]}: stopping")
         return 0
     suspend: list[bool] = []
     signal.signal(signal.SIGTSTP, lambda _s, _f: suspend.append(True))  # Ctrl-Z
-    executor = make_executor(node.cfg["executor"])
-    recorder = start(node)
+    executor = make_executor(node.cfg.executor)
     executor.add_node(node)
     # The start-up objects (torch, rclpy: ~180k) go to the permanent generation. A full
-    # collection over them takes 70-130 ms here, longer than the pose timeout; the loop
-    # allocates too little to trigger one in runs of minutes (measured: the first came in
-    # the teardown), but after freeze() one would scan only what the loop allocated.
+    # collection over them takes 70-130 ms here, longer than the pose timeout; after freeze()
+    # one would scan only what the loop allocated.
     gc.collect()
     gc.freeze()
     try:
+        if node.cfg.autostart:
+            code = autostart(node, executor, stop)
+            if code is not None:
+                release(node)
+                return code
         while node.exit_code is None and not stop:
             executor.spin_once(timeout_sec=0.05)
             if suspend and not stop:
@@ -73,33 +82,71 @@ def run(node: Go2DeployNode, stop: list[str]) -> int:
     if node.guard is not None:
         node.guard.stopping()
     final_stop(node, executor)
-    if node.guard is not None:  # only now: a death before this line leaves it to the guard
-        node.guard.release()
-    if recorder is not None:
-        stop_recording(recorder)
+    release(node)
     return node.exit_code
 
 
-def start(node: Go2DeployNode) -> subprocess.Popen | None:
+def autostart(node: Go2DeployNode, executor: Executor, stop: list[str]) -> int | None:
+    """--autostart: configure, wait for the robot's state and a settled graph, activate. The
+    exit code of a refused transition (nothing was sent but the StopMove of final_stop), or None
+    once active."""
+    if node.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+        return node.failure[0] if node.failure else 2
+    t0 = warned = time.monotonic()
+    while not stop and node.exit_code is None:
+        now = time.monotonic()
+        waiting = []
+        if node.use_state and (node.robot.mode is None or not node.robot.fresh(now)):
+            waiting.append(f"the robot's state on {node.cfg.state_topic}")
+        if node.sender is not None and (now - t0 < 2 * node.others.grace or node.others.pending(now)):
+            waiting.append("the graph")
+        if not waiting:
+            break
+        if now - warned > 5.0:
+            warned = now
+            node.get_logger().warning(f"waiting for {' and '.join(waiting)} (is the robot on, its sport service "
+                                      "running, the network and ROS_DOMAIN_ID right?)")
+        executor.spin_once(timeout_sec=0.02)
+    if stop or node.exit_code is not None:
+        return None
+    if node.trigger_activate() != TransitionCallbackReturn.SUCCESS:
+        code, line = node.failure or (1, "activation failed")
+        final_stop(node, executor)
+        return code
+    return None
+
+
+def start(node: Go2DeployNode) -> tuple[StopGuard | None, subprocess.Popen | None]:
     """Arm the stop guard (unless --no-stop-guard or a dry run) and start the recorder
-    (--record); the recorder's process, or None. ValueError if either cannot start: what
+    (--record); (the guard, the recorder's process). ValueError if either cannot start: what
     started is released first (the guard then sends nothing: nothing was sent)."""
-    recorder = None
+    guard = recorder = None
     try:
-        if node.sender is not None and node.cfg["stop_guard"]:
-            node.guard = StopGuard(node.cfg["output"], node.sender.publisher.topic_name,
-                                   node.cfg["stop_ack_timeout"], node.cfg["hang_timeout"])
+        if node.sender is not None and node.cfg.stop_guard:
+            guard = StopGuard(node.cfg.output, node.sender.publisher.topic_name,
+                              node.cfg.stop_ack_timeout, node.cfg.hang_timeout)
         if node.record is not None:
             recorder = start_recording(node, node.record)
-        if node.guard is not None:
-            node.guard.wait_armed()
+        if guard is not None:
+            guard.wait_armed()
     except ValueError:
-        if node.guard is not None:
-            node.guard.release()
+        if guard is not None:
+            guard.release()
         if recorder is not None:
             stop_recording(recorder)
         raise
-    return recorder
+    return guard, recorder
+
+
+def release(node: Go2DeployNode) -> None:
+    """After the final StopMove: the guard exits silently (a death before this line leaves the
+    stop to the guard), the recorder closes its bag (with the final StopMove in it)."""
+    if node.guard is not None:
+        node.guard.release()
+        node.guard = None
+    if node.recorder is not None:
+        stop_recording(node.recorder)
+        node.recorder = None
 
 
 def suspend_after_stop(node: Go2DeployNode) -> None:
@@ -118,20 +165,31 @@ def suspend_after_stop(node: Go2DeployNode) -> None:
 
 def final_stop(node: Go2DeployNode, executor: Executor) -> None:
     """StopMove as the last message, delivered: wait (<= stop_ack_timeout) for the robot's
-    Response to it or, failing that, for every subscriber's DDS acknowledgement (Fast DDS
+    answer to it or, failing that, for every subscriber's DDS acknowledgement (Fast DDS
     acknowledges on its heartbeat, every ~3 s by default)."""
     if node.sender is None:
         return
     request_id = node.send(None)
     node.last_cmd = "stop"
-    timeout = node.cfg["stop_ack_timeout"]
+    timeout = node.cfg.stop_ack_timeout
     deadline = time.monotonic() + timeout
+    acked = False
     while time.monotonic() < deadline:
-        if node.sender.answered(request_id) or \
-                node.sender.publisher.wait_for_all_acked(Duration(nanoseconds=1_000_000)):
+        if node.sender.answered(request_id):
+            code = node.sender.answer(request_id)
+            node.get_logger().info(f"final StopMove answered by the robot (code {code})")
             return
+        if not acked and node.sender.publisher.wait_for_all_acked(Duration(nanoseconds=1_000_000)):
+            acked = True  # delivered; a sport robot's answer may still come
+            if not node.sender.responses or node.cfg.output != "sport" or \
+                    node.sender.publisher.get_subscription_count() == 0:
+                break
+            deadline = min(deadline, time.monotonic() + 0.5)
         executor.spin_once(timeout_sec=0.01)
-    node.get_logger().warning(f"final StopMove not acknowledged within {timeout} s")
+    if acked:
+        node.get_logger().info("final StopMove acknowledged by every subscriber (no answer from a robot)")
+    else:
+        node.get_logger().warning(f"final StopMove not acknowledged within {timeout} s")
 
 
 # ------------------------------------------------------------------ the recorder (--record)
@@ -145,7 +203,7 @@ def start_recording(node: Go2DeployNode, directory: str) -> subprocess.Popen:
     bag = directory or time.strftime("bags/go2-%Y%m%d-%H%M%S")
     if os.path.exists(bag):
         raise ValueError(f"--record {bag}: already exists (a bag is never overwritten)")
-    topics = [node.resolve_topic_name(node.cfg["pose_topic"]), node.status_pub.topic_name]
+    topics = [node.resolve_topic_name(node.cfg.pose_topic), node.status_pub.topic_name]
     if node.viz.publisher is not None:  # the live markers (path, goal, command) too
         topics.append(node.viz.publisher.topic_name)
     watched = node.status_pub if node.sender is None else node.sender.publisher

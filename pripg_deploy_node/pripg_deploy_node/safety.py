@@ -53,10 +53,19 @@ class Decision(enum.Enum):
 
 @dataclass(frozen=True)
 class SafetyConfig:
-    """pose_timeout (s); max_jump (m), max_speed (m/s), max_gap (s) of the jump test; geofence
-    (x_min, x_max, y_min, y_max), default the paper's arena [-2.2, 2.0] x [-2.0, 3.5];
-    goal and goal_radius (paper: (0, 2.8), 0.3 m); frame_id: the only header frame accepted
-    ("" accepts any)."""
+    """Which poses the node trusts and where the robot must stop.
+
+    pose_timeout: stop when the last accepted pose is older than this (s, > 0).
+    max_jump: reject a pose farther than max_jump + max_speed * min(dt, max_gap) from the last
+        accepted one (m, > 0).
+    max_speed: the speed term of the jump test (m/s).
+    max_gap: the longest arrival gap the jump test allows for (s).
+    geofence: X_MIN X_MAX Y_MIN Y_MAX of the area the robot may be in (m); outside it the node
+        stops and exits (code 3).
+    goal: goal X Y in the arena frame (m).
+    goal_radius: the goal is reached within this distance (m, > 0).
+    pose_frame: accept only poses whose header.frame_id is this, e.g. world (empty: any).
+    """
 
     pose_timeout: float = 0.1
     max_jump: float = 0.25
@@ -65,7 +74,7 @@ class SafetyConfig:
     geofence: tuple[float, float, float, float] = (-2.2, 2.0, -2.0, 3.5)
     goal: tuple[float, float] = PAPER_GOAL
     goal_radius: float = 0.3
-    frame_id: str = ""
+    pose_frame: str = ""
 
     def __post_init__(self) -> None:
         if not self.pose_timeout > 0:
@@ -97,7 +106,7 @@ class SafetyMonitor:
         """Gate one pose (frame_id: its header's, None = not checked); returns None if
         accepted, else the rejection reason."""
         reason = None
-        if self.config.frame_id and frame_id is not None and frame_id != self.config.frame_id:
+        if self.config.pose_frame and frame_id is not None and frame_id != self.config.pose_frame:
             reason = "frame"
         elif not pose.finite():
             reason = "nonfinite"

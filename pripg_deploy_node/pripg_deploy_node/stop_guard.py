@@ -40,6 +40,7 @@ import time
 
 READY, STOPPING, DONE = "armed", "stopping", "done"
 REPEATS, REPEAT_GAP = 3, 0.05  # StopMoves sent at a time, and the gap between them (s)
+GUARD_NODE = "pripg_go2_stop_guard"  # its node name (the deploy node expects its publisher)
 POLL = 0.05  # how often the guard looks at the pipe and the heartbeat (s)
 _FIELD = struct.Struct("<Q")
 _BEAT, _MATCHED = 0, 8  # offsets: the node's cycle counter, the guard's matched subscribers
@@ -201,7 +202,7 @@ def main(argv: list[str] | None = None) -> int:
     from .senders import SENDERS
 
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)  # keep SIG_IGN
-    node = rclpy.create_node("pripg_go2_stop_guard")
+    node = rclpy.create_node(GUARD_NODE)
     log = node.get_logger()
     sender = SENDERS[a.output](node, a.topic, responses=False)  # the node's type and reliable QoS
     pub = sender.publisher

@@ -2,11 +2,15 @@
 sport interface and an OptiTrack-like pose stream, for deployment tests without the robot.
 
 In:  unitree_api/msg/Request on /api/sport/request (reliable): Move (api_id 1008, parameter JSON
-     {"x": vx, "y": vy, "z": wz}, body frame), StopMove (1003); other api ids are answered
-     with an error code and stop the robot. A Move older than move_timeout (0.5 s) means stop.
+     {"x": vx, "y": vy, "z": wz}, body frame), StopMove (1003), StandUp (1004), BalanceStand
+     (1002), RecoveryStand (1006), Damp (1001), StandDown (1005); SportState below is the
+     robot's behaviour: it starts lying damp (--standing: balanced) and refuses Move until it
+     stands; the last Move is held for move_timeout (1.0 s), as the Go2 coasts.
 Out: geometry_msgs/PoseStamped on /vrpn_mocap/go2/pose like vrpn_mocap (120 Hz, sensor-data QoS,
      frame "world", Z-up or Motive's Y-up, optional Gaussian noise and dropouts);
-     unitree_api/msg/Response on /api/sport/response (code 0 = done);
+     unitree_api/msg/Response on /api/sport/response (code 0 = done), only to requests that
+     want one (header.policy.noreply false);
+     unitree_go/msg/SportModeState on /sportmodestate (100 Hz): mode, position, velocity;
      std_msgs/String JSON on /go2_standin/requests: every request as received (api_id, id,
      parameter, receive time), so tests see a StopMove "on the wire";
      std_msgs/String JSON on /go2_standin/state at 10 Hz: true pose, command, contacts.
@@ -33,6 +37,7 @@ from pripg_core.arena import Arena
 from pripg_core.frames import HEADING_REF, yaw_from_quaternion
 from pripg_ros import entry, parameters
 from unitree_api.msg import Request, Response
+from unitree_go.msg import SportModeState
 
 from .kinematic import KINEMATIC_FIT
 
@@ -70,31 +75,75 @@ class KinematicGo2:
         return False
 
 
-class SportState:
-    """The sport-mode command state machine (ROS-free): last Move, StopMove, Move timeout."""
+# The stand-in's answer codes (the real robot has its own non-zero codes; the deploy node
+# takes any non-zero code as a refusal).
+OK, BAD_PARAMETER, UNSUPPORTED, NOT_STANDING = 0, 1, 2, 3
+# SportModeState.mode numbers (Unitree's sport service)
+IDLE, BALANCE_STAND, LOCOMOTION, LIE_DOWN, JOINT_LOCK, DAMPING = 0, 1, 3, 5, 6, 7
+WALKING = (BALANCE_STAND, LOCOMOTION)
 
-    def __init__(self, move_timeout: float = 0.5) -> None:
+
+class SportState:
+    """The sport service as the Go2 runs it (ROS-free): its mode, the last Move, StopMove, and
+    how long a Move is held.
+
+    Move walks only in balanceStand (1) or locomotion (3) and is refused (NOT_STANDING) in any
+    other mode; StandUp (1004) locks the joints standing (6 jointLock), BalanceStand (1002)
+    balances from there (1), RecoveryStand (1006) gets up from anything (1), Damp (1001) goes
+    limp (7 damping), StandDown (1005) lies down (5). StopMove always succeeds. The last Move
+    is held for move_timeout seconds (the Go2 keeps walking for about 1-2 s)."""
+
+    def __init__(self, move_timeout: float = 1.0, standing: bool = False) -> None:
         self.move_timeout = float(move_timeout)
         self.velocity = np.zeros(3)
         self.t_move = -math.inf
+        self.mode = BALANCE_STAND if standing else DAMPING
 
     def request(self, api_id: int, parameter: str, now: float) -> int:
-        """Apply one request; returns the response code (0 ok, 1 bad parameter, 2 unsupported)."""
+        """Apply one request; returns the answer code (0 ok, else why not)."""
         if api_id == API_ID_MOVE:
             try:
                 p = json.loads(parameter)
                 v = np.array([float(p["x"]), float(p["y"]), float(p["z"])])
             except (ValueError, TypeError, KeyError):
-                return 1
+                return BAD_PARAMETER
             if not np.all(np.isfinite(v)):
-                return 1
+                return BAD_PARAMETER
+            if self.mode not in WALKING:
+                return NOT_STANDING
             self.velocity, self.t_move = v, now
-            return 0
-        self.velocity, self.t_move = np.zeros(3), -math.inf  # StopMove, or anything unknown
-        return 0 if api_id == API_ID_STOP_MOVE else 2
+            self.mode = LOCOMOTION
+            return OK
+        self.velocity, self.t_move = np.zeros(3), -math.inf  # every other request stops first
+        if api_id == API_ID_STOP_MOVE:
+            self.mode = BALANCE_STAND if self.mode == LOCOMOTION else self.mode
+            return OK
+        if api_id == sport_api.STAND_UP:
+            self.mode = JOINT_LOCK
+        elif api_id == sport_api.BALANCE_STAND:
+            if self.mode not in (JOINT_LOCK, BALANCE_STAND, LOCOMOTION, IDLE):
+                return NOT_STANDING
+            self.mode = BALANCE_STAND
+        elif api_id == sport_api.RECOVERY_STAND:
+            self.mode = BALANCE_STAND
+        elif api_id == sport_api.DAMP:
+            self.mode = DAMPING
+        elif api_id == sport_api.STAND_DOWN:
+            self.mode = LIE_DOWN
+        else:
+            return UNSUPPORTED
+        return OK
+
+    def damp(self) -> None:
+        """The robot goes limp (a fall, the remote's damping): stops and refuses Move."""
+        self.velocity, self.t_move, self.mode = np.zeros(3), -math.inf, DAMPING
 
     def command(self, now: float) -> np.ndarray:
-        return self.velocity if now - self.t_move <= self.move_timeout else np.zeros(3)
+        if now - self.t_move <= self.move_timeout:
+            return self.velocity
+        if self.mode == LOCOMOTION:
+            self.mode = BALANCE_STAND
+        return np.zeros(3)
 
 
 def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -116,8 +165,9 @@ def to_y_up(pos: np.ndarray, quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 # Every flag is also a read-only ROS parameter of the same name (config/go2_standin.yaml).
 PARAMETERS = ["backend", "x", "y", "yaw", "pose_topic", "pose_rate", "frame_id", "up_axis", "noise", "dropout",
-              "move_timeout", "seed", "empty_arena"]
-RANGES = {"pose_rate": (1.0, None), "noise": (0.0, None), "dropout": (0.0, 1.0), "move_timeout": (0.0, None)}
+              "move_timeout", "seed", "empty_arena", "standing", "state_topic", "state_rate", "damp_after"]
+RANGES = {"pose_rate": (1.0, None), "noise": (0.0, None), "dropout": (0.0, 1.0), "move_timeout": (0.0, None),
+          "state_rate": (1.0, 1000.0), "damp_after": (0.0, None)}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -134,7 +184,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--up-axis", choices=["z", "y"], default="z", help="pose frame: z-up, or Motive's y-up")
     p.add_argument("--noise", type=float, default=0.0, help="position noise std (m)")
     p.add_argument("--dropout", type=float, default=0.0, help="probability a pose is not sent")
-    p.add_argument("--move-timeout", type=float, default=0.5, help="a Move older than this means stop (s)")
+    p.add_argument("--move-timeout", type=float, default=1.0,
+                   help="the last Move is held this long, as the Go2 keeps walking after it (s)")
+    p.add_argument("--standing", action="store_true",
+                   help="start standing in balanceStand (mode 1); without it the robot lies damp (mode 7) and "
+                   "refuses Move until StandUp and BalanceStand")
+    p.add_argument("--state-topic", default="/sportmodestate", help="unitree_go/SportModeState topic published")
+    p.add_argument("--state-rate", type=float, default=100.0, help="SportModeState rate (Hz)")
+    p.add_argument("--damp-after", type=float, default=0.0,
+                   help="go limp (damping, Move refused) this long after the first Move, as in a fall (s), 0 = never")
     p.add_argument("--seed", type=int, default=0, help="seed of the noise and dropouts")
     p.add_argument("--empty-arena", action="store_true",
                    help="no cylinders or walls (without it: the paper's arena, reported in state.collided)")
@@ -156,13 +214,17 @@ class Go2StandinNode(Node):
         else:
             self.robot = KinematicGo2(a.x, a.y, a.yaw, arena=arena)
         self.rng = np.random.default_rng(a.seed)
-        self.sport = SportState(a.move_timeout)
+        self.sport = SportState(a.move_timeout, standing=a.standing)
+        self.first_move = None  # monotonic time of the first Move executed (--damp-after)
         reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
         self.pose_pub = self.create_publisher(PoseStamped, a.pose_topic, qos_profile_sensor_data)
         self.resp_pub = self.create_publisher(Response, "/api/sport/response", reliable)
         self.log_pub = self.create_publisher(String, "/go2_standin/requests", reliable)
         self.state_pub = self.create_publisher(String, "/go2_standin/state", reliable)
+        self.sport_state_pub = self.create_publisher(SportModeState, a.state_topic, qos_profile_sensor_data)
+        self._sport_msg = SportModeState()
         self.create_subscription(Request, "/api/sport/request", self.on_request, reliable)
+        self.create_timer(1.0 / a.state_rate, self.on_sport_state)
         self.create_timer(0.02, self.on_physics)
         self.create_timer(1.0 / a.pose_rate, self.on_pose)
         self.create_timer(0.1, self.on_state)
@@ -172,10 +234,15 @@ class Go2StandinNode(Node):
     def on_request(self, msg: Request) -> None:
         now = time.monotonic()
         code = self.sport.request(msg.header.identity.api_id, msg.parameter, now)
+        if code == 0 and msg.header.identity.api_id == API_ID_MOVE and self.first_move is None:
+            self.first_move = now
         self.log_pub.publish(String(data=json.dumps({"api_id": msg.header.identity.api_id,
                                                      "id": msg.header.identity.id,
                                                      "parameter": msg.parameter, "t": time.time(),
-                                                     "code": code})))
+                                                     "code": code, "noreply": msg.header.policy.noreply,
+                                                     "mode": self.sport.mode})))
+        if msg.header.policy.noreply:  # as the robot: no answer wanted, none sent
+            return
         resp = Response()
         resp.header.identity.id = msg.header.identity.id
         resp.header.identity.api_id = msg.header.identity.api_id
@@ -183,6 +250,10 @@ class Go2StandinNode(Node):
         self.resp_pub.publish(resp)
 
     def on_physics(self) -> None:
+        if self.a.damp_after > 0 and self.first_move is not None and self.sport.mode != DAMPING and \
+                time.monotonic() - self.first_move >= self.a.damp_after:
+            self.sport.damp()
+            self.get_logger().warning(f"damp-after {self.a.damp_after:g} s: the robot goes limp (mode 7)")
         if self.a.backend == "mujoco":
             self.robot.tick(self.sport.command(time.monotonic()))
         else:
@@ -205,13 +276,33 @@ class Go2StandinNode(Node):
         o.w, o.x, o.y, o.z = (float(v) for v in quat)
         self.pose_pub.publish(msg)
 
+    def on_sport_state(self) -> None:
+        """unitree_go/SportModeState as the robot's sport service publishes it (position and
+        velocity in the odometry frame, here the arena's)."""
+        m = self._sport_msg
+        now_ns = time.time_ns()
+        m.stamp.sec, m.stamp.nanosec = now_ns // 1_000_000_000, now_ns % 1_000_000_000
+        m.mode = self.sport.mode
+        pos, (w, x, y, z) = self.robot.pose()
+        yaw = yaw_from_quaternion(x, y, z, w)
+        m.position = [float(v) for v in pos]
+        m.body_height = float(pos[2])
+        v = self.sport.command(time.monotonic())
+        c, s = math.cos(yaw), math.sin(yaw)
+        m.velocity = [float(c * v[0] - s * v[1]), float(s * v[0] + c * v[1]), 0.0]
+        m.yaw_speed = float(v[2])
+        m.imu_state.quaternion = [float(w), float(x), float(y), float(z)]
+        m.imu_state.rpy = [0.0, 0.0, float(yaw)]
+        self.sport_state_pub.publish(m)
+
     def on_state(self) -> None:
         pos, (w, x, y, z) = self.robot.pose()
         yaw = yaw_from_quaternion(x, y, z, w)
         self.state_pub.publish(String(data=json.dumps({
             "x": float(pos[0]), "y": float(pos[1]), "yaw": yaw,
             "command": self.sport.command(time.monotonic()).tolist(),
-            "collided": bool(self.robot.collided()), "fallen": bool(self.robot.fallen())})))
+            "collided": bool(self.robot.collided()), "fallen": bool(self.robot.fallen()),
+            "mode": self.sport.mode})))
 
 
 def main(argv: list[str] | None = None) -> int:
