@@ -122,7 +122,7 @@ def measure(mode: str, executor: str, policy: Path, duration: float, warmup: flo
                           "--publisher-spin-ms", str(1e3 * spin)],
                          start_new_session=True),
         subprocess.Popen([str(Path(sys.prefix) / "bin" / "ros2"), "run", "pripg_deploy_node", "go2",
-                          "--policy", str(policy), "--trace", "--trigger", mode,
+                          "--policy", str(policy), "--trace", "--trigger", mode, "--state-topic", "",
                           "--status-period", "1.0", "--executor", executor,
                           *([] if node_realtime is None else ["--realtime-priority", str(node_realtime)]),
                           *node_args],

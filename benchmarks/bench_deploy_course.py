@@ -46,7 +46,7 @@ def run_spawn(policy: str, x: float, y: float, log_dir: Path, timeout: float,
     processes, ros = ProcessManager(log_dir), RosClient()
     try:
         states = ros.collect(String, "/go2_standin/state", QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE))
-        processes.ros2_run("pripg_sim_node", "go2_standin", "--backend", "mujoco", "--x", f"{x}", "--y", f"{y}",
+        processes.ros2_run("pripg_sim_node", "go2_standin", "--backend", "mujoco", "--standing", "--x", f"{x}", "--y", f"{y}",
                            "--pose-rate", f"{pose_rate}")
         ros.spin_until(lambda: bool(states), 40.0, "the stand-in")
         requests = ros.collect(String, "/go2_standin/requests", QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE))

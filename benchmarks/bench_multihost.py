@@ -136,6 +136,7 @@ def deploy_case(lan, hosts: dict[str, str], args: argparse.Namespace, tmp: Path,
         started.start(hosts["mocap"], [sys.executable, __file__, "--role", "poses", "--pose-rate",
                                        str(args.pose_rate)], f"{label}-poses")
         started.start(hosts["control"], [*ROS2, "run", "pripg_deploy_node", "go2", "--policy", str(args.policy),
+                                         "--state-topic", "",
                                          "--trace", "--status-period", "1.0"], f"{label}-go2")
         try:
             rc = listener.wait(timeout=90 + args.warmup + args.duration + 30)

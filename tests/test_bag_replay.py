@@ -136,8 +136,8 @@ def test_recorded_deployment_replayed_into_go2_reproduces_the_command_stream(pro
     write_demo_policy(policy)
     requests = ros.collect(Request, "/api/sport/request", RELIABLE)
     traces = ros.collect(Float64MultiArray, "/pripg/deploy/trace", RELIABLE)
-    go2 = processes.ros2_run("pripg_deploy_node", "go2", "--policy", str(policy),
-                             *json.loads(reader.custom_data["deploy_args"]))
+    go2 = processes.ros2_run("pripg_deploy_node", "go2", "--policy", str(policy), "--state-topic", "",
+                             *json.loads(reader.custom_data["deploy_args"]))  # poses only: no robot state
     processes.start(replay_command(bag, topics=["/vrpn_mocap/go2/pose"], wait_for_subscribers=30.0)
                     + ["--delay", "0.3"], name="replay")
     deadline = time.monotonic() + 40.0

@@ -118,7 +118,8 @@ def is_stop(m) -> bool:
 
 
 def deploy(processes, policy, *args):
-    return processes.ros2_run("pripg_deploy_node", "go2", "--policy", str(policy), *args)
+    """The node against the test's rig, which is no robot: no SportModeState (--state-topic "")."""
+    return processes.ros2_run("pripg_deploy_node", "go2", "--policy", str(policy), "--state-topic", "", *args)
 
 
 # ------------------------------------------------------------------------- loading errors

@@ -32,7 +32,7 @@ TRAINED_POLICY = Path(__file__).resolve().parent / "data" / "trained_policy.pt"
 def test_trained_policy_drives_the_mujoco_standin_from_the_lower_half_to_the_goal(processes, ros):
     states = ros.collect(String, "/go2_standin/state", RELIABLE)
     logged = ros.collect(String, "/go2_standin/requests", RELIABLE)
-    standin = processes.ros2_run("pripg_sim_node", "go2_standin", "--backend", "mujoco",
+    standin = processes.ros2_run("pripg_sim_node", "go2_standin", "--backend", "mujoco", "--standing",
                                  "--x", "0.6", "--y", "-1.0", "--noise", "0.002", "--seed", "2")
     ros.spin_until(lambda: bool(states), 40.0, "the MuJoCo stand-in")
     start = json.loads(states[-1].data)
@@ -60,7 +60,7 @@ def test_deploy_node_drives_the_standin_to_the_goal(processes, ros, tmp_path):
     yaw0 = math.pi / 2 + 0.25
     states = ros.collect(String, "/go2_standin/state", RELIABLE)
     logged = ros.collect(String, "/go2_standin/requests", RELIABLE)
-    standin = processes.ros2_run("pripg_sim_node", "go2_standin", "--backend", "kinematic",
+    standin = processes.ros2_run("pripg_sim_node", "go2_standin", "--backend", "kinematic", "--standing",
                                  "--x", "0.6", "--y", "1.7", "--yaw", str(yaw0),
                                  "--noise", "0.002", "--dropout", "0.05", "--seed", "1")
     ros.spin_until(lambda: bool(states), 25.0, "the stand-in")

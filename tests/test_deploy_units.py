@@ -261,7 +261,7 @@ def test_nonfinite_jump_and_repeated_stamp_are_rejected():
 
 
 def test_pose_in_another_frame_is_rejected_when_a_frame_is_set():
-    m = SafetyMonitor(SafetyConfig(frame_id="world"))
+    m = SafetyMonitor(SafetyConfig(pose_frame="world"))
     assert m.offer(_pose(0, 0), 0.0, frame_id="map") == "frame"
     assert m.pose is None and m.rejected["frame"] == 1
     assert m.offer(_pose(0, 0), 0.01, frame_id="world") is None
@@ -426,11 +426,14 @@ def test_sport_requests_and_twist():
     move = fill_sport_request(Request(), VelocityCommand(0.3, -0.1, 0.25))
     assert move.header.identity.api_id == API_ID_MOVE == 1008
     assert json.loads(move.parameter) == {"x": 0.3, "y": -0.1, "z": 0.25}
+    assert move.header.policy.noreply  # as Unitree's SportClient sends Move
     stop = fill_sport_request(Request(), None)
     assert stop.header.identity.api_id == API_ID_STOP_MOVE == 1003
+    assert stop.parameter == "{}" and not stop.header.policy.noreply  # SportClient's StopMove, answered
     assert stop.header.identity.id != move.header.identity.id
+    assert not fill_sport_request(Request(), VelocityCommand(0.1, 0.0, 0.0), noreply=False).header.policy.noreply
     assert parse_sport_request(1008, move.parameter).as_tuple() == (0.3, -0.1, 0.25)
-    assert parse_sport_request(1003, "") is None
+    assert parse_sport_request(1003, "{}") is None
     for bad in ((1008, "{"), (1008, '{"x": 1}'), (1008, '{"x": NaN, "y": 0, "z": 0}'), (1001, "")):
         with pytest.raises(ValueError):
             parse_sport_request(*bad)
@@ -443,14 +446,28 @@ def test_sport_requests_and_twist():
 def test_standin_sport_state_and_kinematic_robot():
     from pripg_sim_node.go2_standin_node import KinematicGo2, SportState
 
-    s = SportState(move_timeout=0.5)
+    lying = SportState()
+    assert lying.mode == 7 and lying.move_timeout == 1.0  # lies damp, holds a Move 1 s, as the Go2
+    assert lying.request(1008, '{"x": 0.4, "y": 0.0, "z": 0.1}', 0.0) == 3  # refused: not standing
+    np.testing.assert_allclose(lying.command(0.1), 0.0)
+    assert lying.request(1002, "{}", 0.1) == 3  # BalanceStand needs StandUp first
+    assert lying.request(1004, "{}", 0.2) == 0 and lying.mode == 6  # StandUp: joints locked standing
+    assert lying.request(1008, '{"x": 0.4, "y": 0.0, "z": 0.1}', 0.3) == 3
+    assert lying.request(1002, "{}", 0.4) == 0 and lying.mode == 1  # BalanceStand: it walks now
+    assert lying.request(1008, '{"x": 0.4, "y": 0.0, "z": 0.1}', 0.5) == 0 and lying.mode == 3
+    np.testing.assert_allclose(lying.command(1.4), [0.4, 0.0, 0.1])  # held 1 s
+    np.testing.assert_allclose(lying.command(1.6), 0.0)
+    assert lying.mode == 1  # back to balanceStand once the Move has run out
+    lying.damp()
+    assert lying.mode == 7 and lying.request(1008, '{"x": 0.4, "y": 0.0, "z": 0.0}', 2.0) == 3
+    s = SportState(move_timeout=0.5, standing=True)
     assert s.request(1008, '{"x": 0.4, "y": 0.0, "z": 0.1}', 1.0) == 0
     np.testing.assert_allclose(s.command(1.4), [0.4, 0.0, 0.1])
     np.testing.assert_allclose(s.command(1.51), 0.0)  # Move older than 0.5 s = stop
     s.request(1008, '{"x": 0.4, "y": 0.0, "z": 0.0}', 2.0)
     assert s.request(1003, "", 2.1) == 0
     np.testing.assert_allclose(s.command(2.2), 0.0)
-    assert s.request(1008, "{bad", 2.3) == 1 and s.request(1001, "", 2.3) == 2
+    assert s.request(1008, "{bad", 2.3) == 1 and s.request(1009, "{}", 2.3) == 2
     robot = KinematicGo2(0.0, 0.0, math.pi / 2)
     for _ in range(250):  # 5 s forward at 0.4 m/s at heading +90 deg: moves along +y
         robot.tick(np.array([0.4, 0.0, 0.0]))
@@ -475,6 +492,8 @@ def test_senders_publish_moves_and_stops_and_know_their_answers(ros):
     sport, twist = SportSender(ros.node, "/test/sport"), TwistSender(ros.node, "/test/cmd_vel")
     ros.wait_for_subscriber(sport.publisher)
     ros.wait_for_subscriber(twist.publisher)
+    answers = []
+    sport.on_answer = lambda *a: answers.append(a)
     move_id, stop_id = sport.send(VelocityCommand(0.3, 0.0, 0.1)), sport.send(None)
     assert (twist.send(VelocityCommand(0.3, -0.1, 0.2)), twist.send(None)) == (1, 2)
     ros.spin_until(lambda: len(requests) == 2 and len(twists) == 2, 5.0, "the commands")
@@ -485,8 +504,11 @@ def test_senders_publish_moves_and_stops_and_know_their_answers(ros):
     answer = ros.node.create_publisher(Response, "/api/sport/response", reliable)
     ros.spin_until(lambda: answer.get_subscription_count() > 0, 5.0, "the sender's response subscription")
     assert not sport.answered(stop_id)
-    response = Response()
-    response.header.identity.id = stop_id
-    answer.publish(response)
+    for rid in (move_id + 1, stop_id):  # an answer to another client's request is not ours
+        response = Response()
+        response.header.identity.id, response.header.identity.api_id = rid, API_ID_STOP_MOVE
+        response.header.status.code = 0 if rid == stop_id else 7
+        answer.publish(response)
     ros.spin_until(lambda: sport.answered(stop_id), 5.0, "the Response to the StopMove")
-    assert not sport.answered(move_id) and not twist.answered(2)
+    assert sport.answer(stop_id) == 0 and answers == [(stop_id, API_ID_STOP_MOVE, 0)]
+    assert not sport.answered(move_id) and not sport.answered(move_id + 1) and not twist.answered(2)

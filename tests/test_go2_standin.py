@@ -1,5 +1,7 @@
-"""Graph tests of the Go2 stand-in (`ros2 run pripg_sim_node go2_standin`): it executes sport
-Move / StopMove requests, stops on a Move older than 0.5 s, and streams its pose like vrpn_mocap."""
+"""Graph tests of the Go2 stand-in (`ros2 run pripg_sim_node go2_standin`): it lies damp and
+refuses Move until StandUp and BalanceStand, publishes SportModeState, executes sport Move /
+StopMove requests, holds a Move for move_timeout (1.0 s), answers only requests that want an
+answer, and streams its pose like vrpn_mocap."""
 
 from __future__ import annotations
 
@@ -14,6 +16,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from std_msgs.msg import String
 
 from unitree_api.msg import Request, Response
+from unitree_go.msg import SportModeState
 
 POSE_TOPIC = "/vrpn_mocap/go2/pose"
 RELIABLE = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
@@ -36,9 +39,10 @@ class StandinClient:
             return bool(self.poses) and self.pub.get_subscription_count() > 0
         self.ros.spin_until(ready, timeout, "the stand-in")
 
-    def request(self, api_id: int, parameter: str = "", rid: int = 0) -> None:
+    def request(self, api_id: int, parameter: str = "{}", rid: int = 0, noreply: bool = False) -> None:
         msg = Request()
         msg.header.identity.api_id, msg.header.identity.id = api_id, rid
+        msg.header.policy.noreply = noreply
         msg.parameter = parameter
         self.pub.publish(msg)
 
@@ -59,7 +63,7 @@ class StandinClient:
 
 @pytest.fixture
 def standin(processes, ros):
-    proc = processes.ros2_run("pripg_sim_node", "go2_standin", "--backend", "kinematic",
+    proc = processes.ros2_run("pripg_sim_node", "go2_standin", "--backend", "kinematic", "--standing",
                               "--x", "0.5", "--y", "-1.0", "--yaw", str(math.pi / 2))
     client = StandinClient(ros)
     client.wait_ready(proc)
@@ -102,19 +106,48 @@ def test_move_then_stop_move(standin, ros):
 def test_old_move_means_stop(standin, ros):
     _, c = standin
     c.request(1008, json.dumps({"x": 0.5, "y": 0.0, "z": 0.0}))  # one Move, then silence
-    ros.spin_for(1.5)  # 0.5 s of motion, then the timeout and the lag
+    ros.spin_for(0.8)
+    assert c.xy()[1] - (-1.0) > 0.2  # still walking 0.8 s after the single Move: it is held 1 s
+    ros.spin_for(1.4)  # the hold runs out, then the lag
     p = c.xy()
     ros.spin_for(0.5)
-    assert p[1] - (-1.0) > 0.1  # it did move on the single Move
     assert np.linalg.norm(c.xy() - p) < 0.005  # and stopped by itself
     c.request(1008, "{not json")
-    c.request(1001)  # Damp: unsupported here, answered with an error code, robot stays put
+    c.request(1009)  # an api id the sport service does not have: an error code, robot stays put
     ros.spin_until(lambda: len(c.responses) >= 3, 3.0, "responses")
     assert [r.header.status.code for r in c.responses[-2:]] == [1, 2]
 
 
+def test_lying_robot_refuses_move_until_it_stands_and_reports_its_mode(processes, ros):
+    proc = processes.ros2_run("pripg_sim_node", "go2_standin", "--backend", "kinematic", "--x", "0.5", "--y", "-1.0")
+    c = StandinClient(ros)
+    states = ros.collect(SportModeState, "/sportmodestate", qos_profile_sensor_data)
+    c.wait_ready(proc)
+    ros.spin_until(lambda: len(states) > 5, 10.0, "SportModeState")
+    assert states[-1].mode == 7  # damping: it lies
+    t0, n0 = time.monotonic(), len(states)
+    ros.spin_for(0.5)
+    assert 40 < (len(states) - n0) / (time.monotonic() - t0) < 140  # 100 Hz nominal
+    c.request(1008, json.dumps({"x": 0.5, "y": 0.0, "z": 0.0}), rid=1)
+    c.move(0.5, 0.5)  # noreply Moves, as SportClient sends them, are refused silently
+    ros.spin_until(lambda: any(r.header.identity.id == 1 for r in c.responses), 3.0, "the refusal")
+    assert [r.header.status.code for r in c.responses if r.header.identity.id == 1] == [3]
+    assert np.linalg.norm(c.xy() - [0.5, -1.0]) < 0.005, "a lying robot walked"
+    c.request(1004, rid=2)
+    c.request(1002, rid=3)
+    ros.spin_until(lambda: {2, 3} <= {r.header.identity.id for r in c.responses}, 3.0, "the stand-up answers")
+    assert all(r.header.status.code == 0 for r in c.responses if r.header.identity.id in (2, 3))
+    ros.spin_until(lambda: states[-1].mode == 1, 3.0, "balanceStand")
+    for _ in range(25):
+        c.request(1008, json.dumps({"x": 0.5, "y": 0.0, "z": 0.0}), rid=4, noreply=True)
+        ros.spin_for(0.02)
+    assert states[-1].mode == 3 and states[-1].velocity[1] > 0.2  # locomotion, walking along +y
+    assert c.xy()[1] > -0.95
+    assert not any(r.header.identity.id == 4 for r in c.responses)  # noreply: no answer
+
+
 def test_mujoco_backend_walks_on_move_and_stops(processes, ros):
-    proc = processes.ros2_run("pripg_sim_node", "go2_standin", "--backend", "mujoco",
+    proc = processes.ros2_run("pripg_sim_node", "go2_standin", "--backend", "mujoco", "--standing",
                               "--x", "0.6", "--y", "1.7", "--yaw", str(math.pi / 2))
     c = StandinClient(ros)
     c.wait_ready(proc, timeout=40.0)

@@ -7,7 +7,8 @@
                   poses reaching the host (a second DDS reader there would double the pose
                   traffic on the link, and on a throttled one take the node's share)
     robot host:   `ros2 run pripg_sim_node go2_standin --backend kinematic` (the Go2: it executes
-                  every request that arrives, and stops by itself 0.5 s after the last Move) and
+                  every request that arrives, standing from the start, and stops by itself 0.5 s after the last
+                  Move: --move-timeout 0.5, half its default hold) and
                   a wire log of what it received (/go2_standin/requests) and did (/go2_standin/state)
 
 Each host reaches the others only through its veth link to the bridge (pripg_ros.netns), so a
@@ -35,7 +36,7 @@ POLICY = Path(__file__).resolve().parent / "data" / "trained_policy.pt"
 MOVE, STOP = 1008, 1003
 REQUESTS, STATE = "/go2_standin/requests", "/go2_standin/state"
 STATUS = "/" + topics.DEPLOY_STATUS
-MOVE_TIMEOUT = 0.5  # the stand-in's own command timeout (its default)
+MOVE_TIMEOUT = 0.5  # the stand-in's own command timeout (--move-timeout)
 
 
 def sent_time(request_id: int) -> float:
@@ -52,7 +53,8 @@ class DeployLan:
         self.robot_log, self.control_log = tmp_path / "robot.jsonl", tmp_path / "control.jsonl"
         self.pose_log = tmp_path / "poses.jsonl"
         self.robot = self.hosts.ros2_run("robot", "pripg_sim_node", "go2_standin", "--backend", "kinematic",
-                                         "--empty-arena", "--pose-topic", "/go2_standin/true_pose")
+                                         "--standing", "--move-timeout", str(MOVE_TIMEOUT), "--empty-arena",
+                                         "--pose-topic", "/go2_standin/true_pose")
         self.hosts.wire_log("robot", self.robot_log, f"{REQUESTS}:json", f"{STATE}:json")
         self.mocap = self.hosts.helper("mocap", "mocap_stream.py", "--rate", "100")
         self.hosts.wire_log("control", self.control_log, f"{STATUS}:json")

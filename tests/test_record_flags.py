@@ -62,7 +62,7 @@ def test_go2_records_poses_and_commands_up_to_the_final_stop(processes, ros, tmp
     from std_msgs.msg import String
 
     states = ros.collect(String, "/go2_standin/state", QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
-    processes.ros2_run("pripg_sim_node", "go2_standin", "--backend", "kinematic", "--x", "0.6", "--y", "1.9",
+    processes.ros2_run("pripg_sim_node", "go2_standin", "--backend", "kinematic", "--standing", "--x", "0.6", "--y", "1.9",
                        "--yaw", str(math.pi / 2))
     ros.spin_until(lambda: bool(states), 25.0, "the stand-in")
     bag = tmp_path / "go2bag"

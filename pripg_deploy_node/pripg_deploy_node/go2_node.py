@@ -68,8 +68,8 @@ def build_parser() -> argparse.ArgumentParser:
 class Go2DeployNode(LifecycleNode):
     """Poses in, the policy's shaped commands out, one control cycle per tick() while active."""
 
-    def __init__(self, args: argparse.Namespace) -> None:
-        super().__init__(NODE_NAME)
+    def __init__(self, args: argparse.Namespace, **node_kwargs) -> None:
+        super().__init__(NODE_NAME, **node_kwargs)  # node_kwargs: e.g. an rclpy context
         self.config = config.declare(self, args)  # a ValueError of one line for a bad value
         cfg = self.cfg = self.config.node
         self.record: str | None = args.record  # command line only, like realtime_priority

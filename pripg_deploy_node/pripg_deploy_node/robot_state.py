@@ -7,9 +7,10 @@ StandUp, 7 damping, 8 recoveryStand, ...) does not walk.
 
 How a refusal is noticed: Move goes out with header.policy.noreply = true, as Unitree's
 SportClient sends it (no answer wanted at 50 Hz), so the robot's refusal is read from its state:
-a mode that does not walk while the node commands it, or no state newer than state_timeout.
-SportModeState comes at a few hundred Hz, so one state message (a few ms) shows it; the run
-stops once the robot has refused for refusal_timeout. Without a state topic the node sends
+a mode that does not walk while the node commands it. SportModeState comes at a few hundred Hz,
+so one state message (a few ms) shows it; the run stops once the robot has refused for
+refusal_timeout. A state older than state_timeout stops the commands until a fresh one comes
+(as a stale pose does). Without a state topic the node sends
 Move wanting an answer instead, and a non-zero answer code is the refusal. Requests that want
 an answer (StandUp, BalanceStand, StopMove) count every code, whatever the state says.
 """
@@ -74,12 +75,11 @@ class RobotWatch:
         return self.mode in WALKING_MODES
 
     def why_not_walking(self, now: float, use_state: bool) -> str | None:
-        """Why a Move would be refused now (None: it would walk, as far as the node can tell)."""
+        """Why a Move would be refused now (None: it would walk, as far as the node can tell). A
+        state that is only late is no refusal: the node stops and waits for a fresh one."""
         if use_state:
             if self.mode is None:
                 return "no robot state yet"
-            if not self.fresh(now):
-                return f"no robot state for {1e3 * self.state_age(now):.0f} ms"
             if not self.walks():
                 return f"mode {mode_name(self.mode)} does not walk"
         if self.refused_answer is not None:
