@@ -144,7 +144,7 @@ def build_parser(description: str = "") -> argparse.ArgumentParser:
             else:
                 p.add_argument(flag, type=item, default=leaf.value, help=help_text, choices=CHOICES.get(leaf.name))
     p.add_argument("--record", nargs="?", const="", default=None, metavar="DIR",
-                   help="record poses, commands, state and status to a rosbag2 MCAP bag by a recorder process "
+                   help="record poses, commands and status to a rosbag2 MCAP bag by a recorder process "
                    "(DIR without a value: bags/go2-<time>); it is stopped after the final StopMove")
     return p
 

@@ -125,14 +125,13 @@ class Go2DeployNode(LifecycleNode):
         self.guard_lost = False
         self.guard_ok = False  # see guard_matched
         self.pose_wall = self.tick_wall = 0.0
-        self.get_logger().info(f"policy {cfg.policy}, goal {self.goal}, pose {cfg.pose_topic}, output "
-                               f"{self.command_topic if self.sender else 'dry-run'}, robot state "
-                               f"{cfg.state_topic if self.use_state else 'not read'}")
 
     # ------------------------------------------------------------------ lifecycle
-    def fail(self, code: int, line: str) -> TransitionCallbackReturn:
+    def fail(self, code: int, line: str, log: bool = True) -> TransitionCallbackReturn:
+        """A refused transition: its exit code and line (runtime.autostart ends on them)."""
         self.failure = (code, line)
-        self.get_logger().error(line)
+        if log:
+            self.get_logger().error(line)
         return FAILURE
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -140,12 +139,15 @@ class Go2DeployNode(LifecycleNode):
         try:
             self.policy = load_deploy_policy(self.cfg.policy)
             self.guard, self.recorder = runtime.start(self)
-        except (PolicyLoadError, ValueError) as exc:
-            return self.fail(EXIT_USER, entry.one_line(exc))
-        meta = self.policy.meta
+        except (PolicyLoadError, ValueError) as exc:  # --autostart: `go2: error: ...`, exit 2
+            return self.fail(EXIT_USER, entry.one_line(exc), log=not self.cfg.autostart)
+        meta, cfg = self.policy.meta, self.cfg
         self.lifecycle = self.state = "inactive"
-        self.get_logger().info(f"configured: policy {meta.get('algo')} ({meta.get('env_steps')} steps), "
-                               f"stop guard {'armed' if self.guard else 'off'}")
+        self.get_logger().info(f"configured: policy {cfg.policy} ({meta.get('algo')}, {meta.get('env_steps')} steps), "
+                               f"goal {self.goal}, pose {cfg.pose_topic}, output "
+                               f"{self.command_topic if self.sender else 'dry-run'}, robot state "
+                               f"{cfg.state_topic if self.use_state else 'not read'}, stop guard "
+                               f"{'armed' if self.guard else 'off'}")
         return SUCCESS
 
     def activation_blocker(self, now: float) -> tuple[int, str] | None:

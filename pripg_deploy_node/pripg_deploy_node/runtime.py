@@ -62,12 +62,12 @@ def run(node: Go2DeployNode, stop: list[str]) -> int:
     # one would scan only what the loop allocated.
     gc.collect()
     gc.freeze()
+    if node.cfg.autostart:
+        code = autostart(node, executor, stop)  # a ValueError (configure) is `go2: error: ...`, exit 2
+        if code is not None:
+            release(node)
+            return code
     try:
-        if node.cfg.autostart:
-            code = autostart(node, executor, stop)
-            if code is not None:
-                release(node)
-                return code
         while node.exit_code is None and not stop:
             executor.spin_once(timeout_sec=0.05)
             if suspend and not stop:
@@ -91,7 +91,8 @@ def autostart(node: Go2DeployNode, executor: Executor, stop: list[str]) -> int |
     exit code of a refused transition (nothing was sent but the StopMove of final_stop), or None
     once active."""
     if node.trigger_configure() != TransitionCallbackReturn.SUCCESS:
-        return node.failure[0] if node.failure else 2
+        # a bad policy file or a guard that cannot start: one line `go2: error: ...`, exit 2
+        raise ValueError(node.failure[1] if node.failure else "configure failed")
     t0 = warned = time.monotonic()
     while not stop and node.exit_code is None:
         now = time.monotonic()
@@ -181,8 +182,7 @@ def final_stop(node: Go2DeployNode, executor: Executor) -> None:
             return
         if not acked and node.sender.publisher.wait_for_all_acked(Duration(nanoseconds=1_000_000)):
             acked = True  # delivered; a sport robot's answer may still come
-            if not node.sender.responses or node.cfg.output != "sport" or \
-                    node.sender.publisher.get_subscription_count() == 0:
+            if node.cfg.output != "sport" or not node.sender.responses:
                 break
             deadline = min(deadline, time.monotonic() + 0.5)
         executor.spin_once(timeout_sec=0.01)
