@@ -63,8 +63,10 @@ def wait_exit(ros, proc, timeout: float) -> int:
     return proc.popen.returncode
 
 
-def lifecycle(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([*ros2_command(), "lifecycle", *args], capture_output=True, text=True, timeout=60)
+def lifecycle(verb: str, *args: str) -> subprocess.CompletedProcess:
+    """`ros2 lifecycle VERB ...` (a fresh participant each: discovery takes seconds on a loaded machine)."""
+    return subprocess.run([*ros2_command(), "lifecycle", verb, *args, "--timeout", "30"], capture_output=True,
+                          text=True, timeout=120)
 
 
 def test_a_lying_robot_is_refused_with_one_line_and_no_motion(processes, ros, policy):
@@ -116,10 +118,12 @@ def test_a_robot_that_goes_limp_mid_run_stops_the_run(processes, ros, policy):
 
 def test_deactivate_stops_within_one_cycle_and_activate_resumes(processes, ros, policy):
     robot = Robot(processes, ros, "--standing", y=-1.5)
-    proc = go2(processes, policy, "--no-autostart")
+    # slow (5 cm/s): the goal stays out of reach while the CLI calls take their seconds
+    proc = go2(processes, policy, "--no-autostart", "--max-vx", "0.05", "--max-vy", "0.05")
     ros.spin_until(lambda: "unconfigured [1]" in lifecycle("get", NODE).stdout, 40.0, "the unconfigured node")
     assert "- configure [1]" in lifecycle("list", NODE).stdout
-    assert NODE in lifecycle("nodes").stdout.split()
+    nodes = subprocess.run([*ros2_command(), "lifecycle", "nodes"], capture_output=True, text=True, timeout=120)
+    assert NODE in nodes.stdout.split(), nodes
     assert not robot.log(), "commands before activation"
     set_ = lifecycle("set", NODE, "configure")
     assert set_.returncode == 0 and set_.stdout.strip() == "Transitioning successful", set_

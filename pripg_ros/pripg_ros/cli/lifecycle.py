@@ -102,7 +102,8 @@ def transitions(g: GraphNode, node: str, timeout: float, every: bool = False) ->
 
 def cmd_nodes(args: argparse.Namespace) -> None:
     with GraphNode() as g:
-        g.settle(lambda: tuple(lifecycle_nodes(g, args.all)), args.spin_time)
+        # ready once a first lifecycle node's services are known (they come after its node name)
+        g.settle(lambda: tuple(lifecycle_nodes(g, args.all)), args.spin_time, ready=lambda: bool(lifecycle_nodes(g)))
         names = lifecycle_nodes(g, args.all)
         if args.count_nodes:
             print(len(names))
@@ -117,7 +118,7 @@ def cmd_get(args: argparse.Namespace) -> None:
             label, state_id = get_state(g, node, args.timeout)
             print(f"{label} [{state_id}]")
             return
-        g.settle(lambda: tuple(lifecycle_nodes(g)), args.spin_time)
+        g.settle(lambda: tuple(lifecycle_nodes(g)), args.spin_time, ready=lambda: bool(lifecycle_nodes(g)))
         for node in lifecycle_nodes(g):
             label, state_id = get_state(g, node, args.timeout)
             print(f"{node}: {label} [{state_id}]")
