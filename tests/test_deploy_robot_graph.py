@@ -137,10 +137,11 @@ def test_deactivate_stops_within_one_cycle_and_activate_resumes(processes, ros, 
     t_done = time.time()
     ros.spin_for(1.0)
     log = robot.log()
-    stop = next(r for r in log if r["t"] > t_call and r["api_id"] == STOP)
-    # the StopMove goes out in the transition itself, before its answer: within one cycle (20 ms)
-    assert stop["t"] < t_done + 0.02, (stop["t"] - t_call, t_done - t_call)
-    assert not any(r["api_id"] == MOVE for r in log if r["t"] > stop["t"]), "a Move after deactivate"
+    # the StopMove goes out in the transition itself, before its answer, and no Move after it
+    # (a StopMove before it may be a stale pose's on a loaded machine: the last one counts)
+    during = [r for r in log if t_call < r["t"] <= t_done + 0.02]
+    assert during and during[-1]["api_id"] == STOP, [r["api_id"] for r in during[-5:]]
+    assert not any(r["api_id"] == MOVE for r in log if r["t"] > during[-1]["t"]), "a Move after deactivate"
     assert robot.state()["command"] == [0.0, 0.0, 0.0]
     assert lifecycle("get", NODE).stdout.strip() == "inactive [2]" and proc.alive()
     n = len(log)
