@@ -3,7 +3,7 @@
 <package format="3">
   <name>unitree_go</name>
   <version>0.1.0</version>
-  <description>Unitree Go2 robot-state wire types (SportModeState with its IMUState and TimeSpec), defined from the public unitree_ros2 field lists so that PriPG-RL reads the Go2's /sportmodestate.</description>
+  <description>Unitree Go2 robot-state wire types (SportModeState with its IMUState, TimeSpec and PathPoint), defined from the public unitree_ros2 field lists so that PriPG-RL reads the Go2's /sportmodestate.</description>
   <maintainer email="maintainers@pripg-rl.org">PriPG-RL maintainers</maintainer>
   <license>BSD-3-Clause</license>
 

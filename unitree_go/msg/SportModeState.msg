@@ -1,3 +1,5 @@
+# The Go2's sport-mode state (rt/sportmodestate): unitree_ros2's fields, and last path_point as in
+# unitree_sdk2's IDL (the type the robot publishes): a Fast DDS reader drops samples larger than its type.
 TimeSpec stamp
 uint32 error_code
 IMUState imu_state
@@ -13,3 +15,4 @@ float32[4] range_obstacle
 int16[4] foot_force
 float32[12] foot_position_body
 float32[12] foot_speed_body
+PathPoint[10] path_point
