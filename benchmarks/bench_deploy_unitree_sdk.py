@@ -10,9 +10,9 @@ BalanceStand, refuses Move while it does not stand, and walks at the commanded b
 `go2 --stand-up` (Fast DDS, the pip route) drives it to the goal. The result, one JSON object:
 the requests in order by api id, their header fields (noreply, lease, priority), Move's JSON
 (every parameter the SDK side's json.loads read, with keys x, y, z), the Move rate, the final
-StopMove's parameter and answer, the node's exit code and the time to the goal.
+StopMove's parameter and answer, the node's exit code, and whether the robot reached the goal.
 
-    python benchmarks/bench_deploy_unitree_sdk.py [--sdk-python PY] [--out results/deploy_unitree_sdk.json]
+    python benchmarks/bench_deploy_unitree_sdk.py [--sdk-python PY] [--out results/bench/deploy_unitree_sdk.json]
 
 --sdk-python is a Python 3.10 with unitree_sdk2py and cyclonedds==0.10.2; without it a venv is
 made under ~/.cache/pripg/unitree-sdk310 with pyenv's 3.10 (pip, `unitree-sdk2 --no-deps`; its
@@ -182,7 +182,8 @@ def summarize(robot_rows: list[dict], node_log: str, rc: int, t0: float, goal_y:
         "final_stop_answered": "final StopMove answered by the robot (code 0)" in node_log,
         "stood_up": "standing (mode 1 balanceStand): commands flow" in node_log,
         "goal_reached": final["y"] > goal_y - 0.35 and rc == 0,
-        "seconds_to_goal": round(stops[-1]["t"] - t0, 1) if stops else None,
+        "walked_s": round(span, 2),
+        "seconds_from_start_to_final_stop": round(stops[-1]["t"] - t0, 1) if stops else None,
     }
 
 
