@@ -75,6 +75,8 @@ class Go2DeployNode(LifecycleNode):
         self.record: str | None = args.record  # command line only, like realtime_priority
         if not cfg.policy:
             raise ValueError("no policy file given (--policy PATH or -p policy:=PATH)")
+        if cfg.stand_up and cfg.output != "sport":
+            raise ValueError("--stand-up needs --output sport (StandUp and BalanceStand are sport requests)")
         self.policy = None  # loaded at configure
         self.trigger = CycleTrigger(TriggerConfig(mode=cfg.trigger, rate=cfg.rate))
         self.goal = self.config.safety.goal
