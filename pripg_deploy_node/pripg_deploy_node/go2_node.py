@@ -219,9 +219,8 @@ class Go2DeployNode(LifecycleNode):
 
     def stop_now(self) -> None:
         self.shaper.reset()
-        if self.sender is not None:
-            self.send(None)
-            self.last_stop, self.last_cmd = time.monotonic(), "stop"
+        self.send(None)
+        self.last_stop, self.last_cmd = time.monotonic(), "stop"
 
     # ------------------------------------------------------------------ the robot's side
     def on_robot_state(self, msg) -> None:
@@ -293,8 +292,8 @@ class Go2DeployNode(LifecycleNode):
     def hold_stopped(self, now: float) -> None:
         """A StopMove now, then re-asserted at 2 Hz."""
         self.shaper.reset()
-        if self.sender is not None and (self.last_cmd != "stop" or now - self.last_stop > 0.5):
-            self.send(None)
+        if self.last_cmd != "stop" or now - self.last_stop > 0.5:
+            self.send(None)  # nothing in a dry run, which reports the stop all the same
             self.last_stop, self.last_cmd = now, "stop"
 
     def tick(self, now: float) -> None:

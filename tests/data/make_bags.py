@@ -49,7 +49,7 @@ ROLLOUT_SEED = 3
 POSE_TOPIC = "/vrpn_mocap/go2/pose"
 DEPLOY_TOPICS = [POSE_TOPIC, "/api/sport/request", "/pripg/deploy/trace"]
 DEPLOY_ARGS = ["--trigger", "pose", "--rate", "100", "--smoothing-tau", "0", "--pose-timeout", "1.0", "--trace"]
-STANDIN_ARGS = ["--backend", "kinematic", "--x", "0.0", "--y", "1.6", "--pose-rate", "50"]
+STANDIN_ARGS = ["--backend", "kinematic", "--standing", "--x", "0.0", "--y", "1.6", "--pose-rate", "50"]
 
 
 def _stop_recorder(proc, bag: Path) -> None:
