@@ -104,6 +104,7 @@ class Go2DeployNode(LifecycleNode):
         # pose_timeout after its arrival, not up to one control period later
         self.pose_deadline = self.create_timer(self.config.safety.pose_timeout + 0.001, self.on_pose_deadline)
         self.create_timer(cfg.status_period, self.on_status)
+        self.started = time.monotonic()  # the graph is known DISCOVERY_S later (runtime.autostart)
         self.others = OtherPublishers((self.get_namespace(), self.get_name()))
         if self.sender is not None and not cfg.allow_other_publishers:
             self.create_timer(0.1, self.on_graph)

@@ -6,7 +6,9 @@ The graph's publishers on the command topic (Node.get_publishers_info_by_topic) 
 with the expected ones: one endpoint of this node (its name and namespace) and one of its stop
 guard. Whatever else is there (a second node of the same name included) is another controller
 once it has been seen for GRACE seconds without a break: discovery can show an endpoint before
-its node's name, and a publisher that only passes by is not a controller. ROS-free.
+its node's name, and a publisher that only passes by is not a controller. `go2 --autostart`
+activates only DISCOVERY_S after start-up, once a publisher that was there before it has been
+discovered. ROS-free.
 """
 
 from __future__ import annotations
@@ -16,6 +18,9 @@ from collections.abc import Iterable
 from typing import Any
 
 GRACE = 0.3  # s an unexpected publisher must stay before it counts
+# s after start-up before the graph is taken as known: a new participant learns of a running one
+# at once or, if it missed that, at the next periodic announcement (Fast DDS: every 3 s)
+DISCOVERY_S = 3.0
 UNKNOWN = "_NODE_NAME_UNKNOWN_"  # the rmw's node name of an endpoint outside ROS
 
 

@@ -29,6 +29,7 @@ from rclpy.lifecycle import TransitionCallbackReturn
 
 from pripg_ros.executors import make_executor
 
+from .other_publishers import DISCOVERY_S
 from .stop_guard import StopGuard
 
 if TYPE_CHECKING:
@@ -99,7 +100,8 @@ def autostart(node: Go2DeployNode, executor: Executor, stop: list[str]) -> int |
         waiting = []
         if node.use_state and (node.robot.mode is None or not node.robot.fresh(now)):
             waiting.append(f"the robot's state on {node.cfg.state_topic}")
-        if node.sender is not None and (now - t0 < 2 * node.others.grace or node.others.pending(now)):
+        watching = node.sender is not None and not node.cfg.allow_other_publishers
+        if watching and (now - max(t0, node.started + DISCOVERY_S) < 2 * node.others.grace or node.others.pending(now)):
             waiting.append("the graph")
         if not waiting:
             break
