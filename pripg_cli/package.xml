@@ -9,6 +9,7 @@
 
   <!-- Exactly what the package imports (tests/test_import_boundaries.py checks). -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>pripg_bag</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

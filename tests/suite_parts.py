@@ -29,8 +29,9 @@ PARTS: dict[str, list[str]] = {
                            "test_params_graph.py", "test_replay.py", "test_reproduce_ray.py",
                            "test_reproduce_table.py", "test_ros_planner.py", "test_runner.py", "test_sac.py",
                            "test_sac_kernel.py", "test_schedule.py", "test_train_config.py", "test_train_graph.py"],
-    "pripg_deploy_node": ["test_deploy_graph.py", "test_deploy_safety_graph.py", "test_deploy_sim_loop.py",
-                          "test_deploy_units.py", "test_multihost_deploy.py", "test_record_flags.py"],
+    "pripg_deploy_node": ["test_deploy_config.py", "test_deploy_graph.py", "test_deploy_robot_graph.py",
+                          "test_deploy_safety_graph.py", "test_deploy_sim_loop.py", "test_deploy_units.py",
+                          "test_multihost_deploy.py", "test_record_flags.py"],
 }
 
 

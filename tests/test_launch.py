@@ -68,7 +68,7 @@ def test_launch_deploy_drives_the_standin_to_the_goal(tmp_path):
     (0, -1.2), and go2 with the shipped policy's ONNX export, which stops at the goal and so
     ends the launch; the stand-in is stopped with it."""
     result = launch("pripg_deploy_node", "deploy.launch.xml", f"policy:={SHIPPED / 'policy_best.onnx'}",
-                    "standin:=true", "standin_backend:=kinematic", log_dir=tmp_path / "log", timeout=120)
+                    "standin:=true", "stand_up:=true", "standin_backend:=kinematic", log_dir=tmp_path / "log", timeout=120)
     out = result.stdout
     assert result.returncode == 0, out[-4000:] + result.stderr[-2000:]
     assert "[INFO] [go2_standin-1]: process started" in out and "[INFO] [go2-1]: process started" in out

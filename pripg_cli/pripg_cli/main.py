@@ -22,6 +22,7 @@ GRAPH_COMMANDS = {
     "param": "list|get|set|describe|dump: a node's parameters",
     "service": "list|type|call: the graph's services",
     "interface": "show: the definition of a message or service type",
+    "lifecycle": "nodes|get|set|list: managed (lifecycle) nodes' states and transitions",
     "bag": "info|record|play: rosbag2 MCAP bags (pripg_bag)",
     "launch": "run a launch file (the launch-XML subset of pripg_cli/launch.py)",
 }
@@ -39,6 +40,8 @@ def command_main(command: str) -> Callable[[list[str]], int]:
         from pripg_cli.service import main
     elif command == "interface":
         from pripg_cli.interface import main
+    elif command == "lifecycle":
+        from pripg_cli.lifecycle import main
     elif command == "bag":
         from pripg_cli.bag import main
     elif command == "launch":
