@@ -13,11 +13,11 @@ import subprocess
 import time
 
 import pytest
+from graph_harness import ros2_command
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
 from pripg_deploy_node.demo_policy import write_demo_policy
-from pripg_ros.graph_harness import ros2_command
 from unitree_api.msg import Request
 
 RELIABLE = QoSProfile(depth=500, reliability=ReliabilityPolicy.RELIABLE)
