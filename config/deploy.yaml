@@ -6,10 +6,15 @@
 /**/pripg_go2_deploy:
   ros__parameters:
     policy: ""                    # required
-    goal: [0.0, 2.8]
+    arena: ""                     # arena file; empty: the one the policy was trained in
+    # goal: [0.0, 2.8]            # unset: the arena's goal
+    strict_arena: false           # an arena/goal/geofence other than the policy's: error, not warning
+    pose_source: pose_stamped     # pose_stamped | mocap4r2 (RigidBodies on rigid_bodies)
+    rigid_body: ""                # mocap4r2: the robot's rigid_body_name (OptiTrack id, e.g. "1")
     pose_topic: /vrpn_mocap/go2/pose
     pose_frame: ""                # accept only this header.frame_id (empty: any)
     up_axis: z                    # z | y (Motive's default)
+    calibration: ""               # file of `calibrate`; replaces origin and yaw_offset
     origin: [0.0, 0.0]
     yaw_offset: 0.0
     rate: 50.0
@@ -20,8 +25,8 @@
     # safety
     pose_timeout: 0.1
     max_jump: 0.25
-    geofence: [-2.2, 2.0, -2.0, 3.5]
-    goal_radius: 0.3
+    # geofence: [-2.2, 2.0, -2.0, 3.5]   # unset: the arena's walls
+    goal_radius: 0.0              # 0: the arena's goal radius
     stop_ack_timeout: 3.5
     stop_guard: true
     hang_timeout: 0.3

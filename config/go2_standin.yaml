@@ -9,6 +9,10 @@
     y: -1.2
     yaw: 1.5707963267948966
     empty_arena: false            # true: no cylinders or walls
+    arena: ""                     # arena file; empty: the paper's
+    pose_source: pose_stamped     # pose_stamped | mocap4r2 (RigidBodies on rigid_bodies, frame map)
+    rigid_body: "1"               # mocap4r2: the robot's rigid_body_name
+    mocap_frame: [0.0, 0.0, 0.0]  # ROT_DEG X Y of the mocap frame in the arena
     pose_topic: /vrpn_mocap/go2/pose
     pose_rate: 120.0
     frame_id: world

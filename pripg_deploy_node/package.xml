@@ -14,6 +14,7 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>unitree_api</exec_depend>
+  <exec_depend>mocap4r2_msgs</exec_depend>
   <exec_depend>pripg_core</exec_depend>
   <exec_depend>pripg_ros</exec_depend>
   <exec_depend>pripg_bag</exec_depend>

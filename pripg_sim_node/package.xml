@@ -15,6 +15,7 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>pripg_msgs</exec_depend>
   <exec_depend>unitree_api</exec_depend>
+  <exec_depend>mocap4r2_msgs</exec_depend>
   <exec_depend>pripg_core</exec_depend>
   <exec_depend>pripg_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

@@ -19,7 +19,7 @@ COLCON = shutil.which("colcon", path=str(Path(sys.prefix) / "bin")) or shutil.wh
 
 
 def test_ros_ws_links_every_package():
-    for pkg in ["pripg_msgs", "unitree_api", *PY_PACKAGES]:
+    for pkg in ["pripg_msgs", "unitree_api", "mocap4r2_msgs", *PY_PACKAGES]:
         link = REPO / "ros_ws" / "src" / pkg
         assert (link / "package.xml").is_file(), f"ros_ws/src/{pkg} does not reach the package"
 
@@ -37,7 +37,7 @@ def test_executables_are_executable_in_git():
 def test_colcon_build_then_ros2_run(tmp_path):
     env = {**os.environ, "PATH": f"{Path(sys.prefix) / 'bin'}:{os.environ['PATH']}"}
     build = subprocess.run(
-        [COLCON, "--log-base", str(tmp_path / "log"), "build", "--packages-ignore", "pripg_msgs", "unitree_api",
+        [COLCON, "--log-base", str(tmp_path / "log"), "build", "--packages-ignore", "pripg_msgs", "unitree_api", "mocap4r2_msgs",
          "--build-base", str(tmp_path / "build"), "--install-base", str(tmp_path / "install")],
         cwd=REPO / "ros_ws", env=env, capture_output=True, text=True, timeout=300)
     assert build.returncode == 0, build.stdout[-3000:] + build.stderr[-3000:]

@@ -29,7 +29,7 @@ PACKAGES = ["pripg_core", "pripg_ros", "pripg_bag", "pripg_cli", "pripg_sim_node
 # ROS packages (exec_depend by name) that Python code imports as modules of the same name.
 ROS_MODULES = {"rclpy", "std_msgs", "geometry_msgs", "nav_msgs", "sensor_msgs", "visualization_msgs",
                "builtin_interfaces", "rcl_interfaces", "rosidl_runtime_py", "rosbag2_py", "ament_index_python",
-               "unitree_api", "pripg_msgs", *PACKAGES}
+               "unitree_api", "pripg_msgs", "mocap4r2_msgs", *PACKAGES}
 # Python modules with a rosdep key of their own.
 ROSDEP_KEYS = {"numpy": "python3-numpy", "scipy": "python3-scipy", "matplotlib": "python3-matplotlib",
                "yaml": "python3-yaml", "ruamel": "python3-ruamel.yaml"}

@@ -7,7 +7,7 @@ Writer (BagWriter): a rosbag2 directory (metadata.yaml version 9 + one .mcap fil
 serialization, type names pkg/msg/Type (rosbag2's MCAP plugin takes the topic type from the
 schema name), the offered QoS profiles of each topic recorded, the message definitions and
 RIHS01 type hashes from a typestore that holds ROS 2 Jazzy's standard types plus the project's
-own (pripg_msgs, unitree_api), parsed from their .msg/.srv text found through the ament index
+own (pripg_msgs, unitree_api, mocap4r2_msgs), parsed from their .msg/.srv text found through the ament index
 (share/<pkg>/msg) or, before installation, the package source folders of this repository.
 Any other package's types are registered the same way on first use. Messages go into MCAP
 chunks of at most `chunk_bytes`; flush() closes the open chunk and flushes the file, so a
@@ -41,7 +41,7 @@ from typing import Any, NamedTuple
 
 logger = logging.getLogger(__name__)
 
-PROJECT_PACKAGES = ("pripg_msgs", "unitree_api")
+PROJECT_PACKAGES = ("pripg_msgs", "unitree_api", "mocap4r2_msgs")
 DEFAULT_CHUNK_BYTES = 256 * 1024
 _REPO = Path(__file__).resolve().parents[2]  # the repository root (source checkout)
 
@@ -170,7 +170,7 @@ def ensure_type(typestore: Any, msgtype: str) -> None:
 
 @lru_cache(maxsize=1)
 def project_typestore() -> Any:
-    """ROS 2 Jazzy's standard types plus pripg_msgs and unitree_api (cached)."""
+    """ROS 2 Jazzy's standard types plus pripg_msgs, unitree_api and mocap4r2_msgs (cached)."""
     from rosbags.typesys import Stores, get_typestore
 
     store = get_typestore(Stores.ROS2_JAZZY)

@@ -6,7 +6,10 @@ representable by a ReLU MLP: the first layer holds relu(+-e_x), relu(+-e_y) of t
 e = goal - p, the next layers pass them through, the mean layer combines them. It exists to
 test the deployment chain (sim-in-the-loop, the benchmark) without a trained checkpoint.
 
-    python -m pripg_deploy_node.demo_policy OUT.pt [--gain 1.5] [--random]
+    python -m pripg_deploy_node.demo_policy OUT.pt [--gain 1.5] [--random] [--arena FILE]
+
+The file records an arena like a trained policy (--arena: that file's; default: the paper's), so
+that `go2` takes its goal, geofence and markers from it.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import os
 import numpy as np
 import torch
 
+from pripg_core.arena import Arena, load_arena
 from pripg_core.frames import HEADING_REF
 from pripg_core.task import ACTION_LIMIT
 from pripg_learner_node.modules.networks import SquashedGaussianActor
@@ -47,15 +51,17 @@ def goal_seeking_actor(gain: float = 1.5, yaw0: float = HEADING_REF,
 
 
 def write_demo_policy(path: str | os.PathLike, gain: float = 1.5, random: bool = False,
-                      seed: int = 0) -> None:
-    """Save the goal-seeking test policy (or a randomly initialized 2x256 actor)."""
+                      seed: int = 0, arena: Arena | None = None) -> None:
+    """Save the goal-seeking test policy (or a randomly initialized 2x256 actor), recording
+    `arena` (default: the paper's) as the arena it is meant for."""
     if random:
         torch.manual_seed(seed)
         actor = SquashedGaussianActor(4, 2, [-ACTION_LIMIT] * 2, [ACTION_LIMIT] * 2, (256, 256), "relu")
         algo = "random_init_test_policy"
     else:
-        actor, algo = goal_seeking_actor(gain), "goal_seeking_test_policy"
-    save_policy(path, actor, {"algo": algo, "env_steps": 0,
+        yaw0 = HEADING_REF if arena is None else arena.spawn_yaw
+        actor, algo = goal_seeking_actor(gain, yaw0), "goal_seeking_test_policy"
+    save_policy(path, actor, {"algo": algo, "env_steps": 0, "arena": arena or Arena(),
                               "config": {"note": "hand-built test policy, not trained", "gain": gain}})
 
 
@@ -64,8 +70,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("out")
     p.add_argument("--gain", type=float, default=1.5)
     p.add_argument("--random", action="store_true", help="random 2x256 actor instead")
+    p.add_argument("--arena", default=None, help="arena file the policy records (default: the paper's)")
     a = p.parse_args(argv)
-    write_demo_policy(a.out, a.gain, a.random)
+    write_demo_policy(a.out, a.gain, a.random, arena=load_arena(a.arena) if a.arena else None)
     return 0
 
 

@@ -30,20 +30,19 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from std_msgs.msg import Float64MultiArray, String
 
 from pripg_core import topics
-from pripg_core.arena import PAPER_GOAL
 from pripg_core.frames import HEADING_REF, body_to_world
 from pripg_core.task import ACTION_LIMIT
 from pripg_ros import entry, markers, parameters
 from pripg_ros.live_viz import LiveMarkers
 
-from . import runtime
+from . import deploy_arena, pose_sources, runtime
+from .calibration import load_calibration
 from .command import CommandConfig, CommandShaper, VelocityCommand
 from .policy import PolicyLoadError, load_deploy_policy
 from .pose_input import PoseConfig, observation, planar_pose, stamp_seconds
@@ -69,13 +68,21 @@ class Param:
     description: str
     range: tuple[float, float] | None = None
     choices: tuple[str, ...] | None = None
+    nargs: int | None = None  # a list flag that is empty unless given (then: this many values)
 
 
 TWO_PI = 2 * math.pi
 PARAMS: dict[str, Param] = {
     "policy": Param("", "policy file (pripg-policy-v1)"),
-    "goal": Param(list(PAPER_GOAL), "goal X Y (m)"),
-    "pose_topic": Param(topics.POSE, "PoseStamped topic"),
+    "arena": Param("", "arena file (config/arena_paper.yaml's layout) of the goal, geofence and markers; "
+                   "empty: the arena the policy was trained in (an older policy file: the paper's)"),
+    "goal": Param([], "goal X Y (m); empty: the arena's goal", nargs=2),
+    "strict_arena": Param(False, "an arena, goal or geofence that is not the policy's is an error (exit 2), "
+                          "not a warning"),
+    "pose_source": Param("pose_stamped", "pose_stamped (geometry_msgs/PoseStamped) | mocap4r2 "
+                         "(mocap4r2_msgs/RigidBodies, the body named by rigid_body)", choices=pose_sources.SOURCES),
+    "rigid_body": Param("", "rigid_body_name of the robot in mocap4r2 RigidBodies (OptiTrack: its id, e.g. 1)"),
+    "pose_topic": Param(topics.POSE, "pose topic (pose_source mocap4r2 and this default: rigid_bodies)"),
     "rate": Param(50.0, "control rate (Hz)", (1.0, 1000.0)),
     "output": Param("sport", "sport (unitree_api Request) | twist (geometry_msgs/Twist)", choices=tuple(SENDERS)),
     "command_topic": Param("", "default /api/sport/request (sport) or cmd_vel (twist)"),
@@ -87,14 +94,16 @@ PARAMS: dict[str, Param] = {
                      choices=tuple(TRIGGER_MODES)),
     "up_axis": Param("z", "mocap up axis: z | y (Motive default)", choices=("z", "y")),
     "pose_frame": Param("", "accept only poses whose header.frame_id is this, e.g. world (empty: any)"),
+    "calibration": Param("", "calibration file of `calibrate` (rotation, translation and heading offset from "
+                         "mocap to arena), applied to every pose; replaces origin and yaw_offset"),
     "origin": Param([0.0, 0.0], "arena coordinates X Y of the mocap origin (m), added to every position"),
     "yaw_offset": Param(0.0, "added to the measured heading (rad): for a rigid body whose x axis is not "
                         "the Go2's forward direction", (-TWO_PI, TWO_PI)),
     "pose_timeout": Param(0.1, "stop when the last good pose is older (s, > 0)", (0.0, 10.0)),
     "max_jump": Param(0.25, "reject a pose farther than this (+ 1 m/s * min(dt, 0.5 s)) from the last "
                       "(m, > 0)", (0.0, 10.0)),
-    "geofence": Param([-2.2, 2.0, -2.0, 3.5], "X_MIN X_MAX Y_MIN Y_MAX (m)"),
-    "goal_radius": Param(0.3, "goal reached within (m, > 0)", (0.0, 5.0)),
+    "geofence": Param([], "X_MIN X_MAX Y_MIN Y_MAX (m); empty: the arena's walls", nargs=4),
+    "goal_radius": Param(0.0, "goal reached within (m); 0: the arena's goal radius", (0.0, 5.0)),
     "max_vx": Param(ACTION_LIMIT, "robot limit (m/s, > 0)", (0.0, 1.5)),
     "max_vy": Param(ACTION_LIMIT, "robot limit (m/s, > 0)", (0.0, 1.5)),
     "max_wz": Param(0.6, "robot limit (rad/s)", (0.0, 3.0)),
@@ -127,7 +136,8 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument(flag, action=argparse.BooleanOptionalAction if default else "store_true",
                            default=default, help=param.description)
         elif isinstance(default, list):
-            p.add_argument(flag, type=float, nargs=len(default), default=default, help=param.description)
+            p.add_argument(flag, type=float, nargs=param.nargs or len(default), default=default,
+                           help=param.description)
         else:
             p.add_argument(flag, type=type(default), default=default, help=param.description,
                            choices=param.choices)
@@ -143,22 +153,30 @@ class Go2DeployNode(Node):
     def __init__(self, args: argparse.Namespace) -> None:
         super().__init__("pripg_go2_deploy")
         cfg = {name: parameters.declare(self, name, getattr(args, name),
+                                        Parameter.Type.DOUBLE_ARRAY if p.nargs else
                                         Parameter.Type.from_parameter_value(p.default), p.description,
                                         value_range=p.range, choices=p.choices)
                for name, p in PARAMS.items()}
+        for name, p in PARAMS.items():
+            if p.nargs and len(cfg[name]) not in (0, p.nargs):
+                raise ValueError(f"parameter {name}: {p.nargs} values, got {list(cfg[name])}")
         self.cfg = cfg
         self.record: str | None = args.record  # command line only, like realtime_priority
         if not cfg["policy"]:
             raise ValueError("no policy file given (--policy PATH or -p policy:=PATH)")
         self.policy = load_deploy_policy(cfg["policy"])  # PolicyLoadError before any publisher
         self.trigger = CycleTrigger(TriggerConfig(mode=cfg["trigger"], rate=cfg["rate"]))
-        goal = tuple(float(v) for v in cfg["goal"])
+        # goal, geofence and markers: the policy's arena unless --arena/--goal/--geofence say otherwise
+        self.room = deploy_arena.resolve(self.policy.meta, cfg["arena"], cfg["goal"], cfg["geofence"],
+                                         cfg["goal_radius"], cfg["strict_arena"])
+        for warning in self.room.warnings:
+            self.get_logger().warning(warning)
+        goal = self.room.goal
         self.goal = goal
-        self.pose_cfg = PoseConfig(up_axis=cfg["up_axis"], origin=tuple(float(v) for v in cfg["origin"]),
-                                   yaw_offset=float(cfg["yaw_offset"]))
+        self.pose_cfg = pose_config(cfg)
         self.safety = SafetyMonitor(SafetyConfig(
-            pose_timeout=cfg["pose_timeout"], max_jump=cfg["max_jump"], geofence=tuple(cfg["geofence"]),
-            goal=goal, goal_radius=cfg["goal_radius"], frame_id=cfg["pose_frame"]))
+            pose_timeout=cfg["pose_timeout"], max_jump=cfg["max_jump"], geofence=self.room.geofence,
+            goal=goal, goal_radius=self.room.goal_radius, frame_id=cfg["pose_frame"]))
         self.shaper = CommandShaper(CommandConfig(cfg["max_vx"], cfg["max_vy"], cfg["max_wz"],
                                                   cfg["smoothing_tau"], cfg["yaw_hold_gain"],
                                                   cfg["yaw_ref"]))
@@ -169,7 +187,12 @@ class Go2DeployNode(Node):
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.status_pub = self.create_publisher(String, STATUS_TOPIC, reliable)
         self.trace_pub = self.create_publisher(Float64MultiArray, TRACE_TOPIC, reliable) if cfg["trace"] else None
-        self.create_subscription(PoseStamped, cfg["pose_topic"], self.on_pose, qos_profile_sensor_data)
+        self.read_pose = pose_sources.reader(cfg["pose_source"], cfg["rigid_body"])
+        pose_topic = cfg["pose_topic"]
+        if cfg["pose_source"] == "mocap4r2" and pose_topic == topics.POSE:
+            pose_topic = pose_sources.MOCAP4R2_TOPIC
+        self.create_subscription(pose_sources.message_type(cfg["pose_source"]), pose_topic, self.on_pose,
+                                 qos_profile_sensor_data)
         self.create_timer(self.period, self.on_timer)
         # the pose deadline, restarted by every accepted pose: a stale pose stops the robot
         # pose_timeout after its arrival, not up to one control period later (measured across
@@ -190,18 +213,23 @@ class Go2DeployNode(Node):
         self.guard_ok = False  # see guard_matched
         self.pose_wall = self.tick_wall = 0.0
         self.get_logger().info(f"policy {cfg['policy']} ({self.policy.meta.get('algo')}, "
-                               f"{self.policy.meta.get('env_steps')} steps), goal {goal}, "
-                               f"pose {cfg['pose_topic']}, output {topic if self.sender else 'dry-run'}")
+                               f"{self.policy.meta.get('env_steps')} steps), goal {goal}, arena "
+                               f"{self.room.source} ({len(self.room.arena.obstacles)} cylinders), geofence "
+                               f"{list(self.room.geofence)}, pose {pose_topic} ({cfg['pose_source']}), output "
+                               f"{topic if self.sender else 'dry-run'}")
 
     # ------------------------------------------------------------------ callbacks
-    def on_pose(self, msg: PoseStamped) -> None:
+    def on_pose(self, msg) -> None:
         now = time.monotonic()
-        p, q = msg.pose.position, msg.pose.orientation
-        pose = planar_pose((p.x, p.y, p.z), (q.x, q.y, q.z, q.w), self.pose_cfg)
-        reason = self.safety.offer(pose, now, stamp_seconds(msg.header.stamp.sec, msg.header.stamp.nanosec),
-                                   msg.header.frame_id)
+        mocap = self.read_pose(msg)
+        if mocap is None:  # a RigidBodies frame without our body: no pose (the pose timeout stops)
+            self.get_logger().warning(f"rigid body {self.cfg['rigid_body']!r} not in the RigidBodies frame",
+                                      throttle_duration_sec=1.0)
+            return
+        pose = planar_pose(mocap.position, mocap.orientation, self.pose_cfg)
+        reason = self.safety.offer(pose, now, stamp_seconds(*mocap.stamp), mocap.frame_id)
         if reason is not None:
-            what = f"frame {msg.header.frame_id!r}, expected {self.cfg['pose_frame']!r}" \
+            what = f"frame {mocap.frame_id!r}, expected {self.cfg['pose_frame']!r}" \
                 if reason == "frame" else str(pose)
             self.get_logger().warning(f"pose rejected ({reason}): {what}", throttle_duration_sec=1.0)
             return
@@ -293,7 +321,8 @@ class Go2DeployNode(Node):
 
     def viz_markers(self) -> list:
         """Live markers: goal, geofence, and the robot's heading, path and commanded velocity."""
-        out = [markers.goal_marker(self.goal, self.cfg["goal_radius"]), markers.geofence_marker(self.cfg["geofence"])]
+        out = markers.wall_markers(self.room.arena) + markers.cylinder_markers(self.room.arena) + [
+            markers.goal_marker(self.goal, self.room.goal_radius), markers.geofence_marker(self.room.geofence)]
         pose = self.safety.pose
         if pose is None:
             return out
@@ -321,13 +350,26 @@ class Go2DeployNode(Node):
                   "pose": None if self.safety.pose is None else
                   [round(v, 4) for v in (self.safety.pose.x, self.safety.pose.y, self.safety.pose.yaw)],
                   "poses_accepted": self.safety.accepted, "poses_rejected": dict(self.safety.rejected),
-                  "stop_guard": "off" if self.guard is None else self.guard.state()}
+                  "stop_guard": "off" if self.guard is None else self.guard.state(),
+                  "arena": self.room.source, "goal": list(self.goal), "arena_warnings": self.room.warnings}
         self.status_pub.publish(String(data=json.dumps(status)))
         if self.guard is not None and status["stop_guard"] != "armed" and not self.guard_lost:
             self.guard_lost = True
             self.get_logger().error(f"the stop guard {status['stop_guard']}: a kill of this node "
                                     "would no longer send StopMove")
         self.get_logger().info("status " + json.dumps(status))
+
+
+def pose_config(cfg: dict) -> PoseConfig:
+    """The mocap-to-arena map: the calibration file's, else origin and yaw_offset."""
+    if not cfg["calibration"]:
+        return PoseConfig(up_axis=cfg["up_axis"], origin=tuple(float(v) for v in cfg["origin"]),
+                          yaw_offset=float(cfg["yaw_offset"]))
+    if any(cfg["origin"]) or cfg["yaw_offset"]:
+        raise ValueError("--calibration replaces --origin and --yaw-offset: give one or the other")
+    cal = load_calibration(cfg["calibration"])
+    return PoseConfig(up_axis=cfg["up_axis"], origin=cal.translation, yaw_offset=cal.heading_offset,
+                      rotation=cal.rotation)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -9,8 +9,10 @@ OptiTrack (Section VI-F) reaches ROS 2 through vrpn_mocap as geometry_msgs/PoseS
 
 The heading psi is the yaw of the rigid body's x axis (the rigid body must be defined in Motive
 with its x axis along the Go2's forward direction; `yaw_offset` corrects a rigid body that is
-not), psi = atan2(R[1, 0], R[0, 0]) of the Z-up orientation. An `origin` offset moves the mocap
-origin onto the arena origin.
+not), psi = atan2(R[1, 0], R[0, 0]) of the Z-up orientation. A calibration (calibration.py)
+then maps the floor plane onto the arena: p_arena = R(rotation) p_xy + origin and
+psi_arena = psi + rotation + yaw_offset; without one, rotation = 0 and `origin` only moves the
+mocap origin onto the arena origin.
 """
 
 from __future__ import annotations
@@ -26,16 +28,19 @@ _C_YUP_TO_ZUP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 @dataclass(frozen=True)
 class PoseConfig:
     """up_axis "z" | "y"; origin: arena coordinates of the mocap origin; yaw_offset (rad)
-    added to the measured heading."""
+    added to the measured heading; rotation (rad): the floor-plane rotation from the mocap
+    frame to the arena frame (calibration.py), added to the heading too."""
 
     up_axis: str = "z"
     origin: tuple[float, float] = (0.0, 0.0)
     yaw_offset: float = 0.0
+    rotation: float = 0.0
 
     def __post_init__(self) -> None:
         if self.up_axis not in ("z", "y"):
             raise ValueError(f"up_axis must be 'z' or 'y', got {self.up_axis!r}")
-        if len(self.origin) != 2 or not all(math.isfinite(v) for v in (*self.origin, self.yaw_offset)):
+        if len(self.origin) != 2 or not all(math.isfinite(v) for v in (*self.origin, self.yaw_offset,
+                                                                       self.rotation)):
             raise ValueError(f"origin (2 values) and yaw_offset must be finite, got {self.origin}, "
                              f"{self.yaw_offset}")
 
@@ -82,8 +87,12 @@ def planar_pose(position: tuple[float, float, float], orientation: tuple[float, 
         r = _C_YUP_TO_ZUP @ r @ _C_YUP_TO_ZUP.T
     yaw = math.atan2(r[1, 0], r[0, 0]) if np.all(np.isfinite(r)) else math.nan
     if math.isfinite(yaw):
-        yaw = wrap_angle(yaw + config.yaw_offset)
-    return PlanarPose(float(p[0] + config.origin[0]), float(p[1] + config.origin[1]), yaw)
+        yaw = wrap_angle(yaw + config.rotation + config.yaw_offset)
+    x, y = float(p[0]), float(p[1])
+    if config.rotation:
+        c, s = math.cos(config.rotation), math.sin(config.rotation)
+        x, y = c * x - s * y, s * x + c * y
+    return PlanarPose(x + config.origin[0], y + config.origin[1], yaw)
 
 
 def observation(pose: PlanarPose, goal: tuple[float, float]) -> np.ndarray:

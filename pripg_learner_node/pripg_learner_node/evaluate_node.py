@@ -62,6 +62,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--spawns", default=None, metavar="FILE",
                    help="fixed spawns: JSON list of [x, y] or CSV with x,y columns (spawns.csv of an "
                    "earlier evaluation)")
+    p.add_argument("--arena", default=None, metavar="FILE",
+                   help="arena file to evaluate in; unset: the arena the (first) policy was trained in "
+                   "(the paper's for --planner alone or an older policy file)")
+    p.add_argument("--strict-arena", action="store_true",
+                   help="an --arena that differs from a policy's own is an error, not a warning")
     p.add_argument("--num-envs", type=int, default=8, help="envs stepped together")
     p.add_argument("--t-max", type=int, default=None,
                    help="episode timeout in control steps; unset: the task's (8000)")
@@ -146,25 +151,51 @@ def planner_margins(arena, config=None) -> tuple[np.ndarray, float]:
     return problem.inflation.copy(), float(problem.wall_margin)
 
 
-def make_env(backend: str, num_envs: int, seed: int, t_max: int | None = None):
-    """The arena's vector env by its Gymnasium id (registered by pripg_sim_node)."""
+def make_env(backend: str, num_envs: int, seed: int, t_max: int | None = None, arena=None):
+    """The arena's vector env by its Gymnasium id (registered by pripg_sim_node); arena: an
+    Arena (default: the paper's)."""
+    import dataclasses
+
     import gymnasium
 
     from pripg_core.task import ENV_IDS, TaskConfig
 
     config = TaskConfig() if t_max is None else TaskConfig(t_max=t_max)
+    if arena is not None:
+        config = dataclasses.replace(config, arena=arena)
     return gymnasium.make_vec(f"pripg_sim_node:{ENV_IDS[backend]}", num_envs=num_envs, seed=seed,
                               config=config)
 
 
-def policy_act(path: str, device, obs_dim: int, action_dim: int):
+def choose_arena(arena_file: str | None, policy_metas: Sequence[dict], strict: bool = False):
+    """(the arena to evaluate in, per policy: what differs from the arena it was trained in).
+    --arena wins; else the first policy's arena (the paper's without one). A difference is a
+    warning (strict: a ValueError)."""
+    from pripg_core.arena import Arena, arena_differences, load_arena
+    from pripg_learner_node.modules.policy_file import policy_arena
+
+    own = [policy_arena(m) for m in policy_metas]
+    arena = load_arena(arena_file) if arena_file else (own[0] if own else Arena())
+    differs = [arena_differences(arena, a) for a in own]
+    for meta, diff in zip(policy_metas, differs):
+        if diff:
+            what = (f"evaluating {meta.get('path', 'a policy')} in an arena other than the one it was trained in: "
+                    + "; ".join(diff))
+            if strict:
+                raise ValueError(what + " (--strict-arena)")
+            log.warning(what)
+    return arena, differs
+
+
+def policy_act(path: str, device, obs_dim: int, action_dim: int, loaded=None):
     """The deterministic action of a policy file (checkpoint.load_policy: one-line
-    CheckpointError on any problem) as an evaluation act function."""
+    CheckpointError on any problem) as an evaluation act function; loaded: its (actor, meta)
+    when already loaded."""
     import torch
 
     from pripg_learner_node.modules.policy_file import CheckpointError, load_policy
 
-    actor, meta = load_policy(path, device=device)
+    actor, meta = loaded if loaded is not None else load_policy(path, device=device)
     if int(meta["obs_dim"]) != obs_dim or int(meta["action_dim"]) != action_dim:
         raise CheckpointError(f"{path}: policy has obs_dim {meta['obs_dim']}, action_dim "
                               f"{meta['action_dim']}; the arena env has {obs_dim} and {action_dim}")
@@ -195,6 +226,7 @@ def write_outputs(out: Path, methods: list[dict], spawns: np.ndarray, meta: dict
     out.mkdir(parents=True, exist_ok=True)
     doc = dict(meta, spawns=spawns.tolist(), methods=[
         {"label": m["label"], "policy": m["policy"], "summary": m["result"].summary(),
+         "own_arena": not m.get("arena_differs"), "arena_differs": m.get("arena_differs", []),
          "episodes": m["result"].episode_rows()} for m in methods])
     write_text_atomically(out / "metrics.json", json.dumps(_plain(doc), indent=1) + "\n")
     rows = [{"method": m["label"], "policy": m["policy"] or "", **m["result"].summary()} for m in methods]
@@ -283,9 +315,16 @@ def run(flags: argparse.Namespace) -> Path:
         raise ValueError(f"--num-envs must be >= 1, got {flags.num_envs}")
     if flags.t_max is not None and flags.t_max < 1:
         raise ValueError(f"--t-max must be >= 1, got {flags.t_max}")
-    from pripg_core.arena import Arena
+    import torch
 
-    arena = Arena()
+    from pripg_learner_node.algorithms.sac import resolve_device
+    from pripg_learner_node.modules.policy_file import load_policy
+
+    device = resolve_device(flags.device)
+    loaded = [load_policy(path, device=device) for path in flags.policy]  # every file checked first
+    for path, (_, meta) in zip(flags.policy, loaded):
+        meta["path"] = str(path)
+    arena, differs = choose_arena(flags.arena, [meta for _, meta in loaded], flags.strict_arena)
     if flags.spawns is not None:
         spawns = load_spawns(flags.spawns)
         episodes = len(spawns) if flags.episodes is None else flags.episodes
@@ -301,17 +340,13 @@ def run(flags: argparse.Namespace) -> Path:
     plan = _VideoPlan(flags, episodes) if flags.video is not None else None
     out = Path(flags.out or time.strftime("runs/eval-%Y%m%d-%H%M%S"))
 
-    import torch
-
-    from pripg_learner_node.algorithms.sac import resolve_device
     from pripg_learner_node.evaluation.evaluation import evaluate, evaluate_planner
     from pripg_learner_node.evaluation.plotting import PanelEpisodes, plot_evaluations
     from pripg_learner_node.evaluation.video import MujocoStateRecorder, frame_stride
 
     if flags.torch_threads > 0:
         torch.set_num_threads(flags.torch_threads)
-    device = resolve_device(flags.device)
-    env = make_env(flags.backend, min(flags.num_envs, episodes), flags.seed, flags.t_max)
+    env = make_env(flags.backend, min(flags.num_envs, episodes), flags.seed, flags.t_max, arena)
     try:
         if env.arena != arena:
             check_spawns(env.arena, spawns)
@@ -319,8 +354,9 @@ def run(flags: argparse.Namespace) -> Path:
         obs_dim = int(env.single_observation_space.shape[0])
         action_dim = int(env.single_action_space.shape[0])
         labels = method_labels(flags.policy)
-        methods = [{"label": label, "policy": str(path), "act": policy_act(path, device, obs_dim, action_dim)}
-                   for label, path in zip(labels, flags.policy)]  # every file checked before running
+        methods = [{"label": label, "policy": str(path), "arena_differs": diff,
+                    "act": policy_act(path, device, obs_dim, action_dim, pair)}
+                   for label, path, pair, diff in zip(labels, flags.policy, loaded, differs)]
         if flags.planner:
             from pripg_planner_node.reap import ReapPlanner
             methods.append({"label": REAP_LABEL, "policy": None, "planner": ReapPlanner(env.arena)})
@@ -341,8 +377,11 @@ def run(flags: argparse.Namespace) -> Path:
                     m["result"] = evaluate(m["act"], env, episodes, **kwargs)
         finally:
             bar.close()
+        from pripg_core.arena import arena_to_dict
+
         meta = {"backend": flags.backend, "seed": flags.seed, "episodes": episodes,
-                "num_envs": int(env.num_envs), "t_max": int(env.config.t_max), "control_dt": control_dt}
+                "num_envs": int(env.num_envs), "t_max": int(env.config.t_max), "control_dt": control_dt,
+                "arena_file": flags.arena, "arena": arena_to_dict(env.arena)}
         write_outputs(out, methods, spawns, meta)
         margins = planner_margins(env.arena)
         panels = [PanelEpisodes(f"{m['label']}: success {m['result'].success_rate:.0f}%, crash "
@@ -350,7 +389,8 @@ def run(flags: argparse.Namespace) -> Path:
                   for m in methods]
         plot_evaluations(env.arena, panels, out / "trajectories.png", *margins)
         for m in methods:
-            print(_format_summary(m["label"], m["result"].summary()))
+            other = " (not the arena it was trained in)" if m.get("arena_differs") else ""
+            print(_format_summary(m["label"], m["result"].summary()) + other)
         if plan is not None:
             for m in methods:
                 for path in plan.write(out, m, env, env.arena, control_dt, margins):

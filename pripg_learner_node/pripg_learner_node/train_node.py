@@ -68,6 +68,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", default=None, metavar="FILE",
                    help="protocol file: a path, or the name of one in the installed config folder "
                    "(smoke, cpu, paper; default: cpu)")
+    p.add_argument("--arena", default=None, metavar="FILE",
+                   help="arena file (walls, cylinders, goal, spawn region) for the sim, the planner and the "
+                   "policy file (default: the protocol's task.arena, the paper's: config/arena_paper.yaml)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override any field of the run (RunConfig: sac.batch_size=128), the planner "
                    "(reap.max_iterations=5) or the task (task.arena.goal_radius=0.25); VALUE is YAML, "
@@ -288,6 +291,12 @@ def resolve_configs(flags: argparse.Namespace) -> config_io.ConfigSet:
         configs = default_configs().merge(data)
     except config_io.ConfigError as err:
         raise ValueError(f"{source}: {err}") from None
+    if getattr(flags, "arena", None):  # the protocol's task.arena < --arena < --set task.arena.*
+        if flags.resume:
+            raise ValueError("--resume continues in the run's own arena (its config.json): no --arena")
+        from pripg_core.arena import load_arena
+
+        configs = configs.merge({"task": {"arena": config_io.to_dict(load_arena(flags.arena))}})
     accel = configs.root.accel.schedule
     if not flags.resume and flags.plateau_steps is not None and accel.plateau_steps > 0:
         # Accelerated SAC follows the plateau, keeping the protocol's T_d / T_p

@@ -69,11 +69,11 @@ def arenas_from_msg(msg: Any) -> list[Arena]:
         raise ValueError("ArenaGeometry contains NaN or inf")
     arenas = []
     for i in range(n):
-        if not np.allclose(radius[i], radius[i, 0]):
-            raise ValueError("ArenaGeometry: cylinders of one arena must share one radius")
+        shared = bool(np.all(radius[i] == radius[i, 0])) if k else True  # one radius: obstacle_radius
         arenas.append(Arena(
             x_min=bounds[0], x_max=bounds[1], y_min=bounds[2], y_max=bounds[3],
             obstacles=tuple(map(tuple, xy[i].tolist())), obstacle_radius=float(radius[i, 0]) if k else 0.23,
+            cylinder_radii=() if shared else tuple(float(r) for r in radius[i]),
             goal=(float(msg.goal[0]), float(msg.goal[1])), goal_radius=float(msg.goal_radius),
             robot_radius=float(msg.robot_radius),
         ))

@@ -180,11 +180,11 @@ def apply(config: Any, values: Mapping[str, Any], prefix: str = "") -> Any:
 
 def parameter_values(config: Any, prefix: str = "") -> dict[str, Any]:
     """Dotted parameter name -> ROS value of every field of `config`, as declare_config names
-    them (a None is left out: that parameter stays unset)."""
+    them (a None or an empty tuple is left out: that parameter stays unset)."""
     out = {}
     for leaf in config_io.leaves(config):
         _, width = ros_type(leaf.type)
-        if leaf.value is not None:
+        if leaf.value is not None and leaf.value != ():
             out[prefix + leaf.name] = _to_ros(leaf.value, width)
     return out
 

@@ -175,10 +175,10 @@ def build_go2_model(
     world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05])
     if arena is not None:
         h = OBSTACLE_HEIGHT / 2
-        for k, (ox, oy) in enumerate(arena.obstacles):
+        for k, ((ox, oy), radius) in enumerate(zip(arena.obstacles, arena.obstacle_radii())):
             body = world.add_body(name=f"obstacle_{k}", pos=[ox, oy, h], mocap=True)
             body.add_geom(name=f"obstacle_{k}", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
-                          size=[arena.obstacle_radius, h, 0], rgba=[0.8, 0.3, 0.2, 1])
+                          size=[float(radius), h, 0], rgba=[0.8, 0.3, 0.2, 1])
         t = WALL_THICKNESS
         cx, cy = (arena.x_min + arena.x_max) / 2, (arena.y_min + arena.y_max) / 2
         hx, hy = (arena.x_max - arena.x_min) / 2 + 2 * t, (arena.y_max - arena.y_min) / 2 + 2 * t

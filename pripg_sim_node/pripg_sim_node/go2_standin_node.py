@@ -12,7 +12,11 @@ Out: geometry_msgs/PoseStamped on /vrpn_mocap/go2/pose like vrpn_mocap (120 Hz, 
      std_msgs/String JSON on /go2_standin/state at 10 Hz: true pose, command, contacts.
 
 Backends: "mujoco" (go2_mujoco.Go2Sim: the MuJoCo Go2 under the frozen walking policy, in the
-paper's arena) or "kinematic" (KinematicGo2 below: a first-order velocity lag, cheap, for tests).
+paper's arena or the --arena file's) or "kinematic" (KinematicGo2 below: a first-order velocity
+lag, cheap, for tests). With --pose-source mocap4r2 the pose goes out as the mocap4r2 OptiTrack
+driver sends it: mocap4r2_msgs/RigidBodies on rigid_bodies (reliable, frame "map"), the robot
+named --rigid-body. --mocap-frame ROT_DEG X Y puts the poses in a mocap frame that is not the
+arena's (arena = R(rot) mocap + (x, y)), to rehearse `calibrate` and `go2 --calibration`.
 """
 
 from __future__ import annotations
@@ -29,7 +33,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from std_msgs.msg import String
 
 from pripg_core import sport_api
-from pripg_core.arena import Arena
+from pripg_core.arena import Arena, load_arena
 from pripg_core.frames import HEADING_REF, yaw_from_quaternion
 from pripg_ros import entry, parameters
 from unitree_api.msg import Request, Response
@@ -114,9 +118,20 @@ def to_y_up(pos: np.ndarray, quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.array([pos[0], pos[2], -pos[1]]), quat_mul(quat_mul(q_c_inv, quat), _Q_C)
 
 
+POSE_TOPIC = "/vrpn_mocap/go2/pose"
+def to_mocap_frame(pos: np.ndarray, quat: np.ndarray, rot_deg: float, x: float, y: float) -> tuple[np.ndarray, np.ndarray]:
+    """Arena pose -> a mocap frame placed at (x, y) and rotated by rot_deg in the arena
+    (arena = R(rot) mocap + (x, y)): position R^T (p - (x, y)), heading - rot."""
+    r = math.radians(rot_deg)
+    c, s = math.cos(r), math.sin(r)
+    dx, dy = pos[0] - x, pos[1] - y
+    q_rot = np.array([math.cos(-r / 2), 0.0, 0.0, math.sin(-r / 2)])
+    return np.array([c * dx + s * dy, -s * dx + c * dy, pos[2]]), quat_mul(q_rot, quat)
+
+
 # Every flag is also a read-only ROS parameter of the same name (config/go2_standin.yaml).
 PARAMETERS = ["backend", "x", "y", "yaw", "pose_topic", "pose_rate", "frame_id", "up_axis", "noise", "dropout",
-              "move_timeout", "seed", "empty_arena"]
+              "move_timeout", "seed", "empty_arena", "arena", "pose_source", "rigid_body", "mocap_frame"]
 RANGES = {"pose_rate": (1.0, None), "noise": (0.0, None), "dropout": (0.0, 1.0), "move_timeout": (0.0, None)}
 
 
@@ -128,7 +143,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--x", type=float, default=0.0, help="start position x (m)")
     p.add_argument("--y", type=float, default=-1.2, help="start position y (m)")
     p.add_argument("--yaw", type=float, default=HEADING_REF, help="start heading (rad)")
-    p.add_argument("--pose-topic", default="/vrpn_mocap/go2/pose", help="PoseStamped topic published")
+    p.add_argument("--pose-topic", default=POSE_TOPIC, help="PoseStamped topic published")
     p.add_argument("--pose-rate", type=float, default=120.0, help="pose stream rate (Hz)")
     p.add_argument("--frame-id", default="world", help="header.frame_id of the poses")
     p.add_argument("--up-axis", choices=["z", "y"], default="z", help="pose frame: z-up, or Motive's y-up")
@@ -137,7 +152,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--move-timeout", type=float, default=0.5, help="a Move older than this means stop (s)")
     p.add_argument("--seed", type=int, default=0, help="seed of the noise and dropouts")
     p.add_argument("--empty-arena", action="store_true",
-                   help="no cylinders or walls (without it: the paper's arena, reported in state.collided)")
+                   help="no cylinders or walls (without it: the paper's arena or --arena's, reported in "
+                   "state.collided)")
+    p.add_argument("--arena", default="", metavar="FILE",
+                   help="arena file (config/arena_paper.yaml's layout) of the cylinders and walls; empty: the paper's")
+    p.add_argument("--pose-source", choices=["pose_stamped", "mocap4r2"], default="pose_stamped",
+                   help="pose_stamped: PoseStamped like vrpn_mocap; mocap4r2: RigidBodies like mocap4r2's "
+                   "OptiTrack driver (on rigid_bodies unless --pose-topic is given, frame map unless --frame-id)")
+    p.add_argument("--rigid-body", default="1", help="rigid_body_name of the robot in RigidBodies")
+    p.add_argument("--mocap-frame", type=float, nargs=3, default=[0.0, 0.0, 0.0], metavar=("ROT_DEG", "X", "Y"),
+                   help="the mocap frame in the arena: poses are published as mocap = R(rot)^T (arena - (x, y)), "
+                   "heading - rot")
     return p
 
 
@@ -148,7 +173,8 @@ class Go2StandinNode(Node):
         super().__init__("go2_standin")
         parameters.declare_flags(self, a, build_parser(), PARAMETERS, ranges=RANGES)
         self.a = a
-        arena = None if a.empty_arena else Arena()  # the paper's cylinders and walls, as in training
+        # the paper's cylinders and walls (or the arena file's), as in training
+        arena = None if a.empty_arena else (load_arena(a.arena) if a.arena else Arena())
         if a.backend == "mujoco":
             from .go2_mujoco import Go2Sim
             self.robot = Go2Sim(arena)
@@ -158,7 +184,15 @@ class Go2StandinNode(Node):
         self.rng = np.random.default_rng(a.seed)
         self.sport = SportState(a.move_timeout)
         reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
-        self.pose_pub = self.create_publisher(PoseStamped, a.pose_topic, qos_profile_sensor_data)
+        if a.pose_source == "mocap4r2":
+            from mocap4r2_msgs.msg import RigidBodies
+
+            a.pose_topic = "rigid_bodies" if a.pose_topic == POSE_TOPIC else a.pose_topic
+            a.frame_id = "map" if a.frame_id == "world" else a.frame_id
+            self.frame_number = 0
+            self.pose_pub = self.create_publisher(RigidBodies, a.pose_topic, reliable)
+        else:
+            self.pose_pub = self.create_publisher(PoseStamped, a.pose_topic, qos_profile_sensor_data)
         self.resp_pub = self.create_publisher(Response, "/api/sport/response", reliable)
         self.log_pub = self.create_publisher(String, "/go2_standin/requests", reliable)
         self.state_pub = self.create_publisher(String, "/go2_standin/state", reliable)
@@ -193,6 +227,8 @@ class Go2StandinNode(Node):
         if a.dropout > 0 and self.rng.random() < a.dropout:
             return
         pos, quat = self.robot.pose()
+        if any(a.mocap_frame):
+            pos, quat = to_mocap_frame(pos, quat, *a.mocap_frame)
         if a.noise > 0:
             pos = pos + self.rng.normal(0.0, a.noise, 3)
         if a.up_axis == "y":
@@ -203,6 +239,12 @@ class Go2StandinNode(Node):
         msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in pos)
         o = msg.pose.orientation
         o.w, o.x, o.y, o.z = (float(v) for v in quat)
+        if a.pose_source == "mocap4r2":
+            from mocap4r2_msgs.msg import RigidBodies, RigidBody
+
+            self.frame_number += 1
+            msg = RigidBodies(header=msg.header, frame_number=self.frame_number,
+                              rigidbodies=[RigidBody(rigid_body_name=a.rigid_body, pose=msg.pose)])
         self.pose_pub.publish(msg)
 
     def on_state(self) -> None:

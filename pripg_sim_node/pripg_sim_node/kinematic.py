@@ -163,7 +163,7 @@ class KinematicBackend:
             return self._arena.in_collision(self._p)
         a = self._arena
         r = a.robot_radius
-        d = np.linalg.norm(self._p[:, None, :] - self._centers, axis=-1) - a.obstacle_radius
+        d = np.linalg.norm(self._p[:, None, :] - self._centers, axis=-1) - a.obstacle_radii()
         return (d <= r).any(axis=-1) | (a.wall_distances(self._p) <= r).any(axis=-1)
 
     def fallen(self) -> np.ndarray:

@@ -21,6 +21,7 @@ import numpy as np
 from rclpy.node import Node
 
 from pripg_core import topics
+from pripg_core.arena import load_arena
 from pripg_core.task import TaskConfig
 from pripg_ros import codecs, entry, executors, markers, parameters, qos
 from pripg_ros.live_viz import LiveMarkers
@@ -30,7 +31,7 @@ from .env_state import EnvStateError
 from .vector_env import NavigationVectorEnv, make_vector_env
 
 # The node's own flags, ROS parameters of the same names (config/sim.yaml).
-PARAMETERS = ["backend", "num_envs", "seed", "tick", "viz_rate", "executor"]
+PARAMETERS = ["backend", "num_envs", "seed", "tick", "viz_rate", "executor", "arena_file"]
 # Flags that set the TaskConfig field of the same name. Every TaskConfig field is a ROS parameter
 # of its own name too (the arena's as arena.<field>; arena.obstacles flattened x0, y0, x1, ...).
 TASK_FLAGS = ["randomize_obstacles", "obstacle_jitter", "t_max"]
@@ -48,9 +49,10 @@ class SimNode(Node):
         from pripg_msgs.srv import SimState
 
         parameters.declare_flags(self, flags, build_parser(), PARAMETERS, ranges=RANGES)
-        config = parameters.declare_config(
-            self, dataclasses.replace(TaskConfig(), **{name: getattr(flags, name) for name in TASK_FLAGS}),
-            ranges=TASK_RANGES)
+        task = dataclasses.replace(TaskConfig(), **{name: getattr(flags, name) for name in TASK_FLAGS})
+        if flags.arena_file:  # the arena file's geometry; arena.* parameters still override it
+            task = dataclasses.replace(task, arena=load_arena(flags.arena_file))
+        config = parameters.declare_config(self, task, ranges=TASK_RANGES)
         parameters.warn_unused_overrides(self)
         self.executor_kind = flags.executor  # entry.spin_until_stopped spins on it
         backend_kwargs = {}
@@ -245,6 +247,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="half-width of the uniform per-axis obstacle displacement (m)")
     parser.add_argument("--t-max", dest="t_max", type=int, default=task.t_max,
                         help="T_max, episode time limit in steps (a truncation)")
+    parser.add_argument("--arena", dest="arena_file", default="", metavar="FILE",
+                        help="arena file (walls, cylinders, goal, spawn region; config/arena_paper.yaml is the "
+                        "paper's, the default); the arena.* parameters override its fields")
     parser.add_argument("--tick", choices=["auto", "compiled", "python"], default="auto",
                         help="MuJoCo control tick: compiled C (python -m pripg_sim_node.go2_tick builds it), "
                         "Python, or auto: compiled where it is built")

@@ -2,7 +2,11 @@
 
 A torch file of plain types and tensors only, format "pripg-policy-v1":
     {"format", "actor": state_dict, "obs_dim", "action_dim", "action_low", "action_high",
-     "hidden_sizes", "activation", "log_std_bounds", "algo", "env_steps", "config", ["eval"]}
+     "hidden_sizes", "activation", "log_std_bounds", "algo", "env_steps", "config", "arena",
+     "goal", ["eval"]}
+"arena" is the arena the policy was trained in (pripg_core.arena.Arena's fields) and "goal" the
+goal of its observation s_t; a file written before they were recorded loads as the paper's
+arena and goal (policy_arena).
 It is written atomically (pripg_core.atomic_file) and read with torch.load(weights_only=True):
 a policy file is untrusted input, and every problem on loading (missing file, corrupt bytes,
 wrong format, shapes that do not match) is a CheckpointError with a one-line message.
@@ -19,6 +23,8 @@ from typing import Any
 
 import torch
 
+from pripg_core import config_io
+from pripg_core.arena import Arena
 from pripg_core.atomic_file import replace_atomically
 from pripg_learner_node.modules.networks import SquashedGaussianActor
 
@@ -58,7 +64,8 @@ def safe_torch_load(path: str | os.PathLike, map_location: str | torch.device = 
 
 def save_policy(path: str | os.PathLike, actor: SquashedGaussianActor, meta: dict) -> None:
     """Write the deployable policy file. meta: "algo", "env_steps", "config", optionally
-    "hidden_sizes", "activation" (taken from the actor's config otherwise)."""
+    "arena" (an Arena or its fields; default: the paper's), "hidden_sizes", "activation" (taken
+    from the actor's config otherwise)."""
     low = (actor.action_bias - actor.action_scale).tolist()
     high = (actor.action_bias + actor.action_scale).tolist()
     cfg = meta.get("config", {}) or {}
@@ -78,6 +85,10 @@ def save_policy(path: str | os.PathLike, actor: SquashedGaussianActor, meta: dic
         "env_steps": int(meta.get("env_steps", 0)),
         "config": cfg,
     }
+    arena = meta.get("arena")
+    arena = arena if isinstance(arena, Arena) else arena_from_fields(arena)
+    payload["arena"] = config_io.to_dict(arena)
+    payload["goal"] = [float(v) for v in arena.goal]
     for key in ("eval",):
         if key in meta:
             payload[key] = meta[key]
@@ -102,4 +113,21 @@ def load_policy(path: str | os.PathLike,
         raise CheckpointError(f"{path}: inconsistent policy file: {msg[:200]}") from None
     actor.to(device).eval()
     meta = {k: v for k, v in data.items() if k != "actor"}
+    try:
+        arena = arena_from_fields(meta.get("arena"))
+    except (config_io.ConfigError, ValueError) as exc:
+        raise CheckpointError(f"{path}: its arena is not valid: {str(exc).splitlines()[0][:200]}") from None
+    meta["arena_recorded"] = "arena" in data
+    meta["arena"] = config_io.to_dict(arena)
+    meta["goal"] = [float(v) for v in meta.get("goal", arena.goal)]
     return actor, meta
+
+
+def arena_from_fields(fields: dict | None) -> Arena:
+    """The Arena of a policy file's "arena" entry; None (an older file): the paper's."""
+    return Arena() if fields is None else config_io.merge(Arena(), fields)
+
+
+def policy_arena(meta: dict) -> Arena:
+    """The arena a loaded policy (load_policy's meta) was trained in."""
+    return arena_from_fields(meta.get("arena"))

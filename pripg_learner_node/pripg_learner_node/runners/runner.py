@@ -336,8 +336,15 @@ class Runner:
         """checkpoints/last.pt (resume) and policy_last.pt (deployable), atomically."""
         cfg = self.config.to_dict()
         save_checkpoint(self.ckpt_dir / "last.pt", self.agent, self._runner_state(), cfg)
-        save_policy(self.ckpt_dir / "policy_last.pt", self.agent.actor,
-                    {"algo": self.config.algo, "env_steps": self.env_steps, "config": cfg})
+        save_policy(self.ckpt_dir / "policy_last.pt", self.agent.actor, self._policy_meta(cfg))
+
+    def _policy_meta(self, cfg: dict, **more) -> dict:
+        """What the policy file records beside the weights: the run, its arena (the task's)."""
+        arena = self.sections.get("task", {}).get("arena")
+        if arena is None:  # an env of this project's arena: its own
+            arena = getattr(self.eval_env if self.eval_env is not None else self.env, "arena", None)
+        meta = {"algo": self.config.algo, "env_steps": self.env_steps, "config": cfg, **more}
+        return meta if arena is None else meta | {"arena": arena}
 
     def load(self, path: str | Path) -> None:
         """Restore agent, RNGs, runner counters and (when supported) the env from `path`."""
@@ -439,8 +446,7 @@ class Runner:
         if better(self.best_eval, summary):
             self.best_eval = dict(summary, env_steps=self.env_steps)
             save_policy(self.ckpt_dir / "policy_best.pt", self.agent.actor,
-                        {"algo": self.config.algo, "env_steps": self.env_steps,
-                         "config": self.config.to_dict(), "eval": summary})
+                        self._policy_meta(self.config.to_dict(), eval=summary))
         log.info("eval at %d: %s", self.env_steps,
                  {k: round(v, 3) for k, v in summary.items() if not math.isnan(v)})
         return summary

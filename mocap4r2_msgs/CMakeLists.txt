@@ -1,0 +1,18 @@
+cmake_minimum_required(VERSION 3.16)
+project(mocap4r2_msgs)
+
+find_package(ament_cmake REQUIRED)
+find_package(rosidl_default_generators REQUIRED)
+find_package(std_msgs REQUIRED)
+find_package(geometry_msgs REQUIRED)
+
+rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/Marker.msg"
+  "msg/Markers.msg"
+  "msg/RigidBody.msg"
+  "msg/RigidBodies.msg"
+  DEPENDENCIES std_msgs geometry_msgs
+)
+
+ament_export_dependencies(rosidl_default_runtime std_msgs geometry_msgs)
+ament_package()
