@@ -1,15 +1,13 @@
 """Your own room, end to end (docs/own-room.md): one arena file from training to the robot.
 
-A policy is trained (the smoke protocol, kinematic backend) in a room that is not the paper's
-(tests/data/arena_small_room.yaml: other walls, four cylinders of three radii elsewhere, another
-goal); its policy file records that room; `evaluate` runs in it by default and says so when told
-to run in another; `go2` on the Go2 stand-in built from the same file, with no --goal or
---geofence, drives to that room's goal and its markers draw that room. And mocap4r2 RigidBodies,
-in a mocap frame rotated by 7 degrees and calibrated, drive the node on the stand-in.
-
-The drives use the hand-built goal-seeking TEST policy (demo_policy.py) recording the room: 6000
-smoke steps do not teach navigation; what is under test is where the goal, geofence and markers
-come from.
+A policy is trained (the smoke protocol, kinematic backend, through the node graph: the sim
+node built from the arena's parameters, the planner from the latched arena topic) in a room that
+is not the paper's (tests/data/arena_small_room.yaml: other walls, four cylinders of three radii
+elsewhere, another goal); its policy file records that room; `evaluate` runs in it by default and
+says so when told to run in another; `go2` with that policy on the Go2 stand-in built from the
+same file, with no --goal or --geofence, drives to that room's goal and its markers draw that
+room. And mocap4r2 RigidBodies, in a mocap frame rotated by 7 degrees and calibrated, drive the
+node on the stand-in (with the hand-built goal-seeking TEST policy of demo_policy.py).
 """
 
 from __future__ import annotations
@@ -37,9 +35,9 @@ def _run(*args: str, timeout: float = 240) -> subprocess.CompletedProcess:
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory) -> Path:
-    """A smoke run in the small room: its folder."""
+    """A smoke run in the small room, sim and planner nodes started by train: its folder."""
     run = tmp_path_factory.mktemp("own_room") / "run"
-    proc = _run("pripg_learner_node", "train", "--config", "smoke", "--backend", "kinematic", "--in-process",
+    proc = _run("pripg_learner_node", "train", "--config", "smoke", "--backend", "kinematic",
                 "--arena", str(ROOM_FILE), "--no-progress", "--out", str(run), timeout=400)
     assert proc.returncode == 0, proc.stderr[-3000:]
     return run
@@ -51,6 +49,10 @@ def test_training_in_another_room_records_it_in_the_policy(trained):
     room = load_arena(ROOM_FILE)
     config = json.loads((trained / "config.json").read_text())
     assert config["task"]["arena"]["goal"] == [1.0, 1.9]
+    # the sim node took the room from its parameters, the planner from the arena topic
+    assert "4 cylinders" in (trained / "nodes" / "reap-default.log").read_text()
+    params = (trained / "nodes" / "task.params.yaml").read_text()
+    assert "cylinder_radii: [0.25, 0.2, 0.3, 0.2]" in params
     for name in ("policy_last.pt", "policy_best.pt"):
         _, meta = load_policy(trained / "checkpoints" / name)
         assert policy_arena(meta) == room and meta["goal"] == [1.0, 1.9], name
@@ -82,17 +84,10 @@ def test_go2_on_the_standin_of_the_same_room_drives_to_its_goal_and_draws_it(tra
     from std_msgs.msg import String
     from visualization_msgs.msg import MarkerArray
 
-    from pripg_deploy_node import deploy_arena
-    from pripg_deploy_node.demo_policy import write_demo_policy
-    from pripg_learner_node.modules.policy_file import load_policy
     from pripg_ros.live_viz import MARKER_QOS
 
     room = load_arena(ROOM_FILE)
-    _, meta = load_policy(trained / "checkpoints" / "policy_last.pt")  # the trained policy's goal and fence
-    resolved = deploy_arena.resolve(meta)
-    assert resolved.goal == (1.0, 1.9) and resolved.geofence == (-1.0, 3.0, -1.5, 2.5) and not resolved.warnings
-    policy = tmp_path / "seeker.pt"
-    write_demo_policy(policy, arena=room)
+    policy = trained / "checkpoints" / "policy_best.pt"
     reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
     states = ros.collect(String, "/go2_standin/state", reliable)
     status = ros.collect(String, "/" + topics.DEPLOY_STATUS, reliable)
