@@ -106,7 +106,9 @@ class ProcessManager:
     log_dir: Path
     processes: list[NodeProcess] = field(default_factory=list)
 
-    def start(self, argv: list[str], name: str | None = None, env: dict[str, str] | None = None) -> NodeProcess:
+    def start(self, argv: list[str], name: str | None = None, env: dict[str, str] | None = None,
+              stdin: int = subprocess.DEVNULL) -> NodeProcess:
+        """stdin: subprocess.PIPE for a test that types into the process (popen.stdin)."""
         name = name or Path(argv[0]).name
         log_path = self.log_dir / f"{name}-{len(self.processes)}.log"
         log = open(log_path, "w")
@@ -114,7 +116,7 @@ class ProcessManager:
             argv,
             stdout=log,
             stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
+            stdin=stdin,
             env={**os.environ, **(env or {})},
             start_new_session=True,  # own process group: stop() reaches its children too
         )

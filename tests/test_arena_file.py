@@ -92,3 +92,17 @@ def test_a_missing_or_broken_file_is_one_line(tmp_path):
     (tmp_path / "bad.yaml").write_text("walls: [1, 2\n")
     with pytest.raises(ArenaError, match="not valid YAML"):
         load_arena(tmp_path / "bad.yaml")
+
+
+def test_train_arena_sets_the_task_and_the_papers_file_changes_nothing():
+    from pripg_learner_node import train_node
+
+    def resolve(*argv: str):
+        return train_node.resolve_configs(train_node.build_parser().parse_args(["--config", "smoke", *argv]))
+
+    assert resolve("--arena", str(PAPER_FILE)).sections["task"] == resolve().sections["task"]
+    room = resolve("--arena", str(ROOM_FILE), "--set", "task.arena.goal_radius=0.25").sections["task"].arena
+    assert room == dataclasses.replace(load_arena(ROOM_FILE), goal_radius=0.25)  # --set after --arena
+    with pytest.raises(ValueError, match="no --config, --paper or --arena"):
+        resolve_flags = train_node.build_parser().parse_args(["--resume", "x", "--arena", str(ROOM_FILE)])
+        train_node.resolve_configs(resolve_flags)

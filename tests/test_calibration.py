@@ -93,3 +93,40 @@ def test_calibrate_fits_a_points_file_and_refuses_a_bad_one(tmp_path):
     lines = bad.stderr.strip().splitlines()
     assert bad.returncode == 2 and len(lines) == 1 and "cm from the fit" in lines[0], bad.stderr
     assert not (tmp_path / "bad_cal.yaml").exists()
+
+
+def test_calibrate_records_the_mocap_pose_at_each_surveyed_point_on_enter(processes, ros, tmp_path):
+    """Interactive: the robot 'placed' at each survey point (a PoseStamped stream in a mocap
+    frame rotated by 7 deg), Enter pressed, the fit written."""
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.qos import qos_profile_sensor_data
+
+    survey = [(-1.5, -1.5, 90.0), (1.5, -1.5, 90.0), (1.5, 2.5, 0.0), (-1.5, 2.5, 90.0)]
+    (tmp_path / "survey.yaml").write_text("points:\n" + "".join(f"  - [{x}, {y}, {h}]\n" for x, y, h in survey))
+    out = tmp_path / "cal.yaml"
+    proc = processes.ros2_run("pripg_deploy_node", "calibrate", "--survey", str(tmp_path / "survey.yaml"),
+                              "--out", str(out), "--samples", "10", stdin=subprocess.PIPE)
+    pub = ros.node.create_publisher(PoseStamped, "/vrpn_mocap/go2/pose", qos_profile_sensor_data)
+    c, s = math.cos(ROTATION), math.sin(ROTATION)
+    for k, (x, y, heading) in enumerate(survey):
+        ros.spin_until(lambda k=k: f"point {k}:" in proc.output(), 30.0, f"the prompt for point {k}")
+        # the mocap reading of the robot at arena (x, y): m = R^T (a - t), heading - rotation - offset
+        mx, my = c * (x - TRANSLATION[0]) + s * (y - TRANSLATION[1]), -s * (x - TRANSLATION[0]) + c * (y - TRANSLATION[1])
+        yaw = math.radians(heading) - ROTATION - HEADING_OFFSET
+        msg = PoseStamped()
+        msg.header.frame_id = "world"
+        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = mx, my, 0.3
+        msg.pose.orientation.z, msg.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+        proc.popen.stdin.write(b"\n")
+        proc.popen.stdin.flush()
+        while proc.output().count("  mocap (") <= k:
+            assert proc.alive(), proc.output()[-2000:]
+            msg.header.stamp = ros.node.get_clock().now().to_msg()
+            pub.publish(msg)
+            ros.spin_for(0.01)
+    ros.spin_until(lambda: not proc.alive(), 30.0, "calibrate to fit and exit")
+    assert proc.popen.returncode == 0, proc.output()[-2000:]
+    cal = load_calibration(out)
+    assert abs(math.degrees(cal.rotation) - 7.0) < 0.01 and np.allclose(cal.translation, TRANSLATION, atol=1e-4)
+    assert abs(math.degrees(cal.heading_offset) + 3.0) < 0.01
+    assert proc.output().count("residual") == 4

@@ -248,3 +248,18 @@ def test_mujoco_env_collision_outcome():
     assert info["outcome"][0] == Outcome.COLLISION
     assert r[0] < -190
     assert info["final_obs"][0, 1] < 0.15 and obs[0, 1] <= 0.0
+
+
+def test_the_scene_is_built_from_an_arena_file():
+    from pathlib import Path
+
+    from pripg_core.arena import load_arena
+
+    room = load_arena(Path(__file__).parent / "data" / "arena_small_room.yaml")
+    model = build_go2_model(room, Go2Config(), ASSETS)
+    for k, ((x, y), r) in enumerate(zip(room.obstacles, room.obstacle_radii())):
+        geom = model.geom(f"obstacle_{k}")
+        assert geom.size[0] == pytest.approx(r) and tuple(model.body(f"obstacle_{k}").pos[:2]) == pytest.approx((x, y))
+    wall = model.geom("wall_xmax")
+    assert wall.pos[0] - wall.size[0] == pytest.approx(room.x_max)  # the inner face on the wall
+    assert model.nbody - 1 - len(room.obstacles) == build_go2_model(None, Go2Config(), ASSETS).nbody  # + walls

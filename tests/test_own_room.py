@@ -149,3 +149,21 @@ def test_mocap4r2_rigid_bodies_in_a_rotated_calibrated_frame_drive_the_node(proc
     final = json.loads(states[-1].data)
     assert math.hypot(final["x"] - 0.0, final["y"] - 2.8) < 0.3 + 0.05, final
     assert abs(final["yaw"] - math.pi / 2) < 0.15, final  # the heading came through the calibration
+
+
+def test_go2_with_a_goal_not_the_policys_warns_in_the_log_and_the_status(processes, ros, tmp_path):
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+
+    from pripg_deploy_node.demo_policy import write_demo_policy
+
+    policy = tmp_path / "seeker.pt"
+    write_demo_policy(policy, arena=load_arena(ROOM_FILE))
+    status = ros.collect(String, "/" + topics.DEPLOY_STATUS, QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    deploy = processes.ros2_run("pripg_deploy_node", "go2", "--policy", str(policy), "--dry-run", "--no-stop-guard",
+                                "--goal", "0.0", "2.8", "--status-period", "0.25")
+    ros.spin_until(lambda: bool(status), 30.0, "the deploy node's status")
+    report = json.loads(status[-1].data)
+    assert report["goal"] == [0.0, 2.8]
+    assert report["arena_warnings"] == ["--goal (0.0, 2.8) is not the goal the policy was trained for (1.0, 1.9)"]
+    assert "WARN" in deploy.output() and "is not the goal the policy was trained for" in deploy.output()

@@ -1,10 +1,12 @@
 """`ros2 run pripg_deploy_node go2`: the trained policy drives a Unitree Go2 (Section VI-F).
 
-OptiTrack PoseStamped (sensor-data QoS) -> s_t (eq. sObs) -> deterministic policy action ->
+OptiTrack PoseStamped or mocap4r2 RigidBodies (sensor-data QoS; pose_sources.py), mapped by the
+calibration -> s_t (eq. sObs) -> deterministic policy action ->
 command shaping -> sport Move on /api/sport/request (or Twist on cmd_vel) every 20 ms, with the
 stops of safety.py. The logic lives in the ROS-free modules policy, pose_input, safety, command;
 this node wires them to the topics (senders.py: the two outputs), and runtime.py runs it (the
-stop guard, the recorder, the control loop, the final StopMove).
+stop guard, the recorder, the control loop, the final StopMove). Goal, geofence and markers are
+the policy file's arena unless --arena/--goal/--geofence say otherwise (deploy_arena.py).
 Latency: on the timer a pose waits up to one pose interval plus the cycle phase for its
 command; following the pose stream (`--trigger auto`, the default, does so when the mocap rate
 is a multiple of the control rate; trigger.py) the cycle runs on the pose's arrival at once;

@@ -266,8 +266,8 @@ def resolve_configs(flags: argparse.Namespace) -> config_io.ConfigSet:
     """The run's configuration: the protocol file (with --resume: the run's config.json), then
     the flags given, then every --set. Any mistake is a one-line ValueError naming the key."""
     if flags.resume:
-        if flags.config or flags.paper:
-            raise ValueError("--resume continues with the run's own config.json: no --config or --paper")
+        if flags.config or flags.paper or getattr(flags, "arena", None):
+            raise ValueError("--resume continues with the run's own config.json: no --config, --paper or --arena")
         path = Path(flags.resume) / "config.json"
         if not path.is_file():
             raise ValueError(f"--resume {flags.resume}: no config.json there (not a run folder)")
@@ -292,8 +292,6 @@ def resolve_configs(flags: argparse.Namespace) -> config_io.ConfigSet:
     except config_io.ConfigError as err:
         raise ValueError(f"{source}: {err}") from None
     if getattr(flags, "arena", None):  # the protocol's task.arena < --arena < --set task.arena.*
-        if flags.resume:
-            raise ValueError("--resume continues in the run's own arena (its config.json): no --arena")
         from pripg_core.arena import load_arena
 
         configs = configs.merge({"task": {"arena": config_io.to_dict(load_arena(flags.arena))}})
