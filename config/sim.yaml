@@ -11,6 +11,7 @@
     tick: auto               # auto | compiled | python (MuJoCo control tick)
     viz_rate: 5.0            # Hz of the live markers, 0: off
     executor: events         # events | single (rclpy executor)
+    arena_file: ""           # arena file (config/arena_paper.yaml's layout), read before the arena.* below
     # the task, TaskConfig (pripg_core/task.py; paper Section VI-B)
     control_dt: 0.02
     step_cost: 1.0
@@ -37,3 +38,5 @@
       spawn_y_max: 0.0
       spawn_clearance: 0.15
       spawn_yaw: 1.5707963267948966
+      # not set unless given: cylinder_radii (one per cylinder; unset: obstacle_radius for all),
+      # spawn_x_min, spawn_x_max, spawn_y_min (the spawn rectangle; unset: the walls)

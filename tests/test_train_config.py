@@ -121,7 +121,7 @@ def test_every_flag_is_an_alias_whose_help_names_its_key_and_default():
     defaults = train_node._flatten(resolve("--out", "X").to_dict())
     aliased = {a.dest: a for a in parser._actions if a.dest in train_node.FLAG_KEYS}
     assert set(aliased) == set(train_node.FLAG_KEYS)
-    own = {"help", "config", "overrides", "paper", "resume", "print_config"}
+    own = {"help", "config", "arena", "overrides", "paper", "resume", "print_config"}  # arena: a file, like config
     assert {a.dest for a in parser._actions} == own | set(train_node.FLAG_KEYS), "a flag that is no alias"
     for dest, action in aliased.items():
         key = train_node.FLAG_KEYS[dest]
