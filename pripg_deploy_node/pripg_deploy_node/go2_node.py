@@ -90,8 +90,9 @@ PARAMS: dict[str, Param] = {
     "command_topic": Param("", "default /api/sport/request (sport) or cmd_vel (twist)"),
     "dry_run": Param(False, "compute and report commands, send nothing"),
     "trigger": Param("auto", "timer: a cycle every 1/rate s on the latest pose; pose: a cycle on the "
-                     "arrival of a pose once 1/rate - half a pose interval has passed; auto: pose while the mocap rate is a multiple of the rate "
-                     "(within 2 percent), else timer. The timer always catches stale poses",
+                     "arrival of a pose once 1/rate - half a pose interval has passed; auto: pose while the "
+                     "mocap rate is a multiple of the rate (within 2 percent), else timer. The timer always "
+                     "catches stale poses",
                      choices=tuple(TRIGGER_MODES)),
     "up_axis": Param("z", "mocap up axis: z | y (Motive default)", choices=("z", "y")),
     "pose_frame": Param("", "accept only poses whose header.frame_id is this, e.g. world (empty: any)"),
