@@ -218,6 +218,8 @@ def cmd_dump(args: argparse.Namespace) -> None:
         values = reader.values(names) if names else []
     params: dict[str, Any] = {}
     for name, value in zip(names, values):
+        if value.type == 0:  # not set: a params file has no value for it (rcl reads null as "null")
+            continue
         *parents, leaf = name.split(".")  # dotted names nest, as in a params file
         target = params
         for part in parents:
