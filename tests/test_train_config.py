@@ -39,7 +39,7 @@ def test_default_is_the_cpu_protocol_of_make_train():
 
 def test_paper_protocol():
     c = resolve("--paper", "--out", "X").root
-    assert (c.total_steps, c.eval_every, c.eval_episodes, c.sac.learning_starts) == (1_000_000, 50_000, 10, 5_000)
+    assert (c.total_steps, c.eval_every, c.eval_episodes, c.sac.learning_starts) == (5_000_000, 50_000, 10, 5_000)
     assert (c.p2p.schedule.plateau_steps, c.p2p.schedule.anneal_steps) == (100_000, 0)
     assert (c.accel.schedule.plateau_steps, c.accel.schedule.anneal_steps) == (100_000, 50_000)
     assert resolve("--config", "config/paper.yaml", "--out", "X").root == c
@@ -105,13 +105,13 @@ def test_resume_reads_every_section_of_config_json(tmp_path):
         resolve("--resume", str(run), "--config", "cpu")
 
 
-@pytest.mark.parametrize("name", ["smoke", "cpu", "paper"])
+@pytest.mark.parametrize("name", ["smoke", "cpu150k", "cpu", "paper"])
 def test_every_protocol_has_a_valid_reproduce_section(name):
     data = config_io.load_yaml(REPO / "config" / f"{name}.yaml")
     section = data[train_node.REPRODUCE_SECTION]
     assert section["seeds"] and section["table_episodes"] > 0
-    argv = [arg for key, value in (section.get("set") or {}).items() for arg in ("--set", f"{key}={json.dumps(value)}")]
-    resolve("--config", name, *argv, "--out", "X")  # every override names a real key
+    assert not section.get("set"), "a reproduce section says which runs make Table I, not how they train"
+    resolve("--config", name, "--out", "X")
 
 
 def test_every_flag_is_an_alias_whose_help_names_its_key_and_default():

@@ -159,13 +159,13 @@ def make_arena_env(backend: str, num_envs: int, **kwargs: Any):
 
 def _in_process(configs: config_io.ConfigSet, flags: argparse.Namespace):
     from pripg_learner_node.runners.runner import Runner, reap_planner_fn
-    from pripg_planner_node.reap import ReapPlanner
+    from pripg_planner_node.planner_agent import PlannerAgent
 
     config, task, graph = configs.root, configs.sections["task"], configs.sections[GRAPH_SECTION]
     env = make_arena_env(graph.backend, config.num_envs, seed=config.seed, config=task)
     eval_env = make_arena_env(graph.backend, min(config.num_envs, config.eval_episodes), seed=config.seed + 1,
                               config=task)
-    planner = ReapPlanner(env.arena, configs.sections["reap"]) if graph.planner else None
+    planner = PlannerAgent([env.arena], configs.sections["reap"]) if graph.planner else None  # the node's
     runner = Runner(config, env, None if planner is None else reap_planner_fn(planner), eval_env,
                     planner_reset=None if planner is None else planner.reset, sections=_sections(configs))
     runner.on_evaluation = trajectory_plots(eval_env, configs)
@@ -211,7 +211,7 @@ def _start_recording(node, executor, launcher, env, graph: GraphConfig, config: 
     argv = record_command(bag, recorded, stop_with_parent=True,
                           custom_data={"pripg.run_dir": str(config.run_dir), "pripg.algo": config.algo})
     launcher.start_argv("recorder", argv)
-    for topic in graph:  # every topic that has a publisher now (metrics and markers may have none)
+    for topic in public:  # every topic that has a publisher now (metrics and markers may have none)
         wait_for_recorder(node, executor, topic, 30.0, launcher)
     deadline = time.monotonic() + 30.0  # and our own action publishers have matched it
     while any(sim.publisher.get_subscription_count() < 2 for sim in env.sims):
