@@ -106,3 +106,19 @@ def test_train_arena_sets_the_task_and_the_papers_file_changes_nothing():
     with pytest.raises(ValueError, match="no --config, --paper or --arena"):
         resolve_flags = train_node.build_parser().parse_args(["--resume", "x", "--arena", str(ROOM_FILE)])
         train_node.resolve_configs(resolve_flags)
+
+
+def test_the_planner_node_receives_each_cylinders_radius_as_the_in_process_planner_has_it():
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from pripg_msgs.msg import ArenaGeometry
+    from pripg_planner_node.planner_agent import PlannerAgent, wire_arena
+    from pripg_ros import codecs
+
+    room = load_arena(ROOM_FILE)
+    wire = deserialize_message(serialize_message(codecs.arena_to_msg([room], version=0)), ArenaGeometry)
+    [received] = codecs.arenas_from_msg(wire)
+    np.testing.assert_array_equal(received.obstacle_radii(), np.float32([0.25, 0.2, 0.3, 0.2]))
+    planned = PlannerAgent([room]).planners[0].arena
+    assert planned == wire_arena(room)
+    assert arena_differences(planned, received, tol=0.0) == [] and planned.robot_radius == received.robot_radius

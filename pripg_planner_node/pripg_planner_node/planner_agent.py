@@ -63,6 +63,7 @@ def wire_arena(arena: Arena) -> Arena:
     return dataclasses.replace(
         arena, x_min=f(arena.x_min), x_max=f(arena.x_max), y_min=f(arena.y_min), y_max=f(arena.y_max),
         obstacles=tuple((f(x), f(y)) for x, y in arena.obstacles), obstacle_radius=f(arena.obstacle_radius),
+        cylinder_radii=tuple(f(r) for r in arena.cylinder_radii),
         goal=(f(arena.goal[0]), f(arena.goal[1])), goal_radius=f(arena.goal_radius),
         robot_radius=f(arena.robot_radius))
 
