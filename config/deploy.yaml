@@ -36,7 +36,7 @@
     max_wz: 0.6
     smoothing_tau: 0.2
     yaw_hold_gain: 1.5
-    yaw_ref: 1.5707963267948966
+    yaw_ref: 1.5707963267948966   # at this value: the arena's spawn yaw
     # the node
     status_period: 1.0
     viz_rate: 5.0                 # Hz of the live markers on /pripg/viz, 0: off

@@ -111,7 +111,8 @@ PARAMS: dict[str, Param] = {
     "max_wz": Param(0.6, "robot limit (rad/s)", (0.0, 3.0)),
     "smoothing_tau": Param(0.2, "command smoothing time constant (s), 0 = off", (0.0, 5.0)),
     "yaw_hold_gain": Param(1.5, "yaw hold gain, 0 = off", (0.0, 10.0)),
-    "yaw_ref": Param(HEADING_REF, "heading held and trained at (rad)", (-TWO_PI, TWO_PI)),
+    "yaw_ref": Param(HEADING_REF, "heading held and trained at (rad); left at this default, the spawn yaw of "
+                     "the arena", (-TWO_PI, TWO_PI)),
     "status_period": Param(1.0, "status topic / log line period (s)", (0.05, 60.0)),
     "stop_ack_timeout": Param(3.5, "wait this long for the final StopMove to be acknowledged (s)", (0.0, 30.0)),
     "stop_guard": Param(True, "run the stop guard: a second process that sends StopMove if this one is "
@@ -179,9 +180,11 @@ class Go2DeployNode(Node):
         self.safety = SafetyMonitor(SafetyConfig(
             pose_timeout=cfg["pose_timeout"], max_jump=cfg["max_jump"], geofence=self.room.geofence,
             goal=goal, goal_radius=self.room.goal_radius, frame_id=cfg["pose_frame"]))
+        yaw_ref = cfg["yaw_ref"]
+        if yaw_ref == PARAMS["yaw_ref"].default:  # the heading the policy was trained at
+            yaw_ref = self.room.arena.spawn_yaw
         self.shaper = CommandShaper(CommandConfig(cfg["max_vx"], cfg["max_vy"], cfg["max_wz"],
-                                                  cfg["smoothing_tau"], cfg["yaw_hold_gain"],
-                                                  cfg["yaw_ref"]))
+                                                  cfg["smoothing_tau"], cfg["yaw_hold_gain"], yaw_ref))
         self.period = 1.0 / cfg["rate"]
         sender_class = SENDERS[cfg["output"]]
         topic = cfg["command_topic"] or sender_class.default_topic
