@@ -80,3 +80,15 @@ def test_the_mocap4r2_message_definitions_are_the_drivers():
         "rigid_body_name": "string", "markers": "sequence<mocap4r2_msgs/Marker>", "pose": "geometry_msgs/Pose"}
     assert Marker.get_fields_and_field_types() == {
         "id_type": "int8", "marker_index": "int32", "marker_name": "string", "translation": "geometry_msgs/Point"}
+
+
+def test_an_onnx_export_carries_the_arena_to_go2(tmp_path):
+    pytest.importorskip("onnxruntime")
+    from pripg_deploy_node.policy import load_deploy_policy
+    from pripg_learner_node.modules.onnx_export import export_onnx
+
+    write_demo_policy(tmp_path / "p.pt", arena=load_arena(ROOM_FILE))
+    actor, meta = load_policy(tmp_path / "p.pt")
+    export_onnx(actor, meta, tmp_path / "p.onnx")
+    room = deploy_arena.resolve(load_deploy_policy(tmp_path / "p.onnx").meta)
+    assert room.goal == (1.0, 1.9) and room.arena == load_arena(ROOM_FILE) and not room.warnings

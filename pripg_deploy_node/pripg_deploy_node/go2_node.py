@@ -75,7 +75,7 @@ class Param:
 
 TWO_PI = 2 * math.pi
 PARAMS: dict[str, Param] = {
-    "policy": Param("", "policy file (pripg-policy-v1)"),
+    "policy": Param("", "policy file: pripg-policy-v1 (.pt) or its ONNX export (.onnx, run by onnxruntime)"),
     "arena": Param("", "arena file (config/arena_paper.yaml's layout) of the goal, geofence and markers; "
                    "empty: the arena the policy was trained in (an older policy file: the paper's)"),
     "goal": Param([], "goal X Y (m); empty: the arena's goal", nargs=2),
