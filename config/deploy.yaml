@@ -8,6 +8,14 @@
   ros__parameters:
     # the node
     policy: ""                    # required
+    arena: ""                     # arena file; empty: the one the policy was trained in
+    # goal: [0.0, 2.8]            # unset: the arena's goal
+    # geofence: [-2.2, 2.0, -2.0, 3.5]   # unset: the arena's walls
+    goal_radius: 0.0              # 0: the arena's goal radius
+    strict_arena: false           # an arena/goal/geofence other than the policy's: error, not warning
+    pose_source: pose_stamped     # pose_stamped | mocap4r2 (RigidBodies on rigid_bodies)
+    rigid_body: ""                # mocap4r2: the robot's rigid_body_name (OptiTrack id, e.g. "1")
+    calibration: ""               # file of `calibrate`; replaces origin and yaw_offset
     pose_topic: /vrpn_mocap/go2/pose
     rate: 50.0
     trigger: auto                 # auto | timer | pose
@@ -38,9 +46,6 @@
     max_jump: 0.25
     max_speed: 1.0
     max_gap: 0.5
-    geofence: [-2.2, 2.0, -2.0, 3.5]
-    goal: [0.0, 2.8]
-    goal_radius: 0.3
     pose_frame: ""                # accept only this header.frame_id (empty: any)
     # command shaping (the Go2's sport ranges: |vx| <= 2.5, |vy| <= 1.0, |wz| <= 4.0)
     max_vx: 0.7
@@ -48,5 +53,5 @@
     max_wz: 0.6
     smoothing_tau: 0.2
     yaw_hold_gain: 1.5
-    yaw_ref: 1.5707963267948966
+    yaw_ref: 1.5707963267948966   # at this value: the arena's spawn yaw
     heading_compensation: true

@@ -12,7 +12,7 @@ from pathlib import Path
 TESTS = Path(__file__).resolve().parent
 
 PARTS: dict[str, list[str]] = {
-    "pripg_core": ["test_arena.py", "test_atomic_file.py", "test_config_io.py", "test_colcon_workspace.py",
+    "pripg_core": ["test_arena.py", "test_arena_file.py", "test_atomic_file.py", "test_config_io.py", "test_colcon_workspace.py",
                    "test_docker_files.py", "test_import_boundaries.py", "test_lint.py", "test_netns.py"],
     "pripg_ros": ["test_entry.py", "test_executors.py", "test_messages_graph.py", "test_parameters.py"],
     "pripg_bag": ["test_bag_io.py", "test_bag_record.py", "test_bag_replay.py"],
@@ -25,11 +25,12 @@ PARTS: dict[str, list[str]] = {
                            "test_reap_kernel.py", "test_reap_node.py", "test_reap_node_states.py"],
     "pripg_learner_node": ["test_baselines_as_paper.py", "test_best_checkpoint.py", "test_checkpoint.py",
                            "test_cpu_pinning.py", "test_evaluate.py", "test_export_onnx.py", "test_fused_adam.py",
-                           "test_multihost_train.py", "test_one_learner_graph.py", "test_p2p_sac.py",
+                           "test_multihost_train.py", "test_one_learner_graph.py", "test_own_room.py", "test_p2p_sac.py",
                            "test_params_graph.py", "test_replay.py", "test_reproduce_ray.py",
                            "test_reproduce_table.py", "test_ros_planner.py", "test_runner.py", "test_sac.py",
                            "test_sac_kernel.py", "test_schedule.py", "test_train_config.py", "test_train_graph.py"],
-    "pripg_deploy_node": ["test_deploy_config.py", "test_deploy_graph.py", "test_deploy_robot_graph.py",
+    "pripg_deploy_node": ["test_calibration.py", "test_deploy_arena.py", "test_deploy_config.py",
+                          "test_deploy_graph.py", "test_deploy_robot_graph.py",
                           "test_deploy_safety_graph.py", "test_deploy_sim_loop.py", "test_deploy_units.py",
                           "test_multihost_deploy.py", "test_record_flags.py"],
 }

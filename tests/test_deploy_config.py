@@ -13,7 +13,6 @@ from types import SimpleNamespace
 import pytest
 import yaml
 
-from pripg_core import config_io
 from pripg_deploy_node import config
 from pripg_deploy_node.other_publishers import OtherPublishers, unexpected
 from pripg_deploy_node.robot_state import RobotWatch, StandUp
@@ -25,7 +24,7 @@ def _defaults() -> dict:
     """Field name -> (default as a ROS value, description) over every section."""
     out = {}
     for section in config.SECTIONS:
-        for leaf in config_io.leaves(section()):
+        for leaf in config.parameter_leaves(section):
             assert leaf.name not in out, f"{leaf.name} is a field of two sections"
             out[leaf.name] = (list(leaf.value) if isinstance(leaf.value, tuple) else leaf.value, leaf.description)
     return out
@@ -56,6 +55,9 @@ def test_node_parameters_are_the_config_fields_with_their_defaults_and_descripti
             got = node.get_parameter(name).value
             got = list(got) if isinstance(got, (list, tuple)) or hasattr(got, "tolist") else got
             want = {"policy": "unused.pt", "dry_run": True}.get(name, value)
+            if want == []:  # an empty tuple (the arena's goal, geofence) is declared "not set"
+                assert got is None, name
+                continue
             assert got == pytest.approx(want) if isinstance(want, list) else got == want, name
             d = node.describe_parameter(name)
             assert d.description.startswith(description) and d.read_only, name
@@ -68,7 +70,10 @@ def test_deploy_yaml_lists_every_parameter_with_its_default():
     (body,) = yaml.safe_load((REPO / "config/deploy.yaml").read_text()).values()
     params = body["ros__parameters"]
     defaults = {n: v for n, (v, _) in _defaults().items()}
-    assert set(params) == set(defaults)
+    unset = {n for n, v in defaults.items() if v == []}  # not set by default (the arena's): a comment
+    assert set(params) == set(defaults) - unset
+    text = (REPO / "config/deploy.yaml").read_text()
+    assert all(f"# {name}: " in text for name in unset), unset
     for name, value in params.items():
         assert value == pytest.approx(defaults[name]) if isinstance(value, (float, list)) else value == defaults[name]
 

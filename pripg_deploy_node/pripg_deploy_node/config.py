@@ -12,7 +12,6 @@ ROS parameter (-p name:=value, --params-file config/deploy.yaml).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import typing
 from dataclasses import dataclass
@@ -22,6 +21,7 @@ from pripg_core import config_io, topics
 
 from .command import CommandConfig
 from .pose_input import PoseConfig
+from .pose_sources import SOURCES as POSE_SOURCES
 from .safety import SafetyConfig
 from .trigger import MODES as TRIGGER_MODES
 
@@ -35,7 +35,20 @@ class NodeConfig:
 
     policy: the policy file, pripg-policy-v1 (.pt) or its ONNX export (.onnx, run by onnxruntime),
         loaded and checked at configure.
-    pose_topic: the PoseStamped topic of the robot's mocap pose (sensor-data QoS).
+    arena: arena file (config/arena_paper.yaml's layout) of the goal, geofence and markers;
+        empty: the arena the policy was trained in (an older policy file: the paper's).
+    goal: goal X Y (m); empty: the arena's goal.
+    geofence: X_MIN X_MAX Y_MIN Y_MAX of the area the robot may be in (m); empty: the arena's walls.
+    goal_radius: the goal is reached within this distance (m); 0: the arena's goal radius.
+    strict_arena: an arena, goal or geofence that is not the policy's is an error (exit 2), not a
+        warning.
+    pose_source: pose_stamped (geometry_msgs/PoseStamped: vrpn_mocap, natnet) or mocap4r2
+        (mocap4r2_msgs/RigidBodies, the body named by rigid_body).
+    rigid_body: rigid_body_name of the robot in mocap4r2's RigidBodies (OptiTrack: its id, e.g. 1).
+    calibration: calibration file of `calibrate` (rotation, translation and heading offset from
+        mocap to arena), applied to every pose; replaces origin and yaw_offset.
+    pose_topic: the robot's mocap pose topic (sensor-data QoS); with pose_source mocap4r2 and
+        this default: rigid_bodies.
     rate: control rate (Hz).
     trigger: timer: a cycle every 1/rate s; pose: a cycle on a pose's arrival; auto: pose while
         the mocap rate is a multiple of the rate (within 2 percent), else timer.
@@ -72,6 +85,14 @@ class NodeConfig:
     """
 
     policy: str = ""
+    arena: str = ""
+    goal: tuple[float, ...] = ()
+    geofence: tuple[float, ...] = ()
+    goal_radius: float = 0.0
+    strict_arena: bool = False
+    pose_source: str = "pose_stamped"
+    rigid_body: str = ""
+    calibration: str = ""
     pose_topic: str = topics.POSE
     rate: float = 50.0
     trigger: str = "auto"
@@ -94,6 +115,11 @@ class NodeConfig:
     viz_rate: float = 5.0
     trace: bool = False
 
+    def __post_init__(self) -> None:
+        for name, n in (("goal", 2), ("geofence", 4)):
+            if len(getattr(self, name)) not in (0, n):
+                raise ValueError(f"{name}: {n} values or none (the arena's), got {list(getattr(self, name))}")
+
 
 SECTIONS: tuple[type, ...] = (NodeConfig, PoseConfig, SafetyConfig, CommandConfig)
 TWO_PI = 2 * math.pi
@@ -107,7 +133,11 @@ RANGES: dict[str, tuple[float | None, float | None]] = {
     "yaw_hold_gain": (0.0, 10.0), "yaw_ref": (-TWO_PI, TWO_PI),
 }
 CHOICES: dict[str, tuple[str, ...]] = {"trigger": TRIGGER_MODES, "output": OUTPUTS, "executor": ("single", "events"),
-                                       "up_axis": ("z", "y")}
+                                       "up_axis": ("z", "y"), "pose_source": POSE_SOURCES}
+# Fields of the ROS-free sections the node resolves itself: the arena's goal, geofence and goal
+# radius (NodeConfig's of the same names say what the user asked for) and the calibration's
+# rotation. They are no flags or parameters of their own.
+RESOLVED = {"goal", "geofence", "goal_radius", "rotation"}
 
 
 @dataclass(frozen=True)
@@ -120,12 +150,19 @@ class DeployConfig:
     command: CommandConfig
 
 
-def _field_type(tp: Any) -> tuple[type, int]:
-    """(item type, tuple length; 0 for a scalar) of a flat field type."""
+def _field_type(tp: Any) -> tuple[type, int | str]:
+    """(item type, tuple length, "*" for a variable one; 0 for a scalar) of a flat field type."""
     if typing.get_origin(tp) is tuple:
         args = typing.get_args(tp)
-        return args[0], len(args)
+        return args[0], "*" if Ellipsis in args else len(args)
     return tp, 0
+
+
+def parameter_leaves(section: type, config: Any = None) -> list:
+    """The section's fields that are flags and parameters (not those the node resolves)."""
+    own = section is NodeConfig
+    return [leaf for leaf in config_io.leaves(config if config is not None else section())
+            if own or leaf.name not in RESOLVED]
 
 
 def build_parser(description: str = "") -> argparse.ArgumentParser:
@@ -133,7 +170,7 @@ def build_parser(description: str = "") -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="go2", description=description,
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     for section in SECTIONS:
-        for leaf in config_io.leaves(section()):
+        for leaf in parameter_leaves(section):
             flag = "--" + leaf.name.replace("_", "-")
             item, n = _field_type(leaf.type)
             help_text = leaf.description.replace("%", "%%")
@@ -156,9 +193,9 @@ def from_flags(flags: argparse.Namespace) -> DeployConfig:
     built = []
     for section in SECTIONS:
         values = {}
-        for f in dataclasses.fields(section):
-            value = getattr(flags, f.name)
-            values[f.name] = tuple(value) if isinstance(value, list) else value
+        for leaf in parameter_leaves(section):
+            value = getattr(flags, leaf.name)
+            values[leaf.name] = tuple(value) if isinstance(value, list) else value
         built.append(section(**values))
     return DeployConfig(*built)
 
@@ -169,7 +206,8 @@ def declare(node: Any, flags: argparse.Namespace) -> DeployConfig:
     from pripg_ros import parameters
 
     config = from_flags(flags)
-    resolved = [parameters.declare_config(node, getattr(config, name), ranges=RANGES, choices=CHOICES)
+    resolved = [parameters.declare_config(node, getattr(config, name), ranges=RANGES, choices=CHOICES,
+                                          skip=() if name == "node" else RESOLVED)
                 for name in ("node", "pose", "safety", "command")]
     parameters.warn_unused_overrides(node)
     return DeployConfig(*resolved)

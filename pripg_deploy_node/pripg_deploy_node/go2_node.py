@@ -1,6 +1,7 @@
 """`ros2 run pripg_deploy_node go2`: the trained policy drives a Unitree Go2 (Section VI-F).
 
-OptiTrack PoseStamped (sensor-data QoS) -> s_t (eq. sObs) -> deterministic policy action ->
+OptiTrack PoseStamped or mocap4r2 RigidBodies (sensor-data QoS; pose_sources.py), mapped to the
+arena by the calibration -> s_t (eq. sObs) -> deterministic policy action ->
 command shaping -> sport Move on /api/sport/request (or Twist on cmd_vel) every 20 ms, with the
 stops of safety.py. The logic lives in the ROS-free modules policy, pose_input, safety, command,
 robot_state; this node wires them to the topics (senders.py: the two outputs), config.py builds
@@ -28,11 +29,11 @@ Ctrl-Z (SIGTSTP) sends StopMove before the process suspends itself.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import time
 
-from geometry_msgs.msg import PoseStamped
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from std_msgs.msg import Float64MultiArray, String
@@ -42,11 +43,12 @@ from pripg_core.frames import body_to_world
 from pripg_ros import entry, markers
 from pripg_ros.live_viz import LiveMarkers
 
-from . import config, runtime
-from .command import CommandShaper, VelocityCommand
+from . import config, deploy_arena, pose_sources, runtime
+from .calibration import load_calibration
+from .command import CommandConfig, CommandShaper, VelocityCommand
 from .other_publishers import OtherPublishers
 from .policy import PolicyLoadError, load_deploy_policy
-from .pose_input import observation, planar_pose, stamp_seconds
+from .pose_input import PoseConfig, observation, planar_pose, stamp_seconds
 from .robot_state import API_NAMES, WALKING_MODES, RobotWatch, StandUp, mode_name
 from .safety import Decision, SafetyMonitor
 from .senders import SENDERS
@@ -79,8 +81,10 @@ class Go2DeployNode(LifecycleNode):
             raise ValueError("--stand-up needs --output sport (StandUp and BalanceStand are sport requests)")
         self.policy = None  # loaded at configure
         self.trigger = CycleTrigger(TriggerConfig(mode=cfg.trigger, rate=cfg.rate))
+        self.room: deploy_arena.DeployArena | None = None  # the policy's arena, from configure on
         self.goal = self.config.safety.goal
-        self.pose_cfg = self.config.pose
+        self.pose_cfg = pose_config(self.config.pose, cfg.calibration)
+        self.read_pose = pose_sources.reader(cfg.pose_source, cfg.rigid_body)
         self.safety = SafetyMonitor(self.config.safety)
         self.shaper = CommandShaper(self.config.command)
         self.period = 1.0 / cfg.rate
@@ -94,7 +98,11 @@ class Go2DeployNode(LifecycleNode):
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.status_pub = self.create_publisher(String, STATUS_TOPIC, reliable)
         self.trace_pub = self.create_publisher(Float64MultiArray, TRACE_TOPIC, reliable) if cfg.trace else None
-        self.create_subscription(PoseStamped, cfg.pose_topic, self.on_pose, qos_profile_sensor_data)
+        self.pose_topic = cfg.pose_topic
+        if cfg.pose_source == "mocap4r2" and self.pose_topic == topics.POSE:
+            self.pose_topic = pose_sources.MOCAP4R2_TOPIC
+        self.create_subscription(pose_sources.message_type(cfg.pose_source), self.pose_topic, self.on_pose,
+                                 qos_profile_sensor_data)
         if cfg.output == "sport" and cfg.state_topic:
             from unitree_go.msg import SportModeState
 
@@ -141,17 +149,35 @@ class Go2DeployNode(LifecycleNode):
         """Load and check the policy; arm the stop guard and start the recorder."""
         try:
             self.policy = load_deploy_policy(self.cfg.policy)
+            self.set_room(self.policy.meta)
             self.guard, self.recorder = runtime.start(self)
         except (PolicyLoadError, ValueError) as exc:  # --autostart: `go2: error: ...`, exit 2
             return self.fail(EXIT_USER, entry.one_line(exc), log=not self.cfg.autostart)
-        meta, cfg = self.policy.meta, self.cfg
+        meta, cfg, room = self.policy.meta, self.cfg, self.room
         self.lifecycle = self.state = "inactive"
         self.get_logger().info(f"configured: policy {cfg.policy} ({meta.get('algo')}, {meta.get('env_steps')} steps), "
-                               f"goal {self.goal}, pose {cfg.pose_topic}, output "
+                               f"goal {self.goal}, arena {room.source} ({len(room.arena.obstacles)} cylinders), "
+                               f"geofence {list(room.geofence)}, pose {self.pose_topic} ({cfg.pose_source}), output "
                                f"{self.command_topic if self.sender else 'dry-run'}, robot state "
                                f"{cfg.state_topic if self.use_state else 'not read'}, stop guard "
                                f"{'armed' if self.guard else 'off'}")
         return SUCCESS
+
+    def set_room(self, policy_meta: dict) -> None:
+        """Goal, goal radius, geofence, held heading and markers: the policy's arena unless
+        --arena/--goal/--geofence/--goal-radius say otherwise (deploy_arena.resolve)."""
+        cfg = self.cfg
+        self.room = deploy_arena.resolve(policy_meta, cfg.arena, cfg.goal, cfg.geofence, cfg.goal_radius,
+                                         cfg.strict_arena)
+        for warning in self.room.warnings:
+            self.get_logger().warning(warning)
+        self.goal = self.room.goal
+        self.safety.config = dataclasses.replace(self.config.safety, goal=self.room.goal,
+                                                 goal_radius=self.room.goal_radius, geofence=self.room.geofence)
+        command = self.config.command
+        if command.yaw_ref == CommandConfig().yaw_ref:  # left at its default: the arena's spawn yaw
+            command = dataclasses.replace(command, yaw_ref=self.room.arena.spawn_yaw)
+        self.shaper = CommandShaper(command)
 
     def activation_blocker(self, now: float) -> tuple[int, str] | None:
         """Why the node may not activate now (exit code, line), or None."""
@@ -245,14 +271,17 @@ class Go2DeployNode(LifecycleNode):
             self.finish(EXIT_OTHER_PUBLISHER, self.others.line(self.command_topic))
 
     # ------------------------------------------------------------------ callbacks
-    def on_pose(self, msg: PoseStamped) -> None:
+    def on_pose(self, msg) -> None:
         now = time.monotonic()
-        p, q = msg.pose.position, msg.pose.orientation
-        pose = planar_pose((p.x, p.y, p.z), (q.x, q.y, q.z, q.w), self.pose_cfg)
-        reason = self.safety.offer(pose, now, stamp_seconds(msg.header.stamp.sec, msg.header.stamp.nanosec),
-                                   msg.header.frame_id)
+        mocap = self.read_pose(msg)
+        if mocap is None:  # a RigidBodies frame without our body: no pose (the pose timeout stops)
+            self.get_logger().warning(f"rigid body {self.cfg.rigid_body!r} not in the RigidBodies frame",
+                                      throttle_duration_sec=1.0)
+            return
+        pose = planar_pose(mocap.position, mocap.orientation, self.pose_cfg)
+        reason = self.safety.offer(pose, now, stamp_seconds(*mocap.stamp), mocap.frame_id)
         if reason is not None:
-            what = f"frame {msg.header.frame_id!r}, expected {self.config.safety.pose_frame!r}" \
+            what = f"frame {mocap.frame_id!r}, expected {self.config.safety.pose_frame!r}" \
                 if reason == "frame" else str(pose)
             self.get_logger().warning(f"pose rejected ({reason}): {what}", throttle_duration_sec=1.0)
             return
@@ -387,8 +416,10 @@ class Go2DeployNode(LifecycleNode):
 
     def viz_markers(self) -> list:
         """Live markers: goal, geofence, and the robot's heading, path and commanded velocity."""
-        out = [markers.goal_marker(self.goal, self.config.safety.goal_radius),
-               markers.geofence_marker(self.config.safety.geofence)]
+        safety = self.safety.config
+        room = [] if self.room is None else \
+            markers.wall_markers(self.room.arena) + markers.cylinder_markers(self.room.arena)
+        out = room + [markers.goal_marker(self.goal, safety.goal_radius), markers.geofence_marker(safety.geofence)]
         pose = self.safety.pose
         if pose is None:
             return out
@@ -421,13 +452,25 @@ class Go2DeployNode(LifecycleNode):
                   "robot_state_age_ms": round(1e3 * robot_age, 1) if math.isfinite(robot_age) else None,
                   "answer_codes": {str(k): v for k, v in sorted(self.robot.codes.items())},
                   "other_publishers": self.others.names,
-                  "stop_guard": "off" if self.guard is None else self.guard.state()}
+                  "stop_guard": "off" if self.guard is None else self.guard.state(),
+                  "arena": None if self.room is None else self.room.source, "goal": list(self.goal),
+                  "arena_warnings": [] if self.room is None else self.room.warnings}
         self.status_pub.publish(String(data=json.dumps(status)))
         if self.guard is not None and status["stop_guard"] != "armed" and not self.guard_lost:
             self.guard_lost = True
             self.get_logger().error(f"the stop guard {status['stop_guard']}: a kill of this node "
                                     "would no longer send StopMove")
         self.get_logger().info("status " + json.dumps(status))
+
+
+def pose_config(pose: PoseConfig, calibration: str) -> PoseConfig:
+    """The mocap-to-arena map: the calibration file's, else origin and yaw_offset as given."""
+    if not calibration:
+        return pose
+    if any(pose.origin) or pose.yaw_offset:
+        raise ValueError("--calibration replaces --origin and --yaw-offset: give one or the other")
+    cal = load_calibration(calibration)
+    return dataclasses.replace(pose, origin=cal.translation, yaw_offset=cal.heading_offset, rotation=cal.rotation)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -180,6 +180,7 @@ def _load_onnx(path: str) -> tuple[object, dict]:
         meta = {"obs_dim": int(props["obs_dim"]), "action_dim": int(props["action_dim"]),
                 "action_low": json.loads(props["action_low"]), "action_high": json.loads(props["action_high"]),
                 "algo": props.get("algo", ""), "env_steps": int(props.get("env_steps", 0))}
+        meta.update({key: json.loads(props[key]) for key in ("arena", "goal") if key in props})
     except (KeyError, TypeError, ValueError):
         raise PolicyLoadError(f"{path}: its metadata lacks the dimensions or action bounds") from None
     inputs, outputs = session.get_inputs(), session.get_outputs()

@@ -145,15 +145,18 @@ def _from_ros(name: str, value: Any, width: int) -> Any:
 
 
 def declare_config(node: Any, config: Any, *, prefix: str = "", ranges: Mapping[str, Range] | None = None,
-                   choices: Mapping[str, Iterable[Any]] | None = None, dynamic: Iterable[str] = ()) -> Any:
+                   choices: Mapping[str, Iterable[Any]] | None = None, dynamic: Iterable[str] = (),
+                   skip: Iterable[str] = ()) -> Any:
     """Declare every field of the dataclass `config` (nested sections as `section.field`)
-    under `prefix`; returns `config` with the parameters' values applied (checked by the
-    dataclass's own validation). Names in `ranges`, `choices` and `dynamic` are the dotted
-    field names without the prefix; `dynamic` fields are not read-only (the node must apply a
-    change itself, in a parameter callback)."""
-    ranges, choices, dynamic = dict(ranges or {}), dict(choices or {}), set(dynamic)
+    under `prefix`, but those in `skip` (which the node sets itself); returns `config` with the
+    parameters' values applied (checked by the dataclass's own validation). Names in `ranges`,
+    `choices`, `dynamic` and `skip` are the dotted field names without the prefix; `dynamic`
+    fields are not read-only (the node must apply a change itself, in a parameter callback)."""
+    ranges, choices, dynamic, skip = dict(ranges or {}), dict(choices or {}), set(dynamic), set(skip)
     changes: dict[str, Any] = {}
     for leaf in config_io.leaves(config):
+        if leaf.name in skip:
+            continue
         ptype, width = ros_type(leaf.type)
         description = leaf.description
         if typing.get_origin(leaf.type) in (typing.Union, types.UnionType) and leaf.value is None:
@@ -180,11 +183,11 @@ def apply(config: Any, values: Mapping[str, Any], prefix: str = "") -> Any:
 
 def parameter_values(config: Any, prefix: str = "") -> dict[str, Any]:
     """Dotted parameter name -> ROS value of every field of `config`, as declare_config names
-    them (a None is left out: that parameter stays unset)."""
+    them (a None or an empty tuple is left out: that parameter stays unset)."""
     out = {}
     for leaf in config_io.leaves(config):
         _, width = ros_type(leaf.type)
-        if leaf.value is not None:
+        if leaf.value is not None and leaf.value != ():
             out[prefix + leaf.name] = _to_ros(leaf.value, width)
     return out
 

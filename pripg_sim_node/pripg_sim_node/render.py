@@ -4,7 +4,7 @@ Top-down (every backend, numpy only): world point (x, y) maps to pixel
     column = (x - x_min + margin) * scale,  row = (y_max + margin - y) * scale,
 scale = width / (x_max - x_min + 2 margin) pixels per metre, so +y is up and the frame is
 (H, W, 3) uint8 RGB: the arena floor (white) inside its walls (dark grey), the cylinders (grey
-discs of obstacle_radius), the goal disc (gold, goal_radius), and the robot as its collision
+discs of each cylinder's radius), the goal disc (gold, goal_radius), and the robot as its collision
 disc (blue, robot_radius) with a red tick along its body x axis (heading yaw).
 
 MuJoCo (the Go2 backend): a fixed camera looking straight down on the arena's centre, the goal
@@ -82,8 +82,8 @@ class TopDown:
             base[rows[0]:rows[0] + wall, cols[0]:cols[-1] + 1] = WALL
             base[rows[-1] + 1 - wall:rows[-1] + 1, cols[0]:cols[-1] + 1] = WALL
             self._disc(base, *a.goal, a.goal_radius, GOAL)
-            for cx, cy in key:
-                self._disc(base, cx, cy, arena.obstacle_radius, OBSTACLE)
+            for (cx, cy), radius in zip(key, arena.obstacle_radii()):
+                self._disc(base, cx, cy, radius, OBSTACLE)
             if len(self._base) >= 64:  # randomized obstacles: a bounded cache of layouts
                 self._base.clear()
             self._base[key] = base

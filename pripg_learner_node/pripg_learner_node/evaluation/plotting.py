@@ -125,10 +125,10 @@ def draw_arena(ax, arena: Arena, inflation: np.ndarray | float | None = None,
     if arenas is not None:
         for a in arenas:
             if a is not None and a is not arena:
-                for c in a.obstacle_centers():
-                    ax.add_patch(Circle(c, a.obstacle_radius, color="0.6", alpha=0.15, lw=0))
-    for c in centers:
-        ax.add_patch(Circle(c, arena.obstacle_radius, color=OBSTACLE_COLOR, zorder=3))
+                for c, r in zip(a.obstacle_centers(), a.obstacle_radii()):
+                    ax.add_patch(Circle(c, r, color="0.6", alpha=0.15, lw=0))
+    for c, r in zip(centers, arena.obstacle_radii()):
+        ax.add_patch(Circle(c, r, color=OBSTACLE_COLOR, zorder=3))
     ax.add_patch(Circle(arena.goal, arena.goal_radius, color="gold", alpha=0.6, zorder=2))
     ax.plot(*arena.goal, marker="*", color="k", ms=10, zorder=4)
 

@@ -46,6 +46,9 @@ def onnx_metadata(meta: dict) -> dict[str, str]:
            "algo": str(meta.get("algo", "")), "env_steps": str(int(meta.get("env_steps", 0)))}
     if "eval" in meta:
         out["eval"] = json.dumps(meta["eval"])
+    for key in ("arena", "goal"):  # the arena it was trained in (policy_file), for go2's goal and geofence
+        if key in meta:
+            out[key] = json.dumps(meta[key])
     return out
 
 
