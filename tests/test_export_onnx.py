@@ -82,7 +82,8 @@ def test_onnx_policy_drives_the_standin_to_the_goal(processes, ros, tmp_path):
     states = ros.collect(String, "/go2_standin/state", RELIABLE)
     logged = ros.collect(String, "/go2_standin/requests", RELIABLE)
     standin = processes.ros2_run("pripg_sim_node", "go2_standin", "--backend", "kinematic", "--x", "0.6", "--y", "1.7",
-                                 "--yaw", str(math.pi / 2 + 0.25), "--noise", "0.002", "--dropout", "0.05", "--seed", "1")
+                                 "--yaw", str(math.pi / 2 + 0.25), "--noise", "0.002", "--dropout", "0.05", "--seed", "1",
+                                 "--standing")
     ros.spin_until(lambda: bool(states), 25.0, "the stand-in")
     deploy = processes.ros2_run("pripg_deploy_node", "go2", "--policy", str(onnx), "--goal", "0.0", "2.8")
     ros.spin_until(lambda: not deploy.alive(), 30.0, "the deploy node to reach the goal")

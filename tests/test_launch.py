@@ -93,7 +93,7 @@ def test_launch_print_shows_the_commands_of_every_file(tmp_path):
     deploy = launch("pripg_deploy_node", "deploy.launch.xml", "policy:=p.onnx", "--print")
     assert deploy.returncode == 0 and deploy.stdout.splitlines() == [
         f"go2-1: ros2 run pripg_deploy_node go2 --ros-args -r __node:=pripg_go2_deploy --params-file "
-        f"{(Path(params).parent / 'deploy.yaml')} -p policy:=p.onnx"], deploy.stdout
+        f"{(Path(params).parent / 'deploy.yaml')} -p policy:=p.onnx -p stand_up:=false"], deploy.stdout
     shown = launch("pripg_deploy_node", "deploy.launch.xml", "--show-args")
     assert shown.returncode == 0 and "    'policy':" in shown.stdout and "(default: 'false')" in shown.stdout
 
