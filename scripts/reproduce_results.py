@@ -4,68 +4,27 @@
 Trains every (algorithm, seed) of the protocol with `ros2 run pripg_learner_node train
 --in-process` (the same learner as the graph, without ROS, so several runs share the cores),
 then evaluates each run's best policy and REAP alone on the same spawns of the MuJoCo Go2 arena,
-and writes into --out:
+and writes into --out: table1.csv and table1.md (mean +- std over seeds, the env steps each row
+trained, each seed's best-checkpoint step, the success at reproduce.report_steps and of the last
+policy), training_curves.png (drawn from eval_curves/ and train_curves/ alone, the per-run
+curves kept outside the run folders), runs/ (a rerun skips what is done), planner/ (the planner
+benchmark) and protocol.json (one record per invocation: command, commit, host, seeds, rows,
+the resolved settings, wall times, the scheduler; paths relative to the repository).
 
-    table1.csv, table1.md        mean +- std over seeds: success %, crash %, path optimality,
-                                 runtime (s), average velocity (m/s) of each run's best policy
-                                 on fresh spawns; the env steps each row trained, the step of
-                                 each seed's best checkpoint (marked where it is the run's
-                                 first evaluation), the success % of the periodic evaluation at
-                                 each of reproduce.report_steps (the paper's 1M point) and of
-                                 the last one (the policy at the end of training). Every
-                                 finished run under runs/ is a seed of its row, those of
-                                 earlier invocations too (a protocol run in parts, seeds or
-                                 rows added later), and so is every row of an earlier
-                                 table1.csv whose run folder is gone (its eval curve kept) or,
-                                 for REAP's rows, whose cached evaluation is (delete a row
-                                 there to evaluate it again)
-    training_curves.png          episodic reward (or, without train curves, the evaluation's
-                                 return) and success rate vs env steps (mean +- std), drawn
-                                 from eval_curves/ and train_curves/ alone
-    eval_curves/<algo>-s<seed>.csv
-                                 each run's periodic evaluations (its eval.csv): the best
-                                 checkpoint's step, the curves and the last-policy column
-                                 outside the run folders
-    train_curves/<algo>-s<seed>.csv
-                                 each run's episodic training reward (env_steps and
-                                 episode/return of its train.csv), for the figure
-    runs/<algo>-s<seed>/         the run folders (a rerun skips finished runs, and evaluations
-                                 whose policy did not change: table1_eval.json)
-    planner/gap_curves.png       the planner's anytime curve (gap to OSQP vs budget and t_cpu)
-    planner/result.json          and the rest of benchmarks/bench_planner.py (feasibility,
-                                 throughput against OSQP, single-integrator closed loop; REAP
-                                 on the MuJoCo Go2 is the REAP row of the table); skipped on a
-                                 rerun once written
-    protocol.json                one record per invocation, oldest first (command, commit read
-                                 at its start, host, seeds, rows, the resolved steps and
-                                 settings, wall times, the scheduler), paths relative to the
-                                 repository
-
-The protocols are config/<protocol>.yaml, the files `train --config` reads: every run trains
-with that file alone (the same runs as `train --config <protocol>`); its `reproduce` section
-gives the seeds, the evaluation episodes of each Table I policy (`reproduce.table_episodes`) and
-the steps whose periodic evaluation the table reports (`reproduce.report_steps`). A finished run shorter than
-the protocol's total_steps (the paper protocol raised from 1M to 5M) is continued from its last
-checkpoint (train --resume --steps), so a long protocol runs in parts.
-
-The best checkpoint is the one `evaluation.better` ranks first (BEST_RULE): success, then
-runtime, then path optimality, as the authors' code; evaluations without a success by crash %,
-then return. A row whose best policy file was not evaluated on fresh spawns (a run folder gone,
-or a run trained under another rule) shows the periodic evaluation at its best step instead,
-and says so.
+The protocols are config/<protocol>.yaml, the files `train --config` reads: every run trains with
+that file alone (the same runs as `train --config <protocol>`); its `reproduce` section gives the
+seeds, the episodes per Table I policy and the steps whose periodic evaluation the table reports.
+A finished run shorter than the protocol's total_steps is continued from its last checkpoint. The
+best checkpoint is the one `evaluation.better` ranks first (BEST_RULE, printed with the table).
 
     .venv/bin/python scripts/reproduce_results.py --protocol cpu150k  # this 2-core CPU, 150k steps
     .venv/bin/python scripts/reproduce_results.py --protocol paper    # 5M steps, 5 seeds
-    .venv/bin/python scripts/reproduce_results.py --protocol cpu150k --table-only   # the table and
-                                 # figure again from table1.csv and the curves (seconds)
+    .venv/bin/python scripts/reproduce_results.py --protocol cpu150k --table-only   # seconds
     .venv/bin/python scripts/reproduce_results.py --protocol smoke    # minutes: checks the pipeline
 
-Every training run and every evaluation is a Ray task, collected as it finishes. By default Ray
-runs embedded in this process on this machine (nothing to set up); --address runs the same
-protocol on an existing cluster. A training task runs train as a child process that dies with
-its worker; Ray starts a task whose worker died again (--max-retries), and the new attempt
-resumes the run from its last checkpoint (train --resume), so a lost machine costs at most one
-checkpoint interval (`checkpoint_every`) of that run.
+Every training run and evaluation is a Ray task: embedded in this process by default, or on an
+existing cluster with --address (the epilog of --help). A task whose worker dies starts again
+(--max-retries) and resumes its run from the last checkpoint.
 """
 
 from __future__ import annotations

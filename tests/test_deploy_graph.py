@@ -202,6 +202,12 @@ def test_a_frozen_control_loop_gets_the_guards_stop_and_moves_again_after(proces
     rig.wait_ready(proc)
     rig.moves_until_running()
     rig.stream(0.3, 0.0)
+    # freeze a node that is moving: on a loaded machine a stall of the test's own pose stream can
+    # make the node stop itself first, and the guard then has nothing to stop
+    end = time.monotonic() + 5.0
+    while not is_move(rig.commands[-1][1]):
+        assert time.monotonic() < end, "the node did not move again"
+        rig.stream(0.05, 0.0)
     t_freeze = time.monotonic()
     proc.popen.send_signal(signal.SIGSTOP)
     rig.stream(1.0, 0.0)  # poses keep coming

@@ -110,7 +110,8 @@ def test_a_finished_run_writes_a_model_card_whose_command_reproduces_it(tmp_path
     card = (run / "checkpoints" / "MODEL_CARD.md").read_text()
     assert card.startswith("# Model card: p2p_sac on the kinematic Go2 arena (policy_best.pt)")
     for fact in ("| algorithm | p2p_sac |", "| seed | 0 |", "| envs | 2 |", "| protocol | smoke |",
-                 "600 in the run |", "| commit | "):
+                 "600 in the run |", "| commit | ",
+                 "| arena | walls x [-2.2, 2], y [-2, 3.5] m; 6 cylinders (r 0.23 m); goal (0, 2.8) within 0.3 m"):
         assert fact in card, fact
     commit = card.split("| commit | ")[1].split(" |")[0]
     assert re.fullmatch(r"[0-9a-f]{40}( \(\+ uncommitted changes\))?|unknown \(.*\)", commit), commit

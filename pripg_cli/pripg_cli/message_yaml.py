@@ -25,38 +25,32 @@ _INT_RANGES = {f"{sign}int{bits}": ((0, 2**bits - 1) if sign else (-(2 ** (bits 
                for sign in ("", "u") for bits in (8, 16, 32, 64)} | {"octet": (0, 255), "char": (0, 255)}
 
 
-def message_class(type_name: str) -> Any:
-    """The Python class of 'pkg/msg/Type' (also 'pkg/Type'); ValueError with a one-line reason."""
+def _interface_class(type_name: str, kind: str, what: str, attribute: str) -> Any:
+    """The Python class of 'pkg/<kind>/Type' (also 'pkg/Type'), which must have `attribute`;
+    ValueError with a one-line reason."""
     parts = type_name.strip("/").split("/")
     if len(parts) == 2:
-        parts = [parts[0], "msg", parts[1]]
+        parts = [parts[0], kind, parts[1]]
     if len(parts) != 3 or not all(parts):
-        raise ValueError(f"the message type '{type_name}' is invalid (expected pkg/msg/Type)")
+        raise ValueError(f"the {what} type '{type_name}' is invalid (expected pkg/{kind}/Type)")
     pkg, kind, name = parts
     try:
         cls = getattr(importlib.import_module(f"{pkg}.{kind}"), name)
     except (ImportError, AttributeError):
-        raise ValueError(f"the message type '{type_name}' is invalid (no {pkg}.{kind}.{name} installed)") from None
-    if not hasattr(cls, "get_fields_and_field_types"):
-        raise ValueError(f"the message type '{type_name}' is invalid (not a message)")
+        raise ValueError(f"the {what} type '{type_name}' is invalid (no {pkg}.{kind}.{name} installed)") from None
+    if not hasattr(cls, attribute):
+        raise ValueError(f"the {what} type '{type_name}' is invalid (not a {what})")
     return cls
+
+
+def message_class(type_name: str) -> Any:
+    """The Python class of 'pkg/msg/Type' (also 'pkg/Type'); ValueError with a one-line reason."""
+    return _interface_class(type_name, "msg", "message", "get_fields_and_field_types")
 
 
 def service_class(type_name: str) -> Any:
     """The Python class of 'pkg/srv/Type' (also 'pkg/Type'); ValueError with a one-line reason."""
-    parts = type_name.strip("/").split("/")
-    if len(parts) == 2:
-        parts = [parts[0], "srv", parts[1]]
-    if len(parts) != 3 or not all(parts):
-        raise ValueError(f"the service type '{type_name}' is invalid (expected pkg/srv/Type)")
-    pkg, kind, name = parts
-    try:
-        cls = getattr(importlib.import_module(f"{pkg}.{kind}"), name)
-    except (ImportError, AttributeError):
-        raise ValueError(f"the service type '{type_name}' is invalid (no {pkg}.{kind}.{name} installed)") from None
-    if not hasattr(cls, "Request"):
-        raise ValueError(f"the service type '{type_name}' is invalid (not a service)")
-    return cls
+    return _interface_class(type_name, "srv", "service", "Request")
 
 
 def fill_message(msg: Any, values: Any) -> Any:

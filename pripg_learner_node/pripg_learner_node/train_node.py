@@ -508,7 +508,8 @@ def write_model_card(trainer: LearnerNode | InProcessTraining, result: dict, arg
         train_command=("ros2 run pripg_learner_node train " + shlex.join(argv)).rstrip(),
         settings={"network": f"{list(net.hidden_sizes)} {net.activation}", "run folder": config.run_dir},
         training_eval=result.get("best_eval"), training_eval_episodes=episodes,
-        wall_time_s=float(result.get("wall_time_s", float("nan"))))
+        wall_time_s=float(result.get("wall_time_s", float("nan"))),
+        arena=model_card.arena_text(trainer.configs.sections["task"].arena))
     return model_card.write(folder, card)
 
 

@@ -44,6 +44,17 @@ class ModelCard:
     training_eval: dict[str, float] | None = None  # the best in-training evaluation
     training_eval_episodes: int = 0
     wall_time_s: float = float("nan")
+    arena: str = ""  # the arena the policy was trained in (arena_text), which its file records
+
+
+def arena_text(arena: Any) -> str:
+    """One line of an arena (pripg_core.arena.Arena): its walls, cylinders and goal."""
+    radii = arena.obstacle_radii()
+    sizes = f"r {radii[0]:g} m" if len(set(radii.tolist())) <= 1 and len(radii) else \
+        "r " + ", ".join(f"{r:g}" for r in radii) + " m"
+    return (f"walls x [{arena.x_min:g}, {arena.x_max:g}], y [{arena.y_min:g}, {arena.y_max:g}] m; "
+            f"{len(arena.obstacles)} cylinders ({sizes}); goal ({arena.goal[0]:g}, {arena.goal[1]:g}) "
+            f"within {arena.goal_radius:g} m")
 
 
 def git_commit(path: str | Path) -> str:
@@ -94,7 +105,8 @@ def render(card: ModelCard) -> str:
         "| | |",
         "|---|---|",
         f"| algorithm | {card.algo} |",
-        f"| arena | {card.backend} backend (Gymnasium id of pripg_sim_node) |",
+        f"| arena | {card.arena or '-'} (recorded in the policy file) |",
+        f"| simulator | {card.backend} backend (Gymnasium id of pripg_sim_node) |",
         f"| protocol | {card.protocol} |",
         f"| env steps | {card.env_steps} of this policy file, {card.total_steps} in the run |",
         f"| envs | {card.num_envs} |",
